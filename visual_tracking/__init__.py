@@ -1,0 +1,1 @@
+"""Visual trajectory tracking of a differential-drive robot seen by an overhead camera."""

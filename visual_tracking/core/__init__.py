@@ -1,0 +1,1 @@
+"""ROS-free mathematics of the paper: camera, robot, splines, linearisation, MPC, estimator."""

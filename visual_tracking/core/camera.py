@@ -1,0 +1,273 @@
+"""Ground-plane camera model: the homography between floor and image (paper, section 2.2).
+
+Conventions
+-----------
+* Floor points ``p_w = [x, y]`` are in metres, image points ``p_p = [u, v]`` in pixels.
+* ``H`` maps homogeneous floor points to homogeneous image points, ``lambda p_p = H p_w``
+  (eq 4); ``lambda = h3^T p_w`` is the depth of the floor point along the optical axis
+  (up to the scale of ``H``), so it must be positive for points the camera can see.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from visual_tracking.core.validation import require_finite
+
+#: Condition number above which a homography is treated as singular.
+_MAX_CONDITION = 1e12
+
+
+class HomographyError(ValueError):
+    """A homography is singular, non-finite, or puts the floor behind the camera."""
+
+
+def _as_points(points: np.ndarray, name: str) -> np.ndarray:
+    array = require_finite(np.asarray(points, dtype=float), name)
+    if array.shape[-1] != 2:
+        raise ValueError(f'{name} must have shape (..., 2), got {array.shape}')
+    return array
+
+
+def validate_homography(homography: np.ndarray) -> np.ndarray:
+    """Return ``homography`` as a float 3x3 array, normalised so that ``det(H) > 0``.
+
+    Raises :class:`HomographyError` if it is not 3x3, not finite or (numerically) singular.
+    A homography is only defined up to scale; the sign is fixed here so that the depth
+    ``lambda = h3^T p_w`` of visible floor points is positive for any camera that looks
+    down on the floor with a right-handed image frame.
+    """
+    matrix = np.asarray(homography, dtype=float)
+    if matrix.shape != (3, 3):
+        raise HomographyError(f'homography must be 3x3, got shape {matrix.shape}')
+    if not np.all(np.isfinite(matrix)):
+        raise HomographyError('homography has non-finite entries')
+    if np.linalg.cond(matrix) > _MAX_CONDITION:
+        raise HomographyError('homography is singular (condition number too large)')
+    return matrix
+
+
+@dataclass(frozen=True)
+class GroundPlaneCamera:
+    """A camera that sees the floor plane through the homography ``H`` (eqs 4-7, 12).
+
+    ``H`` is defined up to scale; its sign must make the depth ``lambda = h3^T p_w`` positive
+    on the visible floor, as ``S [r1 r2 t]`` of eq 4 does (``estimate_homography`` and
+    ``homography_from_camera`` return it so). Floor points with ``lambda <= 0`` are behind
+    the camera and are rejected.
+    """
+
+    homography: np.ndarray
+
+    def __post_init__(self) -> None:
+        matrix = validate_homography(self.homography)
+        object.__setattr__(self, 'homography', matrix)
+        object.__setattr__(self, '_inverse', np.linalg.inv(matrix))
+
+    @property
+    def inverse(self) -> np.ndarray:
+        """Image -> floor homography ``H^{-1}``."""
+        return self._inverse
+
+    def depth(self, floor_point: np.ndarray) -> np.ndarray:
+        """Projective depth ``lambda = h3^T p_w`` of floor points (eq 4), shape ``(...)``."""
+        floor = _as_points(floor_point, 'floor_point')
+        h3 = self.homography[2]
+        return floor @ h3[:2] + h3[2]
+
+    def project(self, floor_point: np.ndarray) -> np.ndarray:
+        """Image point(s) in px of floor point(s) in m (eq 6).
+
+        Raises :class:`HomographyError` if a point lies on or behind the camera's
+        horizon (``lambda <= 0``): such a point has no image.
+        """
+        floor = _as_points(floor_point, 'floor_point')
+        homogeneous = floor @ self.homography[:, :2].T + self.homography[:, 2]
+        depth = homogeneous[..., 2]
+        if np.any(depth <= 0.0):
+            raise HomographyError('floor point is on or behind the camera horizon (lambda <= 0)')
+        return homogeneous[..., :2] / depth[..., None]
+
+    def back_project(self, image_point: np.ndarray) -> np.ndarray:
+        """Floor point(s) in m seen at image point(s) in px (inverse of eq 6).
+
+        Raises :class:`HomographyError` if the pixel looks at or above the horizon, so that
+        its ray never meets the floor in front of the camera.
+        """
+        image = _as_points(image_point, 'image_point')
+        homogeneous = image @ self._inverse[:, :2].T + self._inverse[:, 2]
+        scale = homogeneous[..., 2]
+        floor = homogeneous[..., :2] / np.where(scale == 0.0, np.nan, scale)[..., None]
+        if np.any(~np.isfinite(floor)) or np.any(self.depth(np.nan_to_num(floor)) <= 0.0):
+            raise HomographyError('image point looks at or above the horizon of the floor')
+        return floor
+
+    def jacobian(self, image_point: np.ndarray) -> np.ndarray:
+        """Image Jacobian ``F = d(u, v) / d(x, y)`` at one image point (eq 7), px/m, 2x2.
+
+        Eq 7 in the paper prints the prefactor as ``1 / p_w^T (h3 h2^T - h1 h3^T)``; the
+        derivative of eq 6 has ``1 / (h3^T p_w)^2`` there instead. Dividing the numerator
+        ``(h3^T p_w) h_i^T - (h_i^T p_w) h3^T`` by it gives the form used here,
+        ``F_ij = (h_ij - p_i h_3j) / lambda``, which needs only the image point: the depth
+        follows from ``H^{-1} [u, v, 1]^T = [x, y, 1]^T / lambda``.
+        """
+        return self.jacobian_with_rate(image_point, (0.0, 0.0))[0]
+
+    def jacobian_rate(self, image_point: np.ndarray, image_velocity: np.ndarray) -> np.ndarray:
+        """Time derivative ``dF/dt`` along a motion with image velocity ``pdot`` (eq 9)."""
+        return self.jacobian_with_rate(image_point, image_velocity)[1]
+
+    def jacobian_with_rate(self, image_point: np.ndarray,
+                           image_velocity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``F`` (px/m) and ``dF/dt`` (px/(m s)) at one image point and velocity (eqs 7, 9).
+
+        With ``F = M / lambda``, ``M_ij = h_ij - p_i h_3j``: ``dM_ij/dt = -pdot_i h_3j`` and
+        ``dlambda/dt = h3[:2]^T F^{-1} pdot``, so ``dF/dt = (dM/dt - F dlambda/dt) / lambda``.
+        Scalar arithmetic: this runs in every control step.
+        """
+        u, v = float(image_point[0]), float(image_point[1])
+        du, dv = float(image_velocity[0]), float(image_velocity[1])
+        inverse_depth = self._inverse[2, 0] * u + self._inverse[2, 1] * v + self._inverse[2, 2]
+        if not inverse_depth > 0.0:
+            raise HomographyError('image point looks at or above the horizon of the floor')
+        h = self.homography
+        m00, m01 = h[0, 0] - u * h[2, 0], h[0, 1] - u * h[2, 1]
+        m10, m11 = h[1, 0] - v * h[2, 0], h[1, 1] - v * h[2, 1]
+        f00, f01 = m00 * inverse_depth, m01 * inverse_depth
+        f10, f11 = m10 * inverse_depth, m11 * inverse_depth
+        determinant = f00 * f11 - f01 * f10
+        floor_dx = (f11 * du - f01 * dv) / determinant
+        floor_dy = (f00 * dv - f10 * du) / determinant
+        depth_rate = h[2, 0] * floor_dx + h[2, 1] * floor_dy
+        jacobian = np.array([[f00, f01], [f10, f11]])
+        rate = np.array([[-du * h[2, 0] - f00 * depth_rate, -du * h[2, 1] - f01 * depth_rate],
+                         [-dv * h[2, 0] - f10 * depth_rate, -dv * h[2, 1] - f11 * depth_rate]])
+        return jacobian, rate * inverse_depth
+
+    def floor_velocity(self, image_point: np.ndarray, image_velocity: np.ndarray) -> np.ndarray:
+        """Floor velocity ``[xdot, ydot]`` in m/s of an image motion: ``F^{-1} pdot`` (eq 7)."""
+        velocity = _as_points(image_velocity, 'image_velocity')
+        return np.linalg.solve(self.jacobian(image_point), velocity)
+
+    def heading(self, image_point: np.ndarray, image_velocity: np.ndarray) -> np.ndarray:
+        """Floor heading ``phi`` in rad of a robot moving forward with image velocity (eq 12).
+
+        Eq 12 gives ``tan(phi)`` as a ratio of the components of ``adj(F) pdot``; the
+        ratio loses the quadrant (and ``adj(F) = det(F) F^{-1}`` flips it when the image is
+        mirrored, ``det F < 0``), so ``atan2`` of ``F^{-1} pdot`` is taken instead.
+        """
+        floor_velocity = self.floor_velocity(image_point, image_velocity)
+        return np.arctan2(floor_velocity[..., 1], floor_velocity[..., 0])
+
+
+def homography_from_camera(
+    intrinsics: np.ndarray, position: np.ndarray, look_at: np.ndarray,
+    up: np.ndarray = (0.0, 1.0, 0.0),
+) -> np.ndarray:
+    """Floor -> image homography ``H = S [r1 r2 t]`` of a pinhole camera (eqs 3-4).
+
+    ``intrinsics`` is ``S`` (3x3, px), ``position`` the camera centre and ``look_at`` the
+    floor point on its optical axis (both m, floor is ``z = 0``); ``up`` is the floor
+    direction that appears towards the top of the image. Raises ``ValueError`` for a camera
+    below the floor or looking along ``up``.
+    """
+    s_matrix = require_finite(np.asarray(intrinsics, dtype=float), 'intrinsics')
+    centre = require_finite(np.asarray(position, dtype=float), 'position')
+    target = require_finite(np.asarray(look_at, dtype=float), 'look_at')
+    if s_matrix.shape != (3, 3) or centre.shape != (3,) or target.shape != (3,):
+        raise ValueError('intrinsics must be 3x3, position and look_at 3-vectors')
+    if centre[2] <= 0.0:
+        raise ValueError('camera must be above the floor (position z > 0)')
+    forward = target - centre
+    if np.linalg.norm(forward) == 0.0:
+        raise ValueError('look_at must differ from the camera position')
+    forward = forward / np.linalg.norm(forward)
+    up_vector = np.asarray(up, dtype=float)
+    # Image y grows downwards, so the camera's y axis points against the floor's "up".
+    right = np.cross(forward, up_vector)
+    if np.linalg.norm(right) < 1e-9:
+        raise ValueError('optical axis is parallel to the up direction')
+    right = right / np.linalg.norm(right)
+    down = np.cross(forward, right)
+    rotation = np.vstack([right, down, forward])
+    translation = -rotation @ centre
+    homography = s_matrix @ np.column_stack([rotation[:, 0], rotation[:, 1], translation])
+    return validate_homography(homography / homography[2, 2]
+                               if homography[2, 2] > 0 else homography)
+
+
+def intrinsic_matrix(fx: float, fy: float, cx: float, cy: float, skew: float = 0.0) -> np.ndarray:
+    """Intrinsic matrix ``S`` of eq 3 (all entries in px)."""
+    return np.array([[fx, skew, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+
+
+@dataclass(frozen=True)
+class HomographyEstimate:
+    """A homography fitted to point pairs, with the reprojection error of every pair (px)."""
+
+    homography: np.ndarray
+    reprojection_errors: np.ndarray
+
+    @property
+    def rms_error(self) -> float:
+        """Root-mean-square reprojection error in px."""
+        return float(np.sqrt(np.mean(self.reprojection_errors ** 2)))
+
+
+def estimate_homography(image_points: np.ndarray, floor_points: np.ndarray) -> HomographyEstimate:
+    """Fit the floor -> image homography to >= 4 point pairs (OpenCV DLT + refinement).
+
+    ``image_points`` (N x 2, px) and ``floor_points`` (N x 2, m) correspond row by row.
+    Raises ``ValueError`` for fewer than 4 pairs, duplicated points, or a degenerate set
+    (collinear points that leave the homography undetermined).
+    """
+    image = _as_points(image_points, 'image_points')
+    floor = _as_points(floor_points, 'floor_points')
+    if image.ndim != 2 or image.shape != floor.shape:
+        raise ValueError('image_points and floor_points must both be N x 2 with the same N')
+    if len(image) < 4:
+        raise ValueError(f'a homography needs at least 4 point pairs, got {len(image)}')
+    for name, points in (('image_points', image), ('floor_points', floor)):
+        if len(np.unique(np.round(points, 9), axis=0)) < len(points):
+            raise ValueError(f'{name} has duplicated points')
+    if _dlt_null_space_dimension(image, floor) > 1:
+        raise ValueError('degenerate point set (too many collinear points): '
+                         'the homography is not determined')
+    matrix, _ = cv2.findHomography(floor, image, method=0)
+    if matrix is None:
+        raise ValueError('OpenCV could not fit a homography to these points (degenerate set)')
+    # Fix the free sign and scale of H: positive depth on the (visible) calibration points.
+    depths = floor @ matrix[2, :2] + matrix[2, 2]
+    matrix = matrix * np.sign(np.median(depths)) / np.linalg.norm(matrix)
+    camera = GroundPlaneCamera(matrix)
+    errors = np.linalg.norm(camera.project(floor) - image, axis=1)
+    return HomographyEstimate(camera.homography, errors)
+
+
+def _normalising_transform(points: np.ndarray) -> np.ndarray:
+    """Hartley normalisation: centroid to the origin, mean distance sqrt(2)."""
+    centroid = points.mean(axis=0)
+    spread = np.mean(np.linalg.norm(points - centroid, axis=1))
+    scale = np.sqrt(2.0) / spread if spread > 0 else 1.0
+    return np.array([[scale, 0.0, -scale * centroid[0]],
+                     [0.0, scale, -scale * centroid[1]],
+                     [0.0, 0.0, 1.0]])
+
+
+def _dlt_null_space_dimension(image: np.ndarray, floor: np.ndarray) -> int:
+    """Dimension of the null space of the (normalised) DLT system for H.
+
+    A homography is determined exactly when it is 1; collinear configurations raise it.
+    """
+    rows = []
+    image_h = np.column_stack([image, np.ones(len(image))]) @ _normalising_transform(image).T
+    floor_h = np.column_stack([floor, np.ones(len(floor))]) @ _normalising_transform(floor).T
+    for (u, v, _), point in zip(image_h, floor_h):
+        rows.append(np.concatenate([point, np.zeros(3), -u * point]))
+        rows.append(np.concatenate([np.zeros(3), point, -v * point]))
+    singular = np.linalg.svd(np.array(rows), compute_uv=False)
+    padded = np.concatenate([singular, np.zeros(9 - len(singular))])
+    return int(np.sum(padded < 1e-8 * padded[0]))

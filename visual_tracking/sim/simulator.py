@@ -1,0 +1,120 @@
+"""Closed loop of Fig. 2 in discrete time: true robot, true camera, noisy delayed measurements.
+
+The controller sees only ``z(k) = H_true(q(k)) + n(k)``, delivered ``delay_steps`` samples
+late, and may believe a homography other than the true one (Table 1). Metrics compare the
+*true* (noise-free) image position with the reference at the sample instants, and use the
+commands actually sent to the robot.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from visual_tracking.core.bezier import Reference
+from visual_tracking.core.camera import GroundPlaneCamera
+from visual_tracking.core.controller import ControllerConfig, VisualServoController
+from visual_tracking.core.metrics import paper_metrics
+from visual_tracking.core.robot import integrate_unicycle
+
+
+@dataclass(frozen=True)
+class RobotLimits:
+    """Optional actuator limits of the true robot: the command is clipped to them (SI units)."""
+
+    max_linear_velocity: float = float('inf')
+    max_angular_velocity: float = float('inf')
+    max_linear_acceleration: float = float('inf')
+    max_angular_acceleration: float = float('inf')
+
+    def apply(self, previous: tuple[float, float], command: tuple[float, float],
+              sample_time: float) -> tuple[float, float]:
+        """Clip ``(v, omega)`` to the speed limits and to the reachable change in a sample."""
+        limited = []
+        for last, wanted, speed, rate in zip(
+                previous, command, (self.max_linear_velocity, self.max_angular_velocity),
+                (self.max_linear_acceleration, self.max_angular_acceleration)):
+            step = rate * sample_time
+            limited.append(float(np.clip(np.clip(wanted, last - step, last + step),
+                                         -speed, speed)))
+        return limited[0], limited[1]
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """One closed-loop experiment: everything but the random seed."""
+
+    reference: Reference
+    true_camera: GroundPlaneCamera
+    initial_pose: tuple[float, float, float]
+    controller: ControllerConfig = ControllerConfig()
+    controller_camera: GroundPlaneCamera | None = None
+    noise_variance: float = 2.0
+    delay_steps: int = 2
+    duration: float | None = None
+    limits: RobotLimits = field(default_factory=RobotLimits)
+
+    @property
+    def sample_count(self) -> int:
+        """Samples ``k = 0..K-1`` simulated: the duration (default: the reference's) over Ts."""
+        duration = self.reference.duration if self.duration is None else self.duration
+        return int(round(duration / self.controller.sample_time))
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """Time series of one run, sample ``k`` in row ``k``, and the paper's metrics."""
+
+    time: np.ndarray
+    reference: np.ndarray
+    true_image: np.ndarray
+    measured_image: np.ndarray
+    estimated_image: np.ndarray
+    pose: np.ndarray
+    linear_velocity: np.ndarray
+    angular_velocity: np.ndarray
+    image_acceleration: np.ndarray
+    metrics: dict[str, float]
+
+
+def simulate(experiment: Experiment, rng: np.random.Generator) -> SimulationResult:
+    """Run ``experiment`` once with measurement noise drawn from ``rng``.
+
+    Before the start the robot rests at ``initial_pose`` and is seen, so the controller
+    starts from a (noisy) measurement of it; afterwards the measurement of sample ``k``
+    reaches the controller at sample ``k + delay_steps``.
+    """
+    ts = experiment.controller.sample_time
+    count = experiment.sample_count
+    camera = experiment.controller_camera or experiment.true_camera
+    controller = VisualServoController(camera, experiment.reference, experiment.controller)
+    deviation = np.sqrt(experiment.noise_variance)
+    pose = np.array(experiment.initial_pose, dtype=float)
+    poses = np.empty((count, 3))
+    true_image = np.empty((count, 2))
+    measured = np.empty((count, 2))
+    estimated = np.empty((count, 2))
+    reference = np.empty((count, 2))
+    commands = np.empty((count, 2))
+    accelerations = np.empty((count, 2))
+    command = (0.0, 0.0)
+    for k in range(count):
+        poses[k] = pose
+        true_image[k] = experiment.true_camera.project(pose[:2])
+        measured[k] = true_image[k] + deviation * rng.standard_normal(2)
+        if k == 0:
+            controller.start(measured[0], sample=0)
+        elif k - experiment.delay_steps >= 1:
+            controller.correct(k - experiment.delay_steps, measured[k - experiment.delay_steps])
+        decision = controller.step(k)
+        command = experiment.limits.apply(
+            command, (decision.linear_velocity, decision.angular_velocity), ts)
+        commands[k] = command
+        reference[k] = decision.reference_position
+        estimated[k] = decision.estimated_position
+        accelerations[k] = decision.image_acceleration
+        pose = integrate_unicycle(pose, command[0], command[1], ts)
+    metrics = paper_metrics(reference[1:], true_image[1:], commands[:, 0], commands[:, 1])
+    return SimulationResult(np.arange(count) * ts, reference, true_image, measured, estimated,
+                            poses, commands[:, 0], commands[:, 1], accelerations, metrics)

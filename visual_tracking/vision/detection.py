@@ -1,0 +1,190 @@
+"""Colour-patch marker detection: the centre of the largest patch (paper, section 5).
+
+The full-frame search never converts the whole frame to HSV. It
+
+1. shrinks the frame by ``coarse_factor`` (``cv2.resize``, bilinear: each coarse pixel is
+   the mean of a 2 x 2 block, which also halves the pixel noise), thresholds the small
+   image and labels its connected components;
+2. refines the ``max_candidates`` largest coarse components at full resolution, each in a
+   window around its (scaled) bounding box (:class:`~visual_tracking.vision.patch.PatchFinder`:
+   HSV threshold, opening, components, area/fill/elongation gates, mask-moment centroid);
+3. returns the largest patch that passes the gates.
+
+A search restricted to a window (tracking mode, :mod:`visual_tracking.vision.tracking`)
+skips step 1. Markers smaller than ``coarse_factor`` px across can vanish in step 1: keep
+``coarse_factor`` below the marker's diameter in px.
+
+Example parameters (YAML; hue in OpenCV units 0..179, ``hue_min > hue_max`` wraps through
+red; areas in px at full resolution)::
+
+    marker:
+      hsv: {hue_min: 170, hue_max: 8, sat_min: 120, sat_max: 255, val_min: 60, val_max: 255}
+      gate: {min_area_px: 40.0, max_area_px: 5000.0, min_fill_ratio: 0.5,
+             max_elongation: 2.5}
+      open_px: 3            # opening kernel (px), 0 disables
+      close_px: 0           # closing kernel (px), fills specular holes, 0 disables
+      coarse_factor: 4      # shrink factor of the full-frame search
+      max_candidates: 4     # coarse components refined at full resolution
+      image_size: [640, 480]  # optional: reject frames of another size
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Mapping, Optional, Sequence, Tuple
+
+import cv2
+import numpy as np
+
+from visual_tracking.vision.hsv import HsvRange, HsvThreshold
+from visual_tracking.vision.image_check import clip_window, prepare_bgr
+from visual_tracking.vision.patch import Patch, PatchFinder, PatchGate, PatchSearch
+from visual_tracking.vision.result import Detection, FULL_FRAME, not_found, WINDOW
+
+#: Extra full-resolution margin (px) around a scaled coarse bounding box.
+_REFINE_MARGIN_PX = 4
+#: Coarse components larger than this multiple of ``max_area_px`` are not refined.
+_COARSE_AREA_SLACK = 2.0
+
+
+@dataclass(frozen=True)
+class ColourPatchParameters:
+    """Configuration of :class:`ColourPatchDetector` (see the module docstring)."""
+
+    hsv: HsvRange
+    gate: PatchGate = field(default_factory=PatchGate)
+    open_px: int = 3
+    close_px: int = 0
+    coarse_factor: int = 4
+    max_candidates: int = 4
+    image_size: Optional[Tuple[int, int]] = None
+
+    def __post_init__(self) -> None:
+        if int(self.coarse_factor) != self.coarse_factor or not 1 <= self.coarse_factor <= 16:
+            raise ValueError(f'coarse_factor must be an integer in 1..16, got '
+                             f'{self.coarse_factor!r}')
+        if int(self.max_candidates) != self.max_candidates or self.max_candidates < 1:
+            raise ValueError(f'max_candidates must be an integer >= 1, got '
+                             f'{self.max_candidates!r}')
+        if self.image_size is not None:
+            size = tuple(int(side) for side in self.image_size)
+            if len(size) != 2 or min(size) <= 0:
+                raise ValueError(f'image_size must be [width, height] > 0, got '
+                                 f'{self.image_size!r}')
+            object.__setattr__(self, 'image_size', size)
+
+    @classmethod
+    def from_mapping(cls, values: Mapping) -> 'ColourPatchParameters':
+        """Build from the YAML form of the module docstring; unknown keys raise ValueError."""
+        unknown = set(values) - set(cls.__dataclass_fields__)
+        if unknown:
+            raise ValueError(f'unknown marker parameter(s): {", ".join(sorted(unknown))}')
+        if 'hsv' not in values:
+            raise ValueError('marker parameters need an hsv block')
+        options = dict(values)
+        options['hsv'] = HsvRange.from_mapping(options['hsv'])
+        if 'gate' in options:
+            unknown = set(options['gate']) - set(PatchGate.__dataclass_fields__)
+            if unknown:
+                raise ValueError(f'unknown gate parameter(s): {", ".join(sorted(unknown))}')
+            options['gate'] = PatchGate(**options['gate'])
+        return cls(**options)
+
+
+class ColourPatchDetector:
+    """Finds the centre of the largest gated colour patch (no heading).
+
+    ``detect`` never raises for bad images: wrong dtype, channel count, size, or no marker
+    give a :class:`~visual_tracking.vision.result.Detection` with ``found=False`` and a
+    reason. ``position_std_px`` is the edge-binarisation estimate of
+    :mod:`visual_tracking.vision.patch`.
+    """
+
+    def __init__(self, parameters: ColourPatchParameters) -> None:
+        self.parameters = parameters
+        threshold = HsvThreshold(parameters.hsv)
+        self._coarse_threshold = HsvThreshold(parameters.hsv)
+        self._finder = PatchFinder(threshold, parameters.gate, parameters.open_px,
+                                   parameters.close_px)
+        self._coarse_shape: Tuple[int, int] = (0, 0)
+
+    def detect(self, image: np.ndarray, window: Optional[Sequence[float]] = None
+               ) -> Detection:
+        """Detect the marker in a BGR image, optionally only in ``(x0, y0, x1, y1)`` (px)."""
+        search = FULL_FRAME if window is None else WINDOW
+        result = self.find_patch(image, window)
+        if isinstance(result, str):
+            return not_found(result, search)
+        return Detection(found=True, position=result.centroid, area_px=result.area_px,
+                         radius_px=result.radius_px, position_std_px=result.position_std_px,
+                         search=search)
+
+    def find_patch(self, image: np.ndarray, window: Optional[Sequence[float]] = None
+                   ) -> Patch | str:
+        """The accepted :class:`Patch`, or a reason string when there is none."""
+        bgr, problem = prepare_bgr(image, self.parameters.image_size)
+        if bgr is None:
+            return problem
+        height, width = bgr.shape[:2]
+        if window is None:
+            return self._search_full_frame(bgr)
+        bounds = clip_window(window, width, height)
+        if bounds is None:
+            return f'search window {tuple(window)} misses the {width} x {height} image'
+        search = self._refine(bgr, bounds)
+        return search.patch if search.patch is not None else search.reason
+
+    def _refine(self, bgr: np.ndarray, bounds: Tuple[int, int, int, int]) -> PatchSearch:
+        """Full-resolution search; a patch cut by the window is searched again in a larger one."""
+        search = self._finder.find(bgr, bounds)
+        if search.clipped:
+            left, top, box_w, box_h = search.patch.bbox
+            margin = max(box_w, box_h)
+            wider = clip_window((left - margin, top - margin, left + box_w + margin,
+                                 top + box_h + margin), bgr.shape[1], bgr.shape[0])
+            search = self._finder.find(bgr, wider)
+        return search
+
+    def _coarse_buffers(self, width: int, height: int) -> None:
+        factor = self.parameters.coarse_factor
+        shape = (max(height // factor, 1), max(width // factor, 1))
+        if shape != self._coarse_shape:
+            self._coarse_shape = shape
+            self._small = np.empty(shape + (3,), np.uint8)
+            self._small_hsv = np.empty(shape + (3,), np.uint8)
+            self._small_mask = np.empty(shape, np.uint8)
+
+    def _search_full_frame(self, bgr: np.ndarray) -> Patch | str:
+        height, width = bgr.shape[:2]
+        parameters = self.parameters
+        self._coarse_buffers(width, height)
+        small_h, small_w = self._coarse_shape
+        cv2.resize(bgr, (small_w, small_h), dst=self._small, interpolation=cv2.INTER_LINEAR)
+        cv2.cvtColor(self._small, cv2.COLOR_BGR2HSV, dst=self._small_hsv)
+        mask = self._coarse_threshold(self._small_hsv, self._small_mask)
+        count, _, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        if count < 2:
+            return 'no pixels in the HSV range'
+        scale_u, scale_v = width / small_w, height / small_h
+        areas = stats[1:, cv2.CC_STAT_AREA] * (scale_u * scale_v)
+        plausible = np.flatnonzero(areas <= _COARSE_AREA_SLACK * parameters.gate.max_area_px)
+        if plausible.size == 0:
+            return (f'{count - 1} patch(es) rejected: all larger than max_area_px '
+                    f'{parameters.gate.max_area_px:g}')
+        order = plausible[np.argsort(-areas[plausible], kind='stable')]
+        best: Optional[Patch] = None
+        reasons = []
+        margin = 2 * parameters.coarse_factor + _REFINE_MARGIN_PX + parameters.open_px
+        for index in order[:parameters.max_candidates]:
+            left, top, box_w, box_h = stats[index + 1, :4]
+            bounds = clip_window((left * scale_u - margin, top * scale_v - margin,
+                                  (left + box_w) * scale_u + margin,
+                                  (top + box_h) * scale_v + margin), width, height)
+            search = self._refine(bgr, bounds)
+            if search.patch is None:
+                reasons.append(search.reason)
+            elif best is None or search.patch.area_px > best.area_px:
+                best = search.patch
+        if best is not None:
+            return best
+        return 'no patch passed the gates (' + ' | '.join(reasons) + ')'
