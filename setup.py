@@ -15,7 +15,6 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
     ],
-    package_data={package_name: ['config/*.yaml']},
     install_requires=['setuptools', 'numpy', 'opencv-python-headless', 'filterpy', 'PyYAML',
                       'matplotlib'],
     extras_require={

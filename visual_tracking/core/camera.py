@@ -66,6 +66,8 @@ class GroundPlaneCamera:
         matrix = validate_homography(self.homography)
         object.__setattr__(self, 'homography', matrix)
         object.__setattr__(self, '_inverse', np.linalg.inv(matrix))
+        object.__setattr__(self, '_rows', matrix.tolist())
+        object.__setattr__(self, '_inverse_rows', self._inverse.tolist())
 
     @property
     def inverse(self) -> np.ndarray:
@@ -90,6 +92,15 @@ class GroundPlaneCamera:
         if np.any(depth <= 0.0):
             raise HomographyError('floor point is on or behind the camera horizon (lambda <= 0)')
         return homogeneous[..., :2] / depth[..., None]
+
+    def project_point(self, x: float, y: float) -> tuple[float, float]:
+        """:meth:`project` of one floor point in scalars, for per-sample loops (px)."""
+        h = self._rows
+        depth = h[2][0] * x + h[2][1] * y + h[2][2]
+        if not depth > 0.0:
+            raise HomographyError('floor point is on or behind the camera horizon (lambda <= 0)')
+        return ((h[0][0] * x + h[0][1] * y + h[0][2]) / depth,
+                (h[1][0] * x + h[1][1] * y + h[1][2]) / depth)
 
     def back_project(self, image_point: np.ndarray) -> np.ndarray:
         """Floor point(s) in m seen at image point(s) in px (inverse of eq 6).
@@ -122,30 +133,33 @@ class GroundPlaneCamera:
 
     def jacobian_with_rate(self, image_point: np.ndarray,
                            image_velocity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``F`` (px/m) and ``dF/dt`` (px/(m s)) at one image point and velocity (eqs 7, 9).
+        """``F`` (px/m) and ``dF/dt`` (px/(m s)) at one image point and velocity (eqs 7, 9)."""
+        entries = self.jacobian_entries(image_point, image_velocity)
+        return (np.array(entries[:4]).reshape(2, 2), np.array(entries[4:]).reshape(2, 2))
+
+    def jacobian_entries(self, image_point: np.ndarray,
+                         image_velocity: np.ndarray) -> tuple[float, ...]:
+        """Row-major entries of ``F`` then ``dF/dt``, in scalars for the control step.
 
         With ``F = M / lambda``, ``M_ij = h_ij - p_i h_3j``: ``dM_ij/dt = -pdot_i h_3j`` and
         ``dlambda/dt = h3[:2]^T F^{-1} pdot``, so ``dF/dt = (dM/dt - F dlambda/dt) / lambda``.
-        Scalar arithmetic: this runs in every control step.
         """
         u, v = float(image_point[0]), float(image_point[1])
         du, dv = float(image_velocity[0]), float(image_velocity[1])
-        inverse_depth = self._inverse[2, 0] * u + self._inverse[2, 1] * v + self._inverse[2, 2]
+        (h00, h01, _), (h10, h11, _), (h20, h21, _) = self._rows
+        inverse = self._inverse_rows[2]
+        inverse_depth = inverse[0] * u + inverse[1] * v + inverse[2]
         if not inverse_depth > 0.0:
             raise HomographyError('image point looks at or above the horizon of the floor')
-        h = self.homography
-        m00, m01 = h[0, 0] - u * h[2, 0], h[0, 1] - u * h[2, 1]
-        m10, m11 = h[1, 0] - v * h[2, 0], h[1, 1] - v * h[2, 1]
-        f00, f01 = m00 * inverse_depth, m01 * inverse_depth
-        f10, f11 = m10 * inverse_depth, m11 * inverse_depth
+        f00, f01 = (h00 - u * h20) * inverse_depth, (h01 - u * h21) * inverse_depth
+        f10, f11 = (h10 - v * h20) * inverse_depth, (h11 - v * h21) * inverse_depth
         determinant = f00 * f11 - f01 * f10
-        floor_dx = (f11 * du - f01 * dv) / determinant
-        floor_dy = (f00 * dv - f10 * du) / determinant
-        depth_rate = h[2, 0] * floor_dx + h[2, 1] * floor_dy
-        jacobian = np.array([[f00, f01], [f10, f11]])
-        rate = np.array([[-du * h[2, 0] - f00 * depth_rate, -du * h[2, 1] - f01 * depth_rate],
-                         [-dv * h[2, 0] - f10 * depth_rate, -dv * h[2, 1] - f11 * depth_rate]])
-        return jacobian, rate * inverse_depth
+        depth_rate = (h20 * (f11 * du - f01 * dv) + h21 * (f00 * dv - f10 * du)) / determinant
+        return (f00, f01, f10, f11,
+                (-du * h20 - f00 * depth_rate) * inverse_depth,
+                (-du * h21 - f01 * depth_rate) * inverse_depth,
+                (-dv * h20 - f10 * depth_rate) * inverse_depth,
+                (-dv * h21 - f11 * depth_rate) * inverse_depth)
 
     def floor_velocity(self, image_point: np.ndarray, image_velocity: np.ndarray) -> np.ndarray:
         """Floor velocity ``[xdot, ydot]`` in m/s of an image motion: ``F^{-1} pdot`` (eq 7)."""

@@ -40,23 +40,51 @@ class ControllerConfig:
 
 @dataclass(frozen=True)
 class ControlStep:
-    """What one step decided, for the robot and for diagnostics."""
+    """What one step decided, for the robot and for diagnostics (px, px/s, px/s^2, rad)."""
 
     linear_velocity: float
     angular_velocity: float
-    reference_position: np.ndarray
-    estimated_position: np.ndarray
-    estimated_velocity: np.ndarray
-    image_acceleration: np.ndarray
+    reference_position: tuple[float, float]
+    estimated_position: tuple[float, float]
+    estimated_velocity: tuple[float, float]
+    image_acceleration: tuple[float, float]
     heading: float
+
+
+class SampledReference:
+    """The reference on the sample grid ``t_k = k Ts``, evaluated once for all samples.
+
+    A spline evaluation costs tens of microseconds; the control step only needs the grid.
+    Samples past the grid (after the end) are evaluated on demand, where the reference
+    holds its end point at rest.
+    """
+
+    def __init__(self, reference: Reference, sample_time: float, first_sample: int) -> None:
+        self.reference = reference
+        self.sample_time = sample_time
+        self.first_sample = first_sample
+        last_sample = int(np.ceil(reference.duration / sample_time)) + 1
+        samples = np.arange(first_sample, max(last_sample, first_sample) + 1)
+        position, velocity, acceleration = reference.evaluate(samples * sample_time)
+        self._grid = np.hstack([position, velocity, acceleration]).tolist()
+
+    def at(self, sample: int) -> list[float]:
+        """``[r_u, r_v, rdot_u, rdot_v, rddot_u, rddot_v]`` at sample ``k``."""
+        index = sample - self.first_sample
+        if 0 <= index < len(self._grid):
+            return self._grid[index]
+        position, velocity, acceleration = self.reference.evaluate(
+            np.array(sample * self.sample_time))
+        return [*position.tolist(), *velocity.tolist(), *acceleration.tolist()]
 
 
 class VisualServoController:
     """Tracks ``reference`` (image frame) with a robot seen through ``camera``.
 
     ``camera`` is the homography the controller *believes*, which may differ from the true
-    one. :meth:`start` initialises the states from the first measurement; :meth:`step` is
-    called once per sample with the measurements that arrived since the last step.
+    one. :meth:`start` initialises the states from the first measurement; :meth:`correct`
+    feeds each measurement with the sample it was taken at; :meth:`step` is called once per
+    sample and returns the command to hold until the next one.
     """
 
     def __init__(self, camera: GroundPlaneCamera, reference: Reference,
@@ -70,6 +98,7 @@ class VisualServoController:
             config.sample_time, config.measurement_variance, config.process_covariance,
             config.initial_covariance, config.max_delay_steps)
         self.compensator: DynamicCompensator | None = None
+        self._samples: SampledReference | None = None
 
     def start(self, measured_position: np.ndarray, sample: int = 0) -> None:
         """Begin tracking at ``sample`` with the robot seen at ``measured_position`` (px).
@@ -78,7 +107,8 @@ class VisualServoController:
         reference's initial floor speed, the heading the reference's initial floor heading,
         and the image velocity estimate the reference's; the position is the measurement.
         """
-        _, velocity, _ = self.reference.evaluate(np.array(sample * self.config.sample_time))
+        self._samples = SampledReference(self.reference, self.config.sample_time, sample)
+        velocity = np.array(self._samples.at(sample)[2:4])
         floor_velocity = self.camera.floor_velocity(measured_position, velocity)
         self.estimator.reset(sample, measured_position, velocity)
         self.compensator = DynamicCompensator(
@@ -91,17 +121,15 @@ class VisualServoController:
 
     def step(self, sample: int) -> ControlStep:
         """Decide the command ``(v, omega)`` to hold over sample ``k = sample``."""
-        if self.compensator is None:
+        if self.compensator is None or self._samples is None:
             raise RuntimeError('start() the controller before stepping it')
-        position, velocity = self.estimator.present(sample)
-        reference_position, reference_velocity, reference_acceleration = (
-            self.reference.evaluate(np.array(sample * self.config.sample_time)))
-        position_error = reference_position - position
-        velocity_error = reference_velocity - velocity
-        feedback = self.mpc.feedback(position_error, velocity_error)
-        acceleration = reference_acceleration - feedback
-        command = self.compensator.command(position, velocity, acceleration)
+        pu, pv, vu, vv = self.estimator.present_state(sample)
+        ru, rv, dru, drv, ddru, ddrv = self._samples.at(sample)
+        # u = u_r - u_B with u_B from eq 32 on eps(k|k) = x_r - x_hat, per image axis.
+        acceleration = (ddru - self.mpc.feedback(ru - pu, dru - vu),
+                        ddrv - self.mpc.feedback(rv - pv, drv - vv))
+        command = self.compensator.command((pu, pv), (vu, vv), acceleration)
         self.estimator.record_input(sample, acceleration)
         self.compensator.advance(command.zeta_rate, self.config.sample_time)
-        return ControlStep(command.linear_velocity, command.angular_velocity, reference_position,
-                           position, velocity, acceleration, command.heading)
+        return ControlStep(command.linear_velocity, command.angular_velocity, (ru, rv),
+                           (pu, pv), (vu, vv), acceleration, command.heading)

@@ -99,6 +99,11 @@ class DelayedKalmanFilter:
         If no measurement came for more than ``max_delay_steps`` samples, the delayed estimate
         is first carried forward by prediction alone, so it never falls further behind.
         """
+        pu, pv, vu, vv = self.present_state(sample)
+        return np.array([pu, pv]), np.array([vu, vv])
+
+    def present_state(self, sample: int) -> tuple[float, float, float, float]:
+        """:meth:`present` as scalars ``(u, v, udot, vdot)``, for the control step."""
         sample = int(sample)
         while sample - self._sample > self.max_delay_steps:
             self._predict_delayed()
@@ -111,7 +116,7 @@ class DelayedKalmanFilter:
             pv += ts * vv + 0.5 * ts * ts * av
             vu += ts * au
             vv += ts * av
-        return np.array([pu, pv]), np.array([vu, vv])
+        return pu, pv, vu, vv
 
     def present_covariance(self, sample: int) -> np.ndarray:
         """Covariance (2x2, shared by both axes) of the estimate at ``sample``."""

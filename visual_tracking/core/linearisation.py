@@ -65,8 +65,8 @@ class DynamicCompensator:
         ``image_position`` (px) and ``image_velocity`` (px/s) are the estimated states.
         Does not change ``zeta``; call :meth:`advance` once the command is applied.
         """
-        jacobian, jacobian_rate = self.camera.jacobian_with_rate(image_position, image_velocity)
-        (f00, f01), (f10, f11) = jacobian.tolist()
+        f00, f01, f10, f11, r00, r01, r10, r11 = self.camera.jacobian_entries(
+            image_position, image_velocity)
         determinant = f00 * f11 - f01 * f10
         du, dv = float(image_velocity[0]), float(image_velocity[1])
         floor_dx = (f11 * du - f01 * dv) / determinant
@@ -79,7 +79,6 @@ class DynamicCompensator:
         cos_phi, sin_phi = math.cos(self.heading), math.sin(self.heading)
         zeta = self.zeta if abs(self.zeta) >= self.min_speed else (
             self._direction * self.min_speed)
-        (r00, r01), (r10, r11) = jacobian_rate.tolist()
         alpha_u = r00 * floor_dx + r01 * floor_dy
         alpha_v = r10 * floor_dx + r11 * floor_dy
         # T = F [[c, -zeta s], [s, zeta c]]; its inverse is [[c, s], [-s/zeta, c/zeta]] F^{-1}.

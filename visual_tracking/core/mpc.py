@@ -65,6 +65,7 @@ class ErrorMPC:
                                              self.b_bar.T @ self.q_bar @ (self.a_r_bar - self.a_bar))
         # Receding horizon: only u_B(k|k) is applied.
         self.gain = self.sequence_gain[0].copy()
+        self._gain_position, self._gain_velocity = self.gain.tolist()
 
     def input_sequence(self, error_state: np.ndarray) -> np.ndarray:
         """Optimal ``u_bar_B(k)`` (eq 32) for one axis' error state ``[e, edot]``, shape (h,)."""
@@ -77,6 +78,6 @@ class ErrorMPC:
         deviation = self.a_r_bar @ state - predicted
         return float(deviation @ self.q_bar @ deviation + inputs @ self.r_bar @ inputs)
 
-    def feedback(self, position_error: np.ndarray, velocity_error: np.ndarray) -> np.ndarray:
-        """``u_B(k) = [I 0 ... 0] u_bar_B(k)`` (px/s^2), for each axis' error given."""
-        return self.gain[0] * position_error + self.gain[1] * velocity_error
+    def feedback(self, position_error: float, velocity_error: float) -> float:
+        """``u_B(k) = [I 0 ... 0] u_bar_B(k)`` (px/s^2) for one axis' error ``[e, edot]``."""
+        return self._gain_position * position_error + self._gain_velocity * velocity_error

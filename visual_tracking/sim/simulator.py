@@ -13,10 +13,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from visual_tracking.core.bezier import Reference
-from visual_tracking.core.camera import GroundPlaneCamera
+from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
 from visual_tracking.core.controller import ControllerConfig, VisualServoController
 from visual_tracking.core.metrics import paper_metrics
 from visual_tracking.core.robot import integrate_unicycle
+
+
+class SimulationError(RuntimeError):
+    """The closed loop left the conditions it can be simulated in (robot out of view)."""
 
 
 @dataclass(frozen=True)
@@ -36,8 +40,7 @@ class RobotLimits:
                 previous, command, (self.max_linear_velocity, self.max_angular_velocity),
                 (self.max_linear_acceleration, self.max_angular_acceleration)):
             step = rate * sample_time
-            limited.append(float(np.clip(np.clip(wanted, last - step, last + step),
-                                         -speed, speed)))
+            limited.append(min(max(wanted, last - step, -speed), last + step, speed))
         return limited[0], limited[1]
 
 
@@ -98,11 +101,16 @@ def simulate(experiment: Experiment, rng: np.random.Generator) -> SimulationResu
     reference = np.empty((count, 2))
     commands = np.empty((count, 2))
     accelerations = np.empty((count, 2))
+    noise = deviation * rng.standard_normal((count, 2))
     command = (0.0, 0.0)
     for k in range(count):
         poses[k] = pose
-        true_image[k] = experiment.true_camera.project(pose[:2])
-        measured[k] = true_image[k] + deviation * rng.standard_normal(2)
+        try:
+            true_image[k] = experiment.true_camera.project_point(pose[0], pose[1])
+        except HomographyError:
+            raise SimulationError(f'the robot left the camera view at t = {k * ts:.2f} s '
+                                  f'(floor pose {np.round(pose, 3).tolist()})') from None
+        measured[k] = true_image[k] + noise[k]
         if k == 0:
             controller.start(measured[0], sample=0)
         elif k - experiment.delay_steps >= 1:

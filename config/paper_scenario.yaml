@@ -1,0 +1,59 @@
+# The paper's simulation scenario (section 5): a 5th-order C2 Bernstein-Bezier spline designed
+# in the image, segments of 5 s, Ts = 0.1 s, white noise of 2 px^2 on u and v, a delay of two
+# samples, the weights of eqs 62-63, and a robot displaced from the start of the reference.
+# The paper gives neither its camera nor its trajectory; these are ours (a 640x480 camera
+# 2.2 m above the floor looking down at about 45 degrees, a loop through the image).
+# Units: m and rad on the floor, px and px/s in the image, s for time.
+
+sample_time: 0.1            # s, Ts
+duration: 25.0              # s; default: the trajectory's length
+
+camera:                     # the TRUE camera, floor (m) -> image (px)
+  intrinsics: {fx: 600.0, fy: 600.0, cx: 320.0, cy: 240.0, skew: 0.0}   # px
+  pose:
+    position: [0.0, -1.2, 2.2]   # m, camera centre above the floor (z up)
+    look_at: [0.0, 1.0, 0.0]     # m, floor point on the optical axis
+  # alternatively: homography: [[h11, h12, h13], [h21, h22, h23], [h31, h32, h33]]
+  noise_variance: 2.0       # px^2, white Gaussian on u and v
+  delay_steps: 2            # samples between capture and use
+
+# controller_homography: [[...], [...], [...]]   # optional: what the controller believes
+
+robot:
+  initial_pose: [-1.0, 0.12, 0.5]    # m, m, rad; the reference starts at (-0.90, 0.07, 0.24)
+  # optional actuator limits of the simulated robot (m/s, rad/s, m/s^2, rad/s^2):
+  # max_linear_velocity: 1.0
+  # max_angular_velocity: 6.0
+  # max_linear_acceleration: 3.0
+  # max_angular_acceleration: 30.0
+
+trajectory:
+  frame: image              # image: positions in px; world: in m, mapped by eq 61
+  order: 5                  # BB curve order per segment (>= 5 to set both ends)
+  # Each waypoint fixes the curve's position, heading (rad, image axes: u right, v down),
+  # speed (px/s), angular speed (rad/s) and tangential acceleration (px/s^2), eqs 52-54;
+  # shared waypoints make the spline C2 (eqs 55-60).
+  waypoints:
+    - {position: [100.0, 400.0], heading: -0.20, speed: 40.0, angular_speed: -0.02}
+    - {position: [320.0, 340.0], heading: -0.35, speed: 45.0, angular_speed: -0.10}
+    - {position: [520.0, 260.0], heading: -1.30, speed: 40.0, angular_speed: -0.22}
+    - {position: [470.0, 110.0], heading: -2.60, speed: 42.0, angular_speed: -0.20}
+    - {position: [260.0, 90.0], heading: -3.30, speed: 42.0, angular_speed: -0.16}
+    - {position: [120.0, 200.0], heading: -4.20, speed: 40.0, angular_speed: -0.10}
+  segment_durations: [5.0, 5.0, 5.0, 5.0, 5.0]   # s, Lambda_j
+  # alternatively: control_points: one list of order+1 [u, v] points per segment, with an
+  # optional continuity: 0|1|2 under which later segments may list only their free points.
+
+controller:                 # error MPC, eq 62
+  horizon: 5                # h, samples
+  Q: [1.0, 0.1]             # diagonal: position error (1/px^2), velocity error (s^2/px^2)
+  R: 0.001                  # on u_B (s^4/px^2)
+  A_r: [0.65, 0.65]         # diagonal of the reference error model (eq 31)
+
+kalman:                     # eq 63
+  N: 3.0                    # px^2, measurement noise the filter assumes
+  V: [0.05, 0.5]            # process noise per sample: px^2, px^2/s^2
+  P0: [0.05, 0.5]           # initial covariance: px^2, px^2/s^2
+
+repeats: 20                 # runs, with seeds seed, seed+1, ...
+seed: 0

@@ -1,0 +1,304 @@
+"""Scenario and trajectory files: YAML in, validated core objects out (no ROS).
+
+The format is a user interface: keys are documented in ``config/paper_scenario.yaml`` and in
+the README. Every error names the offending key, e.g. ``camera.noise_variance: must be a
+number >= 0, got 'abc'``. Unknown keys are errors, not ignored, so a typo never silently
+falls back to a default.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterable, Mapping
+
+import numpy as np
+import yaml
+
+from visual_tracking.core.bezier import BezierSpline, ProjectedReference, Reference, Waypoint
+from visual_tracking.core.camera import (GroundPlaneCamera, HomographyError,
+                                         homography_from_camera, intrinsic_matrix)
+from visual_tracking.core.controller import ControllerConfig
+from visual_tracking.sim.simulator import Experiment, RobotLimits
+
+
+class ScenarioError(ValueError):
+    """A scenario or trajectory file is malformed; the message names the key."""
+
+
+class Section:
+    """A YAML mapping read key by key, with the key's dotted path in every error."""
+
+    def __init__(self, mapping: Any, path: str, allowed: Iterable[str]) -> None:
+        if not isinstance(mapping, Mapping):
+            raise ScenarioError(f'{path or "file"}: must be a mapping of keys, '
+                                f'got {type(mapping).__name__}')
+        unknown = sorted(set(map(str, mapping)) - set(allowed))
+        if unknown:
+            raise ScenarioError(f'{self._join(path, unknown[0])}: unknown key '
+                                f'(allowed: {", ".join(sorted(allowed))})')
+        self.mapping = mapping
+        self.path = path
+
+    @staticmethod
+    def _join(path: str, key: str) -> str:
+        return f'{path}.{key}' if path else key
+
+    def key(self, key: str) -> str:
+        """Dotted path of ``key`` for messages."""
+        return self._join(self.path, key)
+
+    def has(self, key: str) -> bool:
+        """Whether ``key`` is present."""
+        return key in self.mapping
+
+    def raw(self, key: str, default: Any = None, required: bool = False) -> Any:
+        """The value of ``key`` as loaded, or ``default``."""
+        if key not in self.mapping:
+            if required:
+                raise ScenarioError(f'{self.key(key)}: required key is missing')
+            return default
+        return self.mapping[key]
+
+    def section(self, key: str, allowed: Iterable[str], required: bool = False) -> 'Section':
+        """A nested mapping (empty if absent and not required)."""
+        return Section(self.raw(key, {}, required), self.key(key), allowed)
+
+    def number(self, key: str, default: float | None = None, minimum: float | None = None,
+               positive: bool = False, required: bool = False) -> float:
+        """A finite number, optionally ``>= minimum`` or ``> 0``."""
+        value = self.raw(key, default, required or default is None)
+        return _number(value, self.key(key), minimum, positive)
+
+    def integer(self, key: str, default: int | None = None, minimum: int = 0) -> int:
+        """An integer ``>= minimum``."""
+        value = self.raw(key, default, default is None)
+        if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+            raise ScenarioError(f'{self.key(key)}: must be an integer >= {minimum}, got {value!r}')
+        return value
+
+    def array(self, key: str, shape: tuple[int, ...] | None = None, default: Any = None,
+              required: bool = False) -> np.ndarray:
+        """A finite numeric array of the given shape (``None`` entries of shape are free)."""
+        value = self.raw(key, default, required or default is None)
+        return _array(value, self.key(key), shape)
+
+    def choice(self, key: str, options: tuple[str, ...], default: str) -> str:
+        """One of ``options``."""
+        value = self.raw(key, default)
+        if value not in options:
+            raise ScenarioError(f'{self.key(key)}: must be one of {", ".join(options)}, '
+                                f'got {value!r}')
+        return value
+
+
+def _number(value: Any, path: str, minimum: float | None = None, positive: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ScenarioError(f'{path}: must be a finite number, got {value!r}')
+    if positive and value <= 0:
+        raise ScenarioError(f'{path}: must be a number > 0, got {value!r}')
+    if minimum is not None and value < minimum:
+        raise ScenarioError(f'{path}: must be a number >= {minimum}, got {value!r}')
+    return float(value)
+
+
+def _array(value: Any, path: str, shape: tuple[int | None, ...] | None) -> np.ndarray:
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ScenarioError(f'{path}: must be numbers (a nested list of equal lengths), '
+                            f'got {value!r}') from None
+    if shape is not None and (array.ndim != len(shape) or any(
+            expected is not None and size != expected
+            for size, expected in zip(array.shape, shape))):
+        wanted = ' x '.join('N' if size is None else str(size) for size in shape)
+        raise ScenarioError(f'{path}: must have shape {wanted}, got {list(array.shape)}')
+    if not np.all(np.isfinite(array)):
+        raise ScenarioError(f'{path}: must be finite numbers, got {value!r}')
+    return array
+
+
+TRAJECTORY_KEYS = ('frame', 'control_points', 'segment_durations', 'continuity', 'waypoints',
+                   'order')
+WAYPOINT_KEYS = ('position', 'heading', 'speed', 'angular_speed', 'acceleration')
+
+
+def parse_trajectory(section: Section, homography: np.ndarray | None) -> Reference:
+    """The image-frame reference described by a ``trajectory`` section.
+
+    ``frame: image`` curves are in px; ``frame: world`` curves are in m on the floor and are
+    seen through ``homography`` (eq 61), which is then required.
+    """
+    frame = section.choice('frame', ('image', 'world'), 'image')
+    durations = section.array('segment_durations', (None,), required=True)
+    if np.any(durations <= 0):
+        raise ScenarioError(f'{section.key("segment_durations")}: every duration must be > 0 s, '
+                            f'got {durations.tolist()}')
+    has_points, has_waypoints = section.has('control_points'), section.has('waypoints')
+    if has_points == has_waypoints:
+        raise ScenarioError(f'{section.path}: give exactly one of control_points or waypoints')
+    try:
+        if has_points:
+            spline = _spline_from_control_points(section, durations)
+        else:
+            spline = _spline_from_waypoints(section, durations)
+    except ScenarioError:
+        raise
+    except ValueError as error:
+        raise ScenarioError(f'{section.path}: {error}') from None
+    if frame == 'image':
+        return spline
+    if homography is None:
+        raise ScenarioError(f'{section.key("frame")}: a world-frame trajectory needs a '
+                            'homography to be seen in the image')
+    return ProjectedReference(spline, homography)
+
+
+def _spline_from_control_points(section: Section, durations: np.ndarray) -> BezierSpline:
+    raw_segments = section.raw('control_points')
+    if not isinstance(raw_segments, list) or not raw_segments:
+        raise ScenarioError(f'{section.key("control_points")}: must be a list of segments, '
+                            'each a list of [x, y] points')
+    segments = [_array(points, f'{section.key("control_points")}[{index}]', (None, 2))
+                for index, points in enumerate(raw_segments)]
+    if len(segments) != len(durations):
+        raise ScenarioError(f'{section.key("segment_durations")}: {len(durations)} durations '
+                            f'for {len(segments)} segments')
+    continuity = section.raw('continuity')
+    if continuity is not None and continuity not in (0, 1, 2):
+        raise ScenarioError(f'{section.key("continuity")}: must be 0, 1 or 2, got {continuity!r}')
+    return BezierSpline.from_control_points(segments, durations.tolist(), continuity)
+
+
+def _spline_from_waypoints(section: Section, durations: np.ndarray) -> BezierSpline:
+    raw_waypoints = section.raw('waypoints')
+    if not isinstance(raw_waypoints, list) or len(raw_waypoints) < 2:
+        raise ScenarioError(f'{section.key("waypoints")}: must be a list of at least 2 waypoints')
+    waypoints = []
+    for index, raw in enumerate(raw_waypoints):
+        point = Section(raw, f'{section.key("waypoints")}[{index}]', WAYPOINT_KEYS)
+        waypoints.append(Waypoint(
+            position=point.array('position', (2,), required=True).tolist(),
+            heading=point.number('heading', required=True),
+            speed=point.number('speed', required=True),
+            angular_speed=point.number('angular_speed', 0.0),
+            acceleration=point.number('acceleration', 0.0)))
+    if len(durations) != len(waypoints) - 1:
+        raise ScenarioError(f'{section.key("segment_durations")}: {len(waypoints)} waypoints '
+                            f'need {len(waypoints) - 1} durations, got {len(durations)}')
+    order = section.integer('order', 5, 5)
+    return BezierSpline.from_waypoints(waypoints, durations.tolist(), order)
+
+
+CAMERA_KEYS = ('homography', 'intrinsics', 'pose', 'noise_variance', 'delay_steps')
+
+
+def parse_homography(section: Section) -> np.ndarray:
+    """Floor (m) -> image (px) homography from ``homography`` or ``intrinsics`` + ``pose``."""
+    if section.has('homography') == section.has('intrinsics'):
+        raise ScenarioError(f'{section.path}: give exactly one of homography or '
+                            'intrinsics + pose')
+    try:
+        if section.has('homography'):
+            return GroundPlaneCamera(section.array('homography', (3, 3))).homography
+        intrinsics = section.section('intrinsics', ('fx', 'fy', 'cx', 'cy', 'skew'), True)
+        pose = section.section('pose', ('position', 'look_at'), True)
+        matrix = intrinsic_matrix(intrinsics.number('fx', positive=True),
+                                  intrinsics.number('fy', positive=True),
+                                  intrinsics.number('cx'), intrinsics.number('cy'),
+                                  intrinsics.number('skew', 0.0))
+        return homography_from_camera(matrix, pose.array('position', (3,), required=True),
+                                      pose.array('look_at', (3,), required=True))
+    except ScenarioError:
+        raise
+    except (HomographyError, ValueError) as error:
+        raise ScenarioError(f'{section.path}: {error}') from None
+
+
+def parse_controller(root: Section, sample_time: float) -> ControllerConfig:
+    """Controller and Kalman tuning from the ``controller`` and ``kalman`` sections."""
+    defaults = ControllerConfig()
+    controller = root.section('controller', ('horizon', 'Q', 'R', 'A_r', 'max_delay_steps'))
+    kalman = root.section('kalman', ('N', 'V', 'P0'))
+    q_weight = controller.array('Q', (2,), list(defaults.state_weight))
+    v_cov = kalman.array('V', (2,), list(defaults.process_covariance))
+    p0_cov = kalman.array('P0', (2,), list(defaults.initial_covariance))
+    for section, key, values in ((controller, 'Q', q_weight), (kalman, 'V', v_cov),
+                                 (kalman, 'P0', p0_cov)):
+        if np.any(values < 0):
+            raise ScenarioError(f'{section.key(key)}: entries must be >= 0, got {values.tolist()}')
+    return ControllerConfig(
+        sample_time=sample_time,
+        horizon=controller.integer('horizon', defaults.horizon, 1),
+        state_weight=tuple(q_weight),
+        input_weight=controller.number('R', defaults.input_weight, positive=True),
+        reference_model=tuple(controller.array('A_r', (2,), list(defaults.reference_model))),
+        measurement_variance=kalman.number('N', defaults.measurement_variance, positive=True),
+        process_covariance=tuple(v_cov),
+        initial_covariance=tuple(p0_cov),
+        max_delay_steps=controller.integer('max_delay_steps', defaults.max_delay_steps, 0))
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A scenario file: one experiment and how often to repeat it."""
+
+    experiment: Experiment
+    repeats: int
+    seed: int
+
+
+SCENARIO_KEYS = ('sample_time', 'duration', 'camera', 'controller_homography', 'robot',
+                 'trajectory', 'controller', 'kalman', 'repeats', 'seed')
+ROBOT_KEYS = ('initial_pose', 'max_linear_velocity', 'max_angular_velocity',
+              'max_linear_acceleration', 'max_angular_acceleration')
+
+
+def parse_scenario(document: Any) -> Scenario:
+    """Validate a loaded scenario document (see ``config/paper_scenario.yaml``)."""
+    root = Section(document, '', SCENARIO_KEYS)
+    sample_time = root.number('sample_time', positive=True, required=True)
+    camera_section = root.section('camera', CAMERA_KEYS, required=True)
+    true_homography = parse_homography(camera_section)
+    controller_homography = true_homography
+    if root.has('controller_homography'):
+        try:
+            controller_homography = GroundPlaneCamera(
+                root.array('controller_homography', (3, 3))).homography
+        except HomographyError as error:
+            raise ScenarioError(f'controller_homography: {error}') from None
+    robot = root.section('robot', ROBOT_KEYS, required=True)
+    initial_pose = robot.array('initial_pose', (3,), required=True)
+    limits = RobotLimits(*(robot.number(key, math.inf, positive=True) if robot.has(key)
+                           else math.inf for key in ROBOT_KEYS[1:]))
+    reference = parse_trajectory(root.section('trajectory', TRAJECTORY_KEYS, required=True),
+                                 controller_homography)
+    duration = root.number('duration', reference.duration, positive=True)
+    experiment = Experiment(
+        reference=reference,
+        true_camera=GroundPlaneCamera(true_homography),
+        initial_pose=tuple(initial_pose),
+        controller=parse_controller(root, sample_time),
+        controller_camera=GroundPlaneCamera(controller_homography),
+        noise_variance=camera_section.number('noise_variance', 0.0, minimum=0.0),
+        delay_steps=camera_section.integer('delay_steps', 0, 0),
+        duration=duration,
+        limits=limits)
+    return Scenario(experiment, root.integer('repeats', 1, 1), root.integer('seed', 0, 0))
+
+
+def load_yaml(path: str | Path) -> Any:
+    """Parse a YAML file, turning I/O and syntax errors into :class:`ScenarioError`."""
+    try:
+        with open(path, encoding='utf-8') as stream:
+            return yaml.safe_load(stream)
+    except OSError as error:
+        raise ScenarioError(f'{path}: cannot read ({error.strerror})') from None
+    except yaml.YAMLError as error:
+        raise ScenarioError(f'{path}: not valid YAML ({error})') from None
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Load and validate a scenario file."""
+    return parse_scenario(load_yaml(path))

@@ -1,0 +1,126 @@
+"""``vt-bench``: cost of one controller step and of a whole simulated run.
+
+The controller step (estimator + MPC + compensator, ``correct`` and ``step``) is timed on
+the paper's scenario, sample by sample, and compared with the same step whose MPC input is
+found by solving the QP of eq 28 numerically (scipy's L-BFGS-B with the exact gradient)
+instead of the analytic law (eq 32). Figures are medians over many steps, because single
+timings on a shared machine are noisy.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+from scipy.optimize import minimize
+
+from visual_tracking.core.controller import VisualServoController
+from visual_tracking.core.mpc import ErrorMPC
+from visual_tracking.paths import config_file
+from visual_tracking.scenario import load_scenario
+from visual_tracking.sim.simulator import Experiment, simulate
+
+
+def numerical_gain_mpc(mpc: ErrorMPC) -> ErrorMPC:
+    """A copy of ``mpc`` whose feedback minimises eq 28 numerically at every call."""
+
+    class NumericalMPC(ErrorMPC):
+        def feedback(self, position_error: float, velocity_error: float) -> float:
+            state = np.array([position_error, velocity_error])
+            wanted = self.a_r_bar @ state - self.a_bar @ state
+            weighted_b = self.q_bar @ self.b_bar
+
+            def cost(inputs: np.ndarray) -> float:
+                deviation = wanted - self.b_bar @ inputs
+                return deviation @ self.q_bar @ deviation + inputs @ self.r_bar @ inputs
+
+            def gradient(inputs: np.ndarray) -> np.ndarray:
+                return (-2.0 * weighted_b.T @ (wanted - self.b_bar @ inputs)
+                        + 2.0 * self.r_bar @ inputs)
+
+            result = minimize(cost, np.zeros(self.horizon), jac=gradient, method='L-BFGS-B',
+                              options={'gtol': 1e-10, 'ftol': 1e-15})
+            return float(result.x[0])
+
+    numerical = NumericalMPC.__new__(NumericalMPC)
+    numerical.__dict__.update(mpc.__dict__)
+    return numerical
+
+
+def time_controller_steps(experiment: Experiment, runs: int, numerical: bool = False,
+                          seed: int = 0) -> tuple[np.ndarray, float]:
+    """Per-step wall times (s) of ``correct`` + ``step``, and the largest command gap.
+
+    The gap compares the numerical-QP controller with the analytic one on the same
+    measurements (0 when ``numerical`` is False).
+    """
+    durations, largest_gap = [], 0.0
+    for run in range(runs):
+        measured = simulate(experiment, np.random.default_rng(seed + run)).measured_image
+        camera = experiment.controller_camera or experiment.true_camera
+        controller = VisualServoController(camera, experiment.reference, experiment.controller)
+        analytic = VisualServoController(camera, experiment.reference, experiment.controller)
+        if numerical:
+            controller.mpc = numerical_gain_mpc(controller.mpc)
+        controller.start(measured[0])
+        analytic.start(measured[0])
+        delay = experiment.delay_steps
+        for k in range(len(measured)):
+            begin = time.perf_counter()
+            if k - delay >= 1:
+                controller.correct(k - delay, measured[k - delay])
+            decision = controller.step(k)
+            durations.append(time.perf_counter() - begin)
+            if numerical:
+                if k - delay >= 1:
+                    analytic.correct(k - delay, measured[k - delay])
+                reference = analytic.step(k)
+                largest_gap = max(largest_gap,
+                                  abs(reference.angular_velocity - decision.angular_velocity),
+                                  abs(reference.linear_velocity - decision.linear_velocity))
+    return np.array(durations), largest_gap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Print the controller step and whole-run figures; ``--json OUT`` writes them."""
+    parser = argparse.ArgumentParser(prog='vt-bench', description=__doc__.splitlines()[0])
+    parser.add_argument('--scenario', default=None, help='default: the paper scenario')
+    parser.add_argument('--runs', type=int, default=40, help='runs for the analytic timing')
+    parser.add_argument('--json', metavar='OUT')
+    args = parser.parse_args(argv)
+    scenario = load_scenario(args.scenario or config_file('paper_scenario.yaml'))
+    experiment = scenario.experiment
+    analytic_steps, _ = time_controller_steps(experiment, args.runs)
+    numerical_steps, gap = time_controller_steps(experiment, 2, numerical=True)
+    run_times = []
+    for seed in range(args.runs):
+        begin = time.perf_counter()
+        simulate(experiment, np.random.default_rng(seed))
+        run_times.append(time.perf_counter() - begin)
+    figures = {
+        'controller_step_median_us': float(np.median(analytic_steps) * 1e6),
+        'controller_step_p99_us': float(np.percentile(analytic_steps, 99) * 1e6),
+        'numerical_qp_step_median_us': float(np.median(numerical_steps) * 1e6),
+        'speedup_vs_numerical_qp': float(np.median(numerical_steps) / np.median(analytic_steps)),
+        'numerical_vs_analytic_max_command_gap': gap,
+        'steps_timed': int(analytic_steps.size),
+        'simulated_seconds_per_run': experiment.sample_count * experiment.controller.sample_time,
+        'whole_run_median_ms': float(np.median(run_times) * 1e3),
+    }
+    print(f"controller step (estimator + MPC + compensator): median "
+          f"{figures['controller_step_median_us']:.1f} us, p99 "
+          f"{figures['controller_step_p99_us']:.1f} us over {figures['steps_timed']} steps")
+    print(f"same step with the QP solved numerically: median "
+          f"{figures['numerical_qp_step_median_us']:.1f} us "
+          f"({figures['speedup_vs_numerical_qp']:.0f}x slower; largest command gap "
+          f"{gap:.2e})")
+    print(f"whole {figures['simulated_seconds_per_run']:.1f} s run simulated: median "
+          f"{figures['whole_run_median_ms']:.2f} ms")
+    print(json.dumps(figures))
+    if args.json:
+        Path(args.json).write_text(json.dumps(figures, indent=2))
+    return 0

@@ -1,0 +1,145 @@
+"""Console scripts ``vt-simulate`` and ``vt-experiments`` (closed loop without ROS)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from visual_tracking.paths import config_file
+from visual_tracking.scenario import load_scenario, ScenarioError
+from visual_tracking.sim import experiments
+from visual_tracking.sim.simulator import simulate, SimulationError
+
+_HEADER = ('SSE px', 'SAE px', 'SSdU_v m/s', 'SAdU_v m/s', 'SSdU_w 1/s', 'SAdU_w 1/s')
+
+
+def _format_row(label: str, values: Sequence[float]) -> str:
+    return f'{label:>10} ' + ' '.join(f'{value:>11.4g}' for value in values)
+
+
+def _header(first: str) -> str:
+    return f'{first:>10} ' + ' '.join(f'{name:>11}' for name in _HEADER)
+
+
+def _progress(done: int, total: int) -> None:
+    width = 40
+    filled = width * done // total
+    sys.stderr.write(f'\r[{"#" * filled}{"." * (width - filled)}] {done}/{total}')
+    if done == total:
+        sys.stderr.write('\n')
+    sys.stderr.flush()
+
+
+def simulate_main(argv: Sequence[str] | None = None) -> int:
+    """``vt-simulate SCENARIO.yaml [--json OUT] [--plot OUT.png]``."""
+    parser = argparse.ArgumentParser(
+        prog='vt-simulate', description='Run a scenario file `repeats` times and print the '
+        "paper's metrics (eqs 64-65) per run and their mean.")
+    parser.add_argument('scenario', help='scenario YAML (see config/paper_scenario.yaml)')
+    parser.add_argument('--json', metavar='OUT', help='write the runs and the mean as JSON')
+    parser.add_argument('--plot', metavar='OUT.png', help='draw reference, robot and commands')
+    args = parser.parse_args(argv)
+    try:
+        scenario = load_scenario(args.scenario)
+        runs = [simulate(scenario.experiment, np.random.default_rng(scenario.seed + repeat))
+                for repeat in range(scenario.repeats)]
+    except (ScenarioError, SimulationError) as error:
+        print(f'vt-simulate: {error}', file=sys.stderr)
+        return 2
+    print(_header('run'))
+    for index, run in enumerate(runs):
+        print(_format_row(str(index), [run.metrics[name] for name in experiments.METRIC_NAMES]))
+    mean = {name: float(np.mean([run.metrics[name] for run in runs]))
+            for name in experiments.METRIC_NAMES}
+    print(_format_row('mean', list(mean.values())))
+    if args.json:
+        Path(args.json).write_text(json.dumps(
+            {'runs': [run.metrics for run in runs], 'mean': mean}, indent=2))
+    if args.plot:
+        from visual_tracking.sim.plots import plot_runs
+        plot_runs(runs, args.plot, Path(args.scenario).stem)
+    return 0
+
+
+def _variants(table: str, scenario, rng: np.random.Generator):
+    experiment = scenario.experiment
+    if table == 'table1':
+        return experiments.table1_variants(experiment, rng)
+    if table == 'table2':
+        return experiments.table2_variants(experiment)
+    return experiments.table3_variants(experiment)
+
+
+def experiments_main(argv: Sequence[str] | None = None) -> int:
+    """``vt-experiments table1|table2|table3 [--json OUT] [--plots DIR]``."""
+    parser = argparse.ArgumentParser(
+        prog='vt-experiments', description="The paper's experiments: table1 (10 perturbed "
+        'homographies), table2 (horizon h = 1..10), table3 (noise 0..3 px^2).')
+    parser.add_argument('table', choices=('table1', 'table2', 'table3'))
+    parser.add_argument('--scenario', default=None,
+                        help='scenario YAML (default: the shipped paper scenario)')
+    parser.add_argument('--repeats', type=int, default=None,
+                        help="runs per row (default: the scenario's repeats)")
+    parser.add_argument('--json', metavar='OUT', help='write rows, runs and paper values')
+    parser.add_argument('--plots', metavar='DIR', help='write figures like Figs 3-5')
+    args = parser.parse_args(argv)
+    try:
+        path = args.scenario or config_file('paper_scenario.yaml')
+        scenario = load_scenario(path)
+        repeats = scenario.repeats if args.repeats is None else args.repeats
+        if repeats < 1:
+            raise ScenarioError('--repeats must be >= 1')
+        variants = _variants(args.table, scenario, np.random.default_rng(scenario.seed))
+        experiments.run_variants(variants, repeats, scenario.seed, _progress)
+    except (ScenarioError, SimulationError, FileNotFoundError) as error:
+        print(f'vt-experiments: {error}', file=sys.stderr)
+        return 2
+    rows = experiments.summary_rows(args.table, variants)
+    paper = experiments.PAPER_TABLES[args.table]
+    first = {'table1': 'stat', 'table2': 'h', 'table3': 'sigma^2'}[args.table]
+    print(f'{args.table}: {repeats} repeats per row; each row: ours, then the paper')
+    print(_header(first))
+    for label, values in rows:
+        key = label if args.table == 'table1' else (
+            int(label) if args.table == 'table2' else float(label))
+        print(_format_row(label, [values[name] for name in experiments.METRIC_NAMES]))
+        if key in paper:
+            print(_format_row('paper', paper[key]))
+    if args.json:
+        Path(args.json).write_text(json.dumps({
+            'table': args.table, 'repeats': repeats,
+            'rows': [{'label': label, 'mean': values} for label, values in rows],
+            'variants': [{'label': variant.label,
+                          'runs': [run.metrics for run in variant.runs]}
+                         for variant in variants],
+            'paper': {str(key): dict(zip(experiments.METRIC_NAMES, values))
+                      for key, values in paper.items()}}, indent=2))
+    if args.plots:
+        _write_plots(args.table, variants, Path(args.plots))
+    return 0
+
+
+def _write_plots(table: str, variants, directory: Path) -> None:
+    from visual_tracking.sim.plots import plot_runs
+    directory.mkdir(parents=True, exist_ok=True)
+    if table == 'table1':
+        true_camera = variants[0].experiment.true_camera
+        corners = np.array([[0.0, 0.0], [640.0, 0.0], [640.0, 480.0], [0.0, 480.0]])
+        floor = true_camera.back_project(corners)
+        quadrilaterals = [variant.experiment.controller_camera.project(floor)
+                          for variant in variants]
+        plot_runs([variant.runs[0] for variant in variants], directory / 'fig3_homography.png',
+                  'perturbed homographies', quadrilaterals=quadrilaterals)
+    elif table == 'table2':
+        for variant in variants:
+            if variant.label in (1, 5):
+                plot_runs(variant.runs, directory / f'fig4_horizon_{variant.label}.png',
+                          f'h = {variant.label}')
+    else:
+        plot_runs(variants[-1].runs, directory / 'fig5_noise_3.png',
+                  f'sigma^2 = {variants[-1].label} px^2')

@@ -1,0 +1,68 @@
+"""Figures of closed-loop runs in the style of the paper's Figs 3-5 (matplotlib, no display)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Sequence
+
+import matplotlib
+
+matplotlib.use('Agg')
+
+import matplotlib.pyplot as plt  # noqa: E402  (the backend must be chosen first)
+import numpy as np  # noqa: E402
+
+from visual_tracking.sim.simulator import SimulationResult  # noqa: E402
+
+
+def _image_axes(axes: plt.Axes, image_size: tuple[int, int]) -> None:
+    width, height = image_size
+    axes.set_xlim(0, width)
+    axes.set_ylim(height, 0)  # image v grows downwards
+    axes.set_aspect('equal')
+    axes.set_xlabel('u [px]')
+    axes.set_ylabel('v [px]')
+
+
+def plot_runs(runs: Sequence[SimulationResult], path: str | Path, title: str,
+              image_size: tuple[int, int] = (640, 480),
+              quadrilaterals: Sequence[np.ndarray] = ()) -> None:
+    """Reference vs robot in the image, the extended inputs and ``(v, omega)`` over time.
+
+    All ``runs`` are overlaid, as in the paper's figures. ``quadrilaterals`` (image corners
+    of the visible floor as each controller homography sees it) add the panel of Fig. 3b.
+    """
+    panels = 4 if len(quadrilaterals) else 3
+    figure, axes = plt.subplots(1, panels, figsize=(5 * panels, 4.2))
+    trajectory_axes = axes[0]
+    trajectory_axes.plot(*runs[0].reference.T, 'k--', linewidth=1.5, label='reference')
+    for index, run in enumerate(runs):
+        trajectory_axes.plot(*run.true_image.T, linewidth=0.8,
+                             label='robot' if index == 0 else None)
+    _image_axes(trajectory_axes, image_size)
+    trajectory_axes.legend(loc='best', fontsize='small')
+    trajectory_axes.set_title(title)
+    if len(quadrilaterals):
+        quad_axes = axes[1]
+        for corners in quadrilaterals:
+            closed = np.vstack([corners, corners[:1]])
+            quad_axes.plot(*closed.T, linewidth=0.7)
+        width, height = image_size
+        quad_axes.plot([0, width, width, 0, 0], [0, 0, height, height, 0], 'k', linewidth=2)
+        quad_axes.set_title('visible floor per homography')
+        quad_axes.invert_yaxis()
+        quad_axes.set_aspect('equal')
+    input_axes, command_axes = axes[-2], axes[-1]
+    for run in runs:
+        input_axes.plot(run.time, run.image_acceleration[:, 0], 'C0', linewidth=0.6)
+        input_axes.plot(run.time, run.image_acceleration[:, 1], 'C1', linewidth=0.6)
+        command_axes.plot(run.time, run.linear_velocity, 'C2', linewidth=0.6)
+        command_axes.plot(run.time, run.angular_velocity, 'C3', linewidth=0.6)
+    input_axes.set_title('extended inputs u1 (C0), u2 (C1)')
+    input_axes.set_xlabel('t [s]')
+    input_axes.set_ylabel('[px/s^2]')
+    command_axes.set_title('v [m/s] (C2), omega [rad/s] (C3)')
+    command_axes.set_xlabel('t [s]')
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
