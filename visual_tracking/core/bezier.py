@@ -287,6 +287,7 @@ class ProjectedReference:
         self.floor_spline = floor_spline
         self.homography = np.asarray(homography, dtype=float)
         self.duration = floor_spline.duration
+        self.breaks = floor_spline.breaks
 
     def evaluate(self, time: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Image position (px), velocity (px/s) and acceleration (px/s^2) at ``time``."""

@@ -1,13 +1,18 @@
 """Kalman filter for image measurements that arrive ``d`` samples late (paper, eqs 33-40).
 
 Each image axis is the double integrator ``x(k+1) = A x(k) + B u(k)``, ``x = [p, pdot]``
-(px, px/s), ``u`` the linearised input (px/s^2) and ``y = C x`` (eq 17-19). The filter keeps a
-*delayed* estimate at the sample ``j`` of the newest measurement it has used and the inputs
-applied since. A measurement of sample ``m >= j`` moves the delayed estimate from ``j`` to
-``m`` (eqs 39-40, prediction only: those samples had no measurement), corrects it (eqs 33-35)
-and the present estimate is predicted from ``m`` to now through the stored inputs
-(eqs 36-38). A constant ``d`` reproduces the paper's filter; a ``d`` that varies from frame to
-frame, or lost frames, are handled by the same steps, the delay being given per measurement.
+(px, px/s), ``u`` the linearised input (px/s^2), held over a sample, and ``y = C x``
+(eq 17-19). The filter keeps a *delayed* estimate at the time of the newest measurement it
+has used and the inputs applied since. A measurement taken at time ``t_m`` (not before the
+delayed estimate) moves the delayed estimate to ``t_m`` by prediction alone (eqs 39-40: that
+stretch had no measurement), corrects it (eqs 33-35), and the present estimate is predicted
+from ``t_m`` to now through the stored inputs (eqs 36-38).
+
+With measurements on the sample grid and a constant ``d`` this is the paper's filter. The
+delay is given per measurement, by its capture time, so a delay that varies from frame to
+frame, lost frames, and a camera whose frames fall between control samples are handled by
+the same steps: predictions over a fraction ``delta`` of a sample use ``A(delta)``,
+``B(delta)`` and ``V delta / Ts``.
 
 The paper filters the error ``eps = x_r - x``; since ``x_r`` is known exactly that is the
 same filter, written here on ``x`` so that the reference need not be a double integrator.
@@ -25,14 +30,18 @@ import numpy as np
 
 from visual_tracking.core.validation import require_finite, require_positive
 
+#: Times closer than this (s) are the same instant: sample times are products k * Ts.
+_TIME_TOLERANCE = 1e-9
+
 
 class DelayedKalmanFilter:
     """Delayed-measurement Kalman filter on ``[u, udot]`` and ``[v, vdot]``.
 
     ``measurement_variance`` is ``N`` (px^2, per axis), ``process_covariance`` the diagonal
     of ``V`` (px^2, px^2/s^2, per sample, entering through ``F = I``), ``initial_covariance``
-    the diagonal of ``P(0)``. Measurements more than ``max_delay_steps`` samples old are
-    refused: the inputs before them are no longer kept.
+    the diagonal of ``P(0)``. Times are in s on the grid ``t_k = k Ts``. Measurements more
+    than ``max_delay_steps`` samples older than the newest input are refused: the inputs
+    before them are no longer kept.
     """
 
     def __init__(self, sample_time: float, measurement_variance: float,
@@ -56,94 +65,143 @@ class DelayedKalmanFilter:
     def reset(self, sample: int, position: np.ndarray, velocity: np.ndarray) -> None:
         """Start at ``sample`` from ``position`` (px) and ``velocity`` (px/s), covariance P0."""
         require_finite(np.asarray([position, velocity], dtype=float), 'initial state')
-        self._sample = int(sample)
+        self._time = int(sample) * self.sample_time
         self._corrected = False
-        self._position = [float(position[0]), float(position[1])]
-        self._velocity = [float(velocity[0]), float(velocity[1])]
+        self._state = [float(position[0]), float(position[1]),
+                       float(velocity[0]), float(velocity[1])]
         p0, p1 = self.initial_covariance
-        self._covariance = [p0, 0.0, p1]
+        self._covariance = (p0, 0.0, p1)
         self._inputs: dict[int, tuple[float, float]] = {}
+        self._newest_input = int(sample) - 1
+
+    @property
+    def delayed_time(self) -> float:
+        """Time (s) of the delayed estimate: the newest measurement used, or the start."""
+        return self._time
 
     @property
     def delayed_sample(self) -> int:
-        """Sample ``j`` of the delayed estimate."""
-        return self._sample
+        """Sample ``j`` at or just before :attr:`delayed_time`."""
+        return self._sample_of(self._time)
+
+    def _sample_of(self, time: float) -> int:
+        return math.floor(time / self.sample_time + _TIME_TOLERANCE)
 
     def record_input(self, sample: int, acceleration: np.ndarray) -> None:
-        """Remember the input ``u(sample)`` (px/s^2 per axis) applied over that sample."""
-        self._inputs[int(sample)] = (float(acceleration[0]), float(acceleration[1]))
+        """Remember the input ``u(sample)`` (px/s^2 per axis) held over that sample.
+
+        Samples skipped since the last recorded one held the previous input, as the robot
+        keeps its last command.
+        """
+        sample = int(sample)
+        held = self._inputs.get(self._newest_input, (0.0, 0.0))
+        for skipped in range(self._newest_input + 1, sample):
+            self._inputs[skipped] = held
+        self._inputs[sample] = (float(acceleration[0]), float(acceleration[1]))
+        self._newest_input = max(self._newest_input, sample)
 
     def correct(self, sample: int, measurement: np.ndarray) -> bool:
-        """Use the measured image position (px) of ``sample``; False if it is too old.
+        """:meth:`correct_at` for a measurement taken at sample time ``t = sample Ts``."""
+        return self.correct_at(int(sample) * self.sample_time, measurement)
 
-        Too old means before the delayed estimate, a second measurement of an already
-        corrected sample, or more than ``max_delay_steps`` before the newest input.
+    def correct_at(self, time: float, measurement: np.ndarray) -> bool:
+        """Use the image position (px) measured at ``time`` (s); False if it is too old.
+
+        Too old means before the delayed estimate, a second measurement of the instant
+        already corrected, or more than ``max_delay_steps`` samples before the newest input.
+        Raises ``ValueError`` for a non-finite measurement or time.
         """
         measured_u, measured_v = float(measurement[0]), float(measurement[1])
-        if not (math.isfinite(measured_u) and math.isfinite(measured_v)):
-            raise ValueError(f'measurement must be finite, got {measurement!r}')
-        sample = int(sample)
-        newest = max(self._inputs, default=self._sample - 1)
-        if sample < self._sample or (sample == self._sample and self._corrected):
+        time = float(time)
+        if not (math.isfinite(measured_u) and math.isfinite(measured_v)
+                and math.isfinite(time)):
+            raise ValueError(f'measurement and its time must be finite, got {measurement!r} '
+                             f'at {time!r}')
+        if time < self._time - _TIME_TOLERANCE or (
+                self._corrected and abs(time - self._time) <= _TIME_TOLERANCE):
             return False
-        if newest - sample >= self.max_delay_steps:
+        if self._newest_input - self._sample_of(time) >= self.max_delay_steps:
             return False
-        while self._sample < sample:
-            self._predict_delayed()
+        self._advance_delayed(time)
         self._update(measured_u, measured_v)
         return True
 
     def present(self, sample: int) -> tuple[np.ndarray, np.ndarray]:
-        """Position and velocity estimate at ``sample`` (eqs 36-38).
-
-        If no measurement came for more than ``max_delay_steps`` samples, the delayed estimate
-        is first carried forward by prediction alone, so it never falls further behind.
-        """
+        """Position and velocity estimate at ``sample`` (eqs 36-38)."""
         pu, pv, vu, vv = self.present_state(sample)
         return np.array([pu, pv]), np.array([vu, vv])
 
     def present_state(self, sample: int) -> tuple[float, float, float, float]:
-        """:meth:`present` as scalars ``(u, v, udot, vdot)``, for the control step."""
+        """:meth:`present` as scalars ``(u, v, udot, vdot)``, for the control step.
+
+        If no measurement came for more than ``max_delay_steps`` samples, the delayed estimate
+        is first carried forward by prediction alone, so it never falls further behind.
+        """
         sample = int(sample)
-        while sample - self._sample > self.max_delay_steps:
-            self._predict_delayed()
-        ts = self.sample_time
-        pu, pv = self._position
-        vu, vv = self._velocity
-        for past in range(self._sample, sample):
-            au, av = self._inputs.get(past, (0.0, 0.0))
-            pu += ts * vu + 0.5 * ts * ts * au
-            pv += ts * vv + 0.5 * ts * ts * av
-            vu += ts * au
-            vv += ts * av
-        return pu, pv, vu, vv
+        if sample - self.delayed_sample > self.max_delay_steps:
+            self._advance_delayed((sample - self.max_delay_steps) * self.sample_time)
+        return self.state_at(sample * self.sample_time)
 
     def present_covariance(self, sample: int) -> np.ndarray:
         """Covariance (2x2, shared by both axes) of the estimate at ``sample``."""
-        p00, p01, p11 = self._covariance
-        for _ in range(self._sample, int(sample)):
-            p00, p01, p11 = self._predicted_covariance(p00, p01, p11)
+        return self.covariance_at(int(sample) * self.sample_time)
+
+    def state_at(self, time: float) -> tuple[float, float, float, float]:
+        """Predicted ``(u, v, udot, vdot)`` at ``time`` (s), not before the delayed estimate.
+
+        Raises ``ValueError`` for a time before the newest measurement used.
+        """
+        self._require_not_before_delayed(time)
+        state, _ = self._propagate(self._state, None, self._time, time)
+        return state[0], state[1], state[2], state[3]
+
+    def covariance_at(self, time: float) -> np.ndarray:
+        """Predicted covariance (2x2, shared by both axes) at ``time`` (s)."""
+        self._require_not_before_delayed(time)
+        _, (p00, p01, p11) = self._propagate(self._state, self._covariance, self._time, time)
         return np.array([[p00, p01], [p01, p11]])
 
-    def _predicted_covariance(self, p00: float, p01: float,
-                              p11: float) -> tuple[float, float, float]:
-        """``A P A^T + F V F^T`` with ``F = I`` (eq 40)."""
-        ts = self.sample_time
-        return (p00 + 2.0 * ts * p01 + ts * ts * p11 + self.process_covariance[0],
-                p01 + ts * p11,
-                p11 + self.process_covariance[1])
+    def _require_not_before_delayed(self, time: float) -> None:
+        if time < self._time - _TIME_TOLERANCE:
+            raise ValueError(f't = {time:.6f} s is before the newest measurement used '
+                             f'(t = {self._time:.6f} s)')
 
-    def _predict_delayed(self) -> None:
-        """Carry the delayed estimate one sample forward (eqs 39-40)."""
+    def _propagate(self, state: list[float], covariance: tuple[float, float, float] | None,
+                   start: float, end: float) -> tuple[list[float], tuple | None]:
+        """Predict from ``start`` to ``end`` through the held inputs (eqs 36-40)."""
+        pu, pv, vu, vv = state
         ts = self.sample_time
-        au, av = self._inputs.pop(self._sample, (0.0, 0.0))
-        pu, pv = self._position
-        vu, vv = self._velocity
-        self._position = [pu + ts * vu + 0.5 * ts * ts * au, pv + ts * vv + 0.5 * ts * ts * av]
-        self._velocity = [vu + ts * au, vv + ts * av]
-        self._covariance = list(self._predicted_covariance(*self._covariance))
-        self._sample += 1
+        time = start
+        while time < end - _TIME_TOLERANCE:
+            sample = self._sample_of(time)
+            step = min((sample + 1) * ts, end) - time
+            au, av = self._inputs.get(sample, (0.0, 0.0))
+            half_step_squared = 0.5 * step * step
+            pu += step * vu + half_step_squared * au
+            pv += step * vv + half_step_squared * av
+            vu += step * au
+            vv += step * av
+            if covariance is not None:
+                # A P A^T + F V F^T with F = I (eq 40); V scales with the time elapsed.
+                p00, p01, p11 = covariance
+                fraction = step / ts
+                covariance = (p00 + 2.0 * step * p01 + step * step * p11
+                              + self.process_covariance[0] * fraction,
+                              p01 + step * p11,
+                              p11 + self.process_covariance[1] * fraction)
+            time += step
+        return [pu, pv, vu, vv], covariance
+
+    def _advance_delayed(self, time: float) -> None:
+        """Carry the delayed estimate forward to ``time`` by prediction (eqs 39-40)."""
+        if time <= self._time + _TIME_TOLERANCE:
+            return
+        self._state, self._covariance = self._propagate(self._state, self._covariance,
+                                                        self._time, time)
+        self._time = time
         self._corrected = False
+        for old in [sample for sample in self._inputs if sample < self._sample_of(time)]:
+            del self._inputs[old]
 
     def _update(self, measured_u: float, measured_v: float) -> None:
         """Correct the delayed estimate with ``y = C x + n`` (eqs 33-35).
@@ -155,12 +213,12 @@ class DelayedKalmanFilter:
         innovation_variance = p00 + self.measurement_variance
         gain_position = p00 / innovation_variance
         gain_velocity = p01 / innovation_variance
-        innovation_u = measured_u - self._position[0]
-        innovation_v = measured_v - self._position[1]
-        self._position[0] += gain_position * innovation_u
-        self._position[1] += gain_position * innovation_v
-        self._velocity[0] += gain_velocity * innovation_u
-        self._velocity[1] += gain_velocity * innovation_v
-        self._covariance = [p00 - gain_position * p00, p01 - gain_position * p01,
-                            p11 - gain_velocity * p01]
+        innovation_u = measured_u - self._state[0]
+        innovation_v = measured_v - self._state[1]
+        self._state = [self._state[0] + gain_position * innovation_u,
+                       self._state[1] + gain_position * innovation_v,
+                       self._state[2] + gain_velocity * innovation_u,
+                       self._state[3] + gain_velocity * innovation_v]
+        self._covariance = (p00 - gain_position * p00, p01 - gain_position * p01,
+                            p11 - gain_velocity * p01)
         self._corrected = True

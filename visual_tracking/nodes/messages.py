@@ -1,0 +1,135 @@
+"""Packing core values into standard ROS messages and back (no mathematics here).
+
+Pixel-space poses break REP 103's SI rule, as it allows when documented: in ``marker_pose``
+``position.x, position.y`` are the image ``u, v`` in px (``z = 0``), the orientation is the
+image heading about the optical axis, and the covariance is in px^2 and rad^2.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Optional
+
+import numpy as np
+from builtin_interfaces.msg import Duration, Time
+from geometry_msgs.msg import (PoseStamped, PoseWithCovarianceStamped, Quaternion, Transform,
+                               Twist)
+from nav_msgs.msg import Path
+from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+
+from visual_tracking.core.hermite import HermiteReference
+
+#: Variance (rad^2) reported for a heading the marker does not measure: "unknown".
+UNKNOWN_VARIANCE = 1e9
+#: ``joint_names`` entry that marks a reference in image coordinates (px).
+IMAGE_JOINT = 'image'
+
+
+def stamp_to_seconds(stamp: Time) -> float:
+    """A ``builtin_interfaces/Time`` as float seconds."""
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def seconds_to_stamp(seconds: float) -> Time:
+    """Float seconds as a ``builtin_interfaces/Time``."""
+    nanoseconds = int(round(seconds * 1e9))
+    return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
+
+
+def seconds_to_duration(seconds: float) -> Duration:
+    """Float seconds as a ``builtin_interfaces/Duration``."""
+    nanoseconds = int(round(seconds * 1e9))
+    return Duration(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
+
+
+def yaw_quaternion(yaw: float) -> Quaternion:
+    """Rotation by ``yaw`` rad about z."""
+    return Quaternion(z=math.sin(0.5 * yaw), w=math.cos(0.5 * yaw))
+
+
+def quaternion_yaw(orientation: Quaternion) -> float:
+    """Yaw (rad) of a quaternion (rotation about z)."""
+    return math.atan2(2.0 * (orientation.w * orientation.z + orientation.x * orientation.y),
+                      1.0 - 2.0 * (orientation.y ** 2 + orientation.z ** 2))
+
+
+def marker_pose_message(stamp: Time, frame_id: str, image_point: tuple[float, float],
+                        position_variance: float, heading: Optional[float],
+                        heading_variance: float) -> PoseWithCovarianceStamped:
+    """``marker_pose``: image position (px) and, if measured, image heading (rad)."""
+    message = PoseWithCovarianceStamped()
+    message.header.stamp = stamp
+    message.header.frame_id = frame_id
+    message.pose.pose.position.x = float(image_point[0])
+    message.pose.pose.position.y = float(image_point[1])
+    message.pose.pose.orientation = yaw_quaternion(heading if heading is not None else 0.0)
+    covariance = np.zeros((6, 6))
+    covariance[0, 0] = covariance[1, 1] = position_variance
+    covariance[2, 2] = covariance[3, 3] = covariance[4, 4] = UNKNOWN_VARIANCE
+    covariance[5, 5] = heading_variance if heading is not None else UNKNOWN_VARIANCE
+    message.pose.covariance = covariance.ravel().tolist()
+    return message
+
+
+def reference_message(reference, knots: np.ndarray, start: Optional[Time],
+                      frame_id: str) -> MultiDOFJointTrajectory:
+    """The reference sampled at ``knots`` (s): positions px, velocities px/s, accel px/s^2.
+
+    ``header.stamp`` is the time at which ``t = 0`` of the reference is (zero: not started).
+    """
+    positions, velocities, accelerations = reference.evaluate(knots)
+    message = MultiDOFJointTrajectory()
+    message.header.frame_id = frame_id
+    if start is not None:
+        message.header.stamp = start
+    message.joint_names = [IMAGE_JOINT]
+    for time, position, velocity, acceleration in zip(knots, positions, velocities,
+                                                      accelerations):
+        point = MultiDOFJointTrajectoryPoint()
+        transform = Transform()
+        transform.translation.x, transform.translation.y = float(position[0]), float(position[1])
+        transform.rotation.w = 1.0
+        point.transforms = [transform]
+        twist, accel = Twist(), Twist()
+        twist.linear.x, twist.linear.y = float(velocity[0]), float(velocity[1])
+        accel.linear.x, accel.linear.y = float(acceleration[0]), float(acceleration[1])
+        point.velocities = [twist]
+        point.accelerations = [accel]
+        point.time_from_start = seconds_to_duration(float(time))
+        message.points.append(point)
+    return message
+
+
+def reference_from_message(message: MultiDOFJointTrajectory) -> HermiteReference:
+    """Rebuild the reference from :func:`reference_message`; ``ValueError`` if malformed."""
+    if list(message.joint_names) != [IMAGE_JOINT]:
+        raise ValueError(f'reference joint_names must be [{IMAGE_JOINT!r}], '
+                         f'got {list(message.joint_names)}')
+    rows = []
+    for index, point in enumerate(message.points):
+        if not (len(point.transforms) == len(point.velocities) == len(point.accelerations) == 1):
+            raise ValueError(f'reference point {index} needs one transform, velocity and '
+                             'acceleration')
+        rows.append((point.time_from_start.sec + point.time_from_start.nanosec * 1e-9,
+                     point.transforms[0].translation.x, point.transforms[0].translation.y,
+                     point.velocities[0].linear.x, point.velocities[0].linear.y,
+                     point.accelerations[0].linear.x, point.accelerations[0].linear.y))
+    if len(rows) < 2:
+        raise ValueError('reference needs at least 2 points')
+    table = np.array(rows)
+    return HermiteReference(table[:, 0], table[:, 1:3], table[:, 3:5], table[:, 5:7])
+
+
+def path_message(reference, times: np.ndarray, stamp: Time, frame_id: str) -> Path:
+    """``nav_msgs/Path`` of the reference for viewing (px in ``x, y``, heading in yaw)."""
+    positions, velocities, _ = reference.evaluate(times)
+    message = Path()
+    message.header.stamp = stamp
+    message.header.frame_id = frame_id
+    for position, velocity in zip(positions, velocities):
+        pose = PoseStamped()
+        pose.header = message.header
+        pose.pose.position.x, pose.pose.position.y = float(position[0]), float(position[1])
+        pose.pose.orientation = yaw_quaternion(math.atan2(velocity[1], velocity[0]))
+        message.poses.append(pose)
+    return message

@@ -1,0 +1,176 @@
+"""trajectory_node: serves a Bernstein-Bezier reference (eqs 41-61) to the controller.
+
+Publishes (latched, TRANSIENT_LOCAL depth 1, as nav2 does for maps and plans):
+  ``reference``       trajectory_msgs/MultiDOFJointTrajectory, the reference sampled at knots
+                      (px, px/s, px/s^2 in ``translation``/``velocities``/``accelerations``);
+                      ``header.stamp`` is when its ``t = 0`` is, zero while stopped.
+  ``reference_path``  nav_msgs/Path of the same curve, for viewing (px).
+Services: ``~/start`` (re)starts the reference ``start_delay`` s from now; ``~/stop`` stops it.
+Setting ``trajectory_file`` at runtime loads that file; a bad file is refused with the
+reason and the current reference is kept.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_srvs.srv import Trigger
+from nav_msgs.msg import Path as PathMessage
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
+from visual_tracking.core.hermite import knot_times
+from visual_tracking.nodes.messages import path_message, reference_message, seconds_to_stamp
+from visual_tracking.nodes.parameters import declare, ParameterSpec
+from visual_tracking.paths import config_file
+from visual_tracking.scenario import (load_yaml, parse_trajectory, ScenarioError, Section,
+                                      TRAJECTORY_KEYS)
+
+LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                     reliability=ReliabilityPolicy.RELIABLE)
+
+
+def resolve_trajectory_file(name: str) -> Path:
+    """``name`` as given, or else the shipped ``config/NAME``."""
+    path = Path(name)
+    if path.is_file():
+        return path
+    try:
+        return config_file(path.name)
+    except FileNotFoundError:
+        raise ScenarioError(f'trajectory file {name!r} not found') from None
+
+
+def load_reference(name: str, homography: list[float]):
+    """The image-frame reference of a trajectory file (its ``trajectory`` section)."""
+    path = resolve_trajectory_file(name)
+    document = load_yaml(path)
+    if isinstance(document, dict) and 'trajectory' in document:
+        document = document['trajectory']
+    try:
+        matrix = GroundPlaneCamera(np.reshape(homography, (3, 3))).homography
+    except (HomographyError, ValueError) as error:
+        raise ScenarioError(f'homography: {error}') from None
+    return parse_trajectory(Section(document, f'{path.name}: trajectory', TRAJECTORY_KEYS),
+                            matrix)
+
+
+class TrajectoryNode(Node):
+    """Loads a trajectory file and publishes it as a latched, restartable reference."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__('trajectory_node', **kwargs)
+        self._candidates: dict[str, object] = {}
+        specs = [
+            ParameterSpec('trajectory_file', 'paper_scenario.yaml',
+                          'YAML with a `trajectory` section (scenario format); a bare name is '
+                          'looked up in the package config folder', check=self._check_file),
+            ParameterSpec('homography', [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+                          'floor (m) -> image (px) homography, row-major; used to see a '
+                          'world-frame trajectory in the image (eq 61)', length=9,
+                          read_only=True),
+            ParameterSpec('knot_spacing', 0.05, 'spacing (s) of the published reference '
+                          'samples; segment breaks are always knots', 1e-3, 10.0,
+                          read_only=True),
+            ParameterSpec('path_resolution', 0.1, 'spacing (s) of reference_path poses',
+                          1e-3, 10.0, read_only=True),
+            ParameterSpec('frame_id', 'camera', 'frame of the image the reference is in',
+                          read_only=True),
+            ParameterSpec('autostart', True, 'start the reference as soon as it is loaded'),
+            ParameterSpec('start_delay', 1.0, 'time (s) from a start request to t = 0 of the '
+                          'reference, so subscribers see it before it runs', 0.0, 60.0),
+        ]
+        self._homography = None
+        self.parameters = declare(self, specs, self._apply)
+        self._homography = self.parameters['homography']
+        self.reference = load_reference(self.parameters['trajectory_file'], self._homography)
+        self._start: Optional[float] = None
+        self.reference_publisher = self.create_publisher(MultiDOFJointTrajectory, 'reference',
+                                                         LATCHED)
+        self.path_publisher = self.create_publisher(PathMessage, 'reference_path', LATCHED)
+        self.create_service(Trigger, '~/start', self._on_start)
+        self.create_service(Trigger, '~/stop', self._on_stop)
+        if self.parameters['autostart']:
+            self.start()
+        else:
+            self.publish()
+
+    def _check_file(self, name: str) -> Optional[str]:
+        if self._homography is None:
+            return None  # declaration time: loaded right after, with its own error
+        try:
+            self._candidates[name] = load_reference(name, self._homography)
+        except ScenarioError as error:
+            return str(error)
+        return None
+
+    def _apply(self, changed: dict) -> None:
+        self.parameters.update(changed)
+        if 'trajectory_file' in changed:
+            name = changed['trajectory_file']
+            self.reference = self._candidates.pop(name)
+            self.get_logger().info(f'loaded trajectory {name} '
+                                   f'({self.reference.duration:.2f} s)')
+            if self.parameters['autostart']:
+                self.start()
+            else:
+                self.stop()
+
+    def start(self) -> None:
+        """Run the reference from ``start_delay`` s after now."""
+        now = self.get_clock().now().nanoseconds * 1e-9
+        self._start = now + self.parameters['start_delay']
+        self.publish()
+        self.get_logger().info(f'reference starts at t = {self._start:.3f} s')
+
+    def stop(self) -> None:
+        """Publish the reference as not running."""
+        self._start = None
+        self.publish()
+
+    def publish(self) -> None:
+        """Publish the reference and its path (latched)."""
+        knots = knot_times(self.reference.duration, self.parameters['knot_spacing'],
+                           getattr(self.reference, 'breaks', ()))
+        start = None if self._start is None else seconds_to_stamp(self._start)
+        frame = self.parameters['frame_id']
+        self.reference_publisher.publish(reference_message(self.reference, knots, start, frame))
+        path_times = knot_times(self.reference.duration, self.parameters['path_resolution'])
+        self.path_publisher.publish(path_message(self.reference, path_times,
+                                                 self.get_clock().now().to_msg(), frame))
+
+    def _on_start(self, _request: Trigger.Request, response: Trigger.Response):
+        self.start()
+        response.success = True
+        response.message = f'reference starts at t = {self._start:.3f} s'
+        return response
+
+    def _on_stop(self, _request: Trigger.Request, response: Trigger.Response):
+        self.stop()
+        response.success = True
+        response.message = 'reference stopped'
+        return response
+
+
+def main(args=None) -> None:
+    """Entry point of ``ros2 run visual_tracking trajectory_node``."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = TrajectoryNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ScenarioError, ValueError) as error:
+        print(f'trajectory_node: {error}')
+        raise SystemExit(2)
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
