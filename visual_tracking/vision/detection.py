@@ -2,17 +2,18 @@
 
 The full-frame search never converts the whole frame to HSV. It
 
-1. shrinks the frame by ``coarse_factor`` (``cv2.resize``, bilinear: each coarse pixel is
-   the mean of a 2 x 2 block, which also halves the pixel noise), thresholds the small
-   image and labels its connected components;
+1. subsamples the frame by ``coarse_factor`` (``cv2.resize``, nearest neighbour: it reads
+   one row in ``coarse_factor``, and a camera frame is not in the CPU cache, so memory
+   traffic dominates; bilinear or area averaging cost 3x and 18x as much here), thresholds
+   the small image and labels its connected components;
 2. refines the ``max_candidates`` largest coarse components at full resolution, each in a
    window around its (scaled) bounding box (:class:`~visual_tracking.vision.patch.PatchFinder`:
    HSV threshold, opening, components, area/fill/elongation gates, mask-moment centroid);
 3. returns the largest patch that passes the gates.
 
 A search restricted to a window (tracking mode, :mod:`visual_tracking.vision.tracking`)
-skips step 1. Markers smaller than ``coarse_factor`` px across can vanish in step 1: keep
-``coarse_factor`` below the marker's diameter in px.
+skips step 1. Step 1 sees a marker of diameter ``d`` px in about ``(d / coarse_factor)^2``
+samples: keep ``coarse_factor`` at most a third of the marker's diameter.
 
 Example parameters (YAML; hue in OpenCV units 0..179, ``hue_min > hue_max`` wraps through
 red; areas in px at full resolution)::
@@ -30,21 +31,22 @@ red; areas in px at full resolution)::
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Mapping, Optional, Sequence, Tuple
 
 import cv2
 import numpy as np
 
 from visual_tracking.vision.hsv import HsvRange, HsvThreshold
 from visual_tracking.vision.image_check import clip_window, prepare_bgr
-from visual_tracking.vision.patch import Patch, PatchFinder, PatchGate, PatchSearch
+from visual_tracking.vision.patch import (label_components, Patch, PatchFinder, PatchGate,
+                                          PatchSearch)
 from visual_tracking.vision.result import Detection, FULL_FRAME, not_found, WINDOW
 
 #: Extra full-resolution margin (px) around a scaled coarse bounding box.
 _REFINE_MARGIN_PX = 4
-#: Coarse components larger than this multiple of ``max_area_px`` are not refined.
-_COARSE_AREA_SLACK = 2.0
+#: Width (coarse px) of the mixed edge band of a coarse component.
+_EDGE_PX = 1.5
 
 
 @dataclass(frozen=True)
@@ -57,7 +59,7 @@ class ColourPatchParameters:
     close_px: int = 0
     coarse_factor: int = 4
     max_candidates: int = 4
-    image_size: Optional[Tuple[int, int]] = None
+    image_size: tuple[int, int] | None = None
 
     def __post_init__(self) -> None:
         if int(self.coarse_factor) != self.coarse_factor or not 1 <= self.coarse_factor <= 16:
@@ -74,7 +76,7 @@ class ColourPatchParameters:
             object.__setattr__(self, 'image_size', size)
 
     @classmethod
-    def from_mapping(cls, values: Mapping) -> 'ColourPatchParameters':
+    def from_mapping(cls, values: Mapping) -> ColourPatchParameters:
         """Build from the YAML form of the module docstring; unknown keys raise ValueError."""
         unknown = set(values) - set(cls.__dataclass_fields__)
         if unknown:
@@ -106,9 +108,9 @@ class ColourPatchDetector:
         self._coarse_threshold = HsvThreshold(parameters.hsv)
         self._finder = PatchFinder(threshold, parameters.gate, parameters.open_px,
                                    parameters.close_px)
-        self._coarse_shape: Tuple[int, int] = (0, 0)
+        self._coarse_shape: tuple[int, int] = (0, 0)
 
-    def detect(self, image: np.ndarray, window: Optional[Sequence[float]] = None
+    def detect(self, image: np.ndarray, window: Sequence[float] | None = None
                ) -> Detection:
         """Detect the marker in a BGR image, optionally only in ``(x0, y0, x1, y1)`` (px)."""
         search = FULL_FRAME if window is None else WINDOW
@@ -119,9 +121,9 @@ class ColourPatchDetector:
                          radius_px=result.radius_px, position_std_px=result.position_std_px,
                          search=search)
 
-    def find_patch(self, image: np.ndarray, window: Optional[Sequence[float]] = None
+    def find_patch(self, image: np.ndarray, window: Sequence[float] | None = None
                    ) -> Patch | str:
-        """The accepted :class:`Patch`, or a reason string when there is none."""
+        """Return the accepted :class:`Patch`, or a reason string when there is none."""
         bgr, problem = prepare_bgr(image, self.parameters.image_size)
         if bgr is None:
             return problem
@@ -134,7 +136,7 @@ class ColourPatchDetector:
         search = self._refine(bgr, bounds)
         return search.patch if search.patch is not None else search.reason
 
-    def _refine(self, bgr: np.ndarray, bounds: Tuple[int, int, int, int]) -> PatchSearch:
+    def _refine(self, bgr: np.ndarray, bounds: tuple[int, int, int, int]) -> PatchSearch:
         """Full-resolution search; a patch cut by the window is searched again in a larger one."""
         search = self._finder.find(bgr, bounds)
         if search.clipped:
@@ -154,28 +156,53 @@ class ColourPatchDetector:
             self._small_hsv = np.empty(shape + (3,), np.uint8)
             self._small_mask = np.empty(shape, np.uint8)
 
+    def _coarse_candidates(self, stats: np.ndarray, pixel_area: float
+                           ) -> tuple[np.ndarray, np.ndarray]:
+        """Coarse components that could pass the gates, largest first, and area bounds (px).
+
+        A coarse component of ``a`` px stands for between ``(sqrt(a) -/+ _EDGE_PX)^2`` coarse
+        px of the full-resolution patch (its edge may fall anywhere between samples); times
+        ``pixel_area`` that bounds the full-resolution area. Shape (fill ratio, aspect of
+        the box, both at half the gate's strictness) is only judged on >= 9 coarse px.
+        """
+        gate = self.parameters.gate
+        areas = stats[:, cv2.CC_STAT_AREA]
+        widths = stats[:, cv2.CC_STAT_WIDTH]
+        heights = stats[:, cv2.CC_STAT_HEIGHT]
+        side = np.sqrt(areas)
+        largest = (side + _EDGE_PX) ** 2 * pixel_area
+        smallest = np.maximum(side - _EDGE_PX, 0.0) ** 2 * pixel_area
+        sized = (smallest <= gate.max_area_px) & (largest >= gate.min_area_px)
+        shaped = ((areas >= 0.5 * gate.min_fill_ratio * widths * heights)
+                  & (np.maximum(widths, heights)
+                     <= 2.0 * gate.max_elongation * np.minimum(widths, heights) + 1))
+        candidates = np.flatnonzero(sized & (shaped | (areas < 9)))
+        order = candidates[np.argsort(-areas[candidates], kind='stable')]
+        return order, largest[order]
+
     def _search_full_frame(self, bgr: np.ndarray) -> Patch | str:
         height, width = bgr.shape[:2]
         parameters = self.parameters
         self._coarse_buffers(width, height)
         small_h, small_w = self._coarse_shape
-        cv2.resize(bgr, (small_w, small_h), dst=self._small, interpolation=cv2.INTER_LINEAR)
+        cv2.resize(bgr, (small_w, small_h), dst=self._small, interpolation=cv2.INTER_NEAREST)
         cv2.cvtColor(self._small, cv2.COLOR_BGR2HSV, dst=self._small_hsv)
         mask = self._coarse_threshold(self._small_hsv, self._small_mask)
-        count, _, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        count, _, stats, _ = label_components(mask)
         if count < 2:
             return 'no pixels in the HSV range'
         scale_u, scale_v = width / small_w, height / small_h
-        areas = stats[1:, cv2.CC_STAT_AREA] * (scale_u * scale_v)
-        plausible = np.flatnonzero(areas <= _COARSE_AREA_SLACK * parameters.gate.max_area_px)
-        if plausible.size == 0:
-            return (f'{count - 1} patch(es) rejected: all larger than max_area_px '
-                    f'{parameters.gate.max_area_px:g}')
-        order = plausible[np.argsort(-areas[plausible], kind='stable')]
-        best: Optional[Patch] = None
+        order, largest = self._coarse_candidates(stats[1:], scale_u * scale_v)
+        if order.size == 0:
+            return (f'{count - 1} coarse patch(es) rejected: area or shape far outside the '
+                    'gates')
+        best: Patch | None = None
         reasons = []
         margin = 2 * parameters.coarse_factor + _REFINE_MARGIN_PX + parameters.open_px
-        for index in order[:parameters.max_candidates]:
+        for index, upper_area in zip(order[:parameters.max_candidates],
+                                     largest[:parameters.max_candidates]):
+            if best is not None and upper_area < best.area_px:
+                break  # Candidates are sorted by size: none of the rest can be larger.
             left, top, box_w, box_h = stats[index + 1, :4]
             bounds = clip_window((left * scale_u - margin, top * scale_v - margin,
                                   (left + box_w) * scale_u + margin,

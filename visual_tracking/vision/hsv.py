@@ -7,8 +7,8 @@ wraps through red: ``hue_min = 170, hue_max = 10`` accepts 170..179 and 0..10.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Mapping
 
 import cv2
 import numpy as np
@@ -50,7 +50,7 @@ class HsvRange:
             raise ValueError(f'val_min ({self.val_min}) must not exceed val_max ({self.val_max})')
 
     @classmethod
-    def from_mapping(cls, values: Mapping[str, int]) -> 'HsvRange':
+    def from_mapping(cls, values: Mapping[str, int]) -> HsvRange:
         """Build from a mapping with the field names (e.g. a YAML block); unknown keys raise."""
         unknown = set(values) - set(cls.__dataclass_fields__)
         if unknown:
@@ -58,7 +58,7 @@ class HsvRange:
         return cls(**values)
 
     def as_dict(self) -> dict:
-        """The thresholds as a plain dict (the YAML form)."""
+        """Return the thresholds as a plain dict (the YAML form)."""
         return {name: getattr(self, name) for name in self.__dataclass_fields__}
 
     @property

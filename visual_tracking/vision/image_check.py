@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Optional, Sequence, Tuple
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -10,8 +10,8 @@ import numpy as np
 MIN_IMAGE_SIDE_PX = 8
 
 
-def prepare_bgr(image: object, expected_size: Optional[Sequence[int]] = None
-                ) -> Tuple[Optional[np.ndarray], str]:
+def prepare_bgr(image: object, expected_size: Sequence[int] | None = None
+                ) -> tuple[np.ndarray | None, str]:
     """Return ``(array, '')`` for a usable ``H x W x 3`` uint8 BGR image, else ``(None, why)``.
 
     ``expected_size`` is ``(width, height)`` in px when the detector was configured for one
@@ -38,7 +38,7 @@ def prepare_bgr(image: object, expected_size: Optional[Sequence[int]] = None
 
 
 def clip_window(window: Sequence[float], width: int, height: int
-                ) -> Optional[Tuple[int, int, int, int]]:
+                ) -> tuple[int, int, int, int] | None:
     """Clip a search window ``(x0, y0, x1, y1)`` (px, x1/y1 exclusive) to the image.
 
     Returns integer bounds, or ``None`` when the window is non-finite or misses the image.

@@ -111,8 +111,8 @@ def bgr_to_image_fields(image: np.ndarray, encoding: str = 'bgr8') -> dict:
         raise ImageFormatError('image must be a height x width x 3 uint8 BGR array, got '
                                f'shape {array.shape} dtype {array.dtype}')
     conversion = _FROM_BGR[encoding]
-    pixels = np.ascontiguousarray(array if conversion is None else cv2.cvtColor(array,
-                                                                                 conversion))
+    pixels = array if conversion is None else cv2.cvtColor(array, conversion)
+    pixels = np.ascontiguousarray(pixels)
     height, width = array.shape[:2]
     return {
         'height': height, 'width': width, 'encoding': encoding, 'is_bigendian': 0,

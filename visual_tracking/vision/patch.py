@@ -22,7 +22,6 @@ the same way; ``vt-bench-detect`` prints the measured error next to this estimat
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import List, Optional, Tuple
 
 import cv2
 import numpy as np
@@ -62,7 +61,7 @@ class Patch:
 
     centroid: np.ndarray
     area_px: float
-    bbox: Tuple[int, int, int, int]
+    bbox: tuple[int, int, int, int]
     fill_ratio: float
     elongation: float
 
@@ -82,17 +81,26 @@ class Patch:
 class PatchSearch:
     """The best patch in a window (or None with ``reason``); ``clipped`` if it touches a cut."""
 
-    patch: Optional[Patch]
+    patch: Patch | None
     reason: str = ''
     clipped: bool = False
 
 
 def _elongation(component: np.ndarray) -> float:
     moments = cv2.moments(component, binaryImage=True)
-    covariance = np.array([[moments['mu20'], moments['mu11']],
-                           [moments['mu11'], moments['mu02']]])
-    low, high = np.linalg.eigvalsh(covariance)
-    return float(np.sqrt(high / low)) if low > 0.0 else float('inf')
+    # Eigenvalues of the 2 x 2 second-moment matrix in closed form.
+    mean = 0.5 * (moments['mu20'] + moments['mu02'])
+    spread = np.hypot(0.5 * (moments['mu20'] - moments['mu02']), moments['mu11'])
+    low = mean - spread
+    return float(np.sqrt((mean + spread) / low)) if low > 0.0 else float('inf')
+
+
+def label_components(mask: np.ndarray) -> tuple:
+    """8-connected components with stats (``cv2.connectedComponentsWithStats`` output).
+
+    Grana's block-based algorithm is the fastest of OpenCV's on sparse masks here.
+    """
+    return cv2.connectedComponentsWithStatsWithAlgorithm(mask, 8, cv2.CV_32S, cv2.CCL_GRANA)
 
 
 class PatchFinder:
@@ -110,7 +118,7 @@ class PatchFinder:
         self._close = (cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (close_px, close_px))
                        if close_px > 1 else None)
 
-    def find(self, image: np.ndarray, window: Tuple[int, int, int, int]) -> PatchSearch:
+    def find(self, image: np.ndarray, window: tuple[int, int, int, int]) -> PatchSearch:
         """Search ``image[y0:y1, x0:x1]`` for window ``(x0, y0, x1, y1)`` (clipped, px)."""
         x0, y0, x1, y1 = window
         hsv = cv2.cvtColor(image[y0:y1, x0:x1], cv2.COLOR_BGR2HSV)
@@ -119,11 +127,11 @@ class PatchFinder:
             cv2.morphologyEx(mask, cv2.MORPH_OPEN, self._open, dst=mask)
         if self._close is not None:
             cv2.morphologyEx(mask, cv2.MORPH_CLOSE, self._close, dst=mask)
-        count, labels, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        count, labels, stats, centroids = label_components(mask)
         if count < 2:
             return PatchSearch(None, 'no pixels in the HSV range')
         order = 1 + np.argsort(-stats[1:, cv2.CC_STAT_AREA], kind='stable')
-        reasons: List[str] = []
+        reasons: list[str] = []
         height, width = image.shape[:2]
         for label in order:
             left, top, box_w, box_h, area = (int(value) for value in stats[label])
@@ -147,7 +155,7 @@ class PatchFinder:
         shown = '; '.join(reasons[:_MAX_REASONS])
         return PatchSearch(None, f'{len(reasons)} patch(es) rejected: {shown}')
 
-    def _rejection(self, area: int, box_area: int) -> Optional[str]:
+    def _rejection(self, area: int, box_area: int) -> str | None:
         gate = self.gate
         if area < gate.min_area_px:
             return f'area {area} px < min_area_px {gate.min_area_px:g}'

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional
 
 import numpy as np
 
@@ -28,14 +27,14 @@ class Detection:
     """
 
     found: bool
-    position: Optional[np.ndarray] = None
-    heading: Optional[float] = None
+    position: np.ndarray | None = None
+    heading: float | None = None
     area_px: float = 0.0
     radius_px: float = 0.0
     reason: str = ''
-    position_std_px: Optional[float] = None
-    heading_std_rad: Optional[float] = None
-    marker_id: Optional[int] = None
+    position_std_px: float | None = None
+    heading_std_rad: float | None = None
+    marker_id: int | None = None
     search: str = FULL_FRAME
 
     @property
@@ -45,5 +44,5 @@ class Detection:
 
 
 def not_found(reason: str, search: str = FULL_FRAME) -> Detection:
-    """A detection that failed, with the reason in words."""
+    """Return a failed detection with the reason in words."""
     return Detection(found=False, reason=reason, search=search)

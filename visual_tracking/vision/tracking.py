@@ -8,7 +8,8 @@ the marker is found again.
 
 from __future__ import annotations
 
-from typing import Optional, Protocol, Sequence
+from collections.abc import Sequence
+from typing import Protocol
 
 import numpy as np
 
@@ -18,7 +19,7 @@ from visual_tracking.vision.result import Detection, not_found
 class WindowDetector(Protocol):
     """A detector that can search the full frame or a window ``(x0, y0, x1, y1)`` in px."""
 
-    def detect(self, image: np.ndarray, window: Optional[Sequence[float]] = None
+    def detect(self, image: np.ndarray, window: Sequence[float] | None = None
                ) -> Detection:
         """Detect the marker in ``image``."""
 
@@ -41,7 +42,7 @@ class MarkerTracker:
         self.detector = detector
         self.motion_margin_px = float(motion_margin_px)
         self.window_scale = float(window_scale)
-        self._last: Optional[Detection] = None
+        self._last: Detection | None = None
 
     @property
     def locked(self) -> bool:
@@ -49,7 +50,7 @@ class MarkerTracker:
         return self._last is not None
 
     @property
-    def last_detection(self) -> Optional[Detection]:
+    def last_detection(self) -> Detection | None:
         """The last successful detection while locked, else None."""
         return self._last
 
@@ -57,7 +58,7 @@ class MarkerTracker:
         """Drop the lock: the next frame is searched in full."""
         self._last = None
 
-    def update(self, image: np.ndarray, predicted_position: Optional[Sequence[float]] = None
+    def update(self, image: np.ndarray, predicted_position: Sequence[float] | None = None
                ) -> Detection:
         """Detect in ``image``; ``predicted_position`` (px) centres the window when locked.
 

@@ -1,0 +1,1 @@
+"""Console tools: calibration, colour thresholds, detection benchmark."""

@@ -1,0 +1,1 @@
+"""Marker detection, synthetic camera images and image conversion (ROS-free)."""
