@@ -32,9 +32,16 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'camera_node = visual_tracking.nodes.camera_node:main',
+            'controller_node = visual_tracking.nodes.controller_node:main',
+            'trajectory_node = visual_tracking.nodes.trajectory_node:main',
+            'sim_robot_node = visual_tracking.nodes.sim_robot_node:main',
             'vt-simulate = visual_tracking.sim.cli:simulate_main',
             'vt-experiments = visual_tracking.sim.cli:experiments_main',
             'vt-bench = visual_tracking.sim.bench:main',
+            'vt-calibrate = visual_tracking.tools.calibrate:main',
+            'vt-colour = visual_tracking.tools.colour:main',
+            'vt-bench-detect = visual_tracking.tools.bench_detect:main',
         ],
     },
 )

@@ -13,6 +13,7 @@ from typing import Protocol, Sequence
 
 import numpy as np
 
+from visual_tracking.core.camera import validate_homography
 from visual_tracking.core.validation import require_finite, require_positive
 
 
@@ -285,7 +286,7 @@ class ProjectedReference:
 
     def __init__(self, floor_spline: BezierSpline, homography: np.ndarray) -> None:
         self.floor_spline = floor_spline
-        self.homography = np.asarray(homography, dtype=float)
+        self.homography = validate_homography(homography)
         self.duration = floor_spline.duration
         self.breaks = floor_spline.breaks
 

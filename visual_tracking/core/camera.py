@@ -33,12 +33,9 @@ def _as_points(points: np.ndarray, name: str) -> np.ndarray:
 
 
 def validate_homography(homography: np.ndarray) -> np.ndarray:
-    """Return ``homography`` as a float 3x3 array, normalised so that ``det(H) > 0``.
+    """Return ``homography`` as a float 3x3 array, unchanged.
 
     Raises :class:`HomographyError` if it is not 3x3, not finite or (numerically) singular.
-    A homography is only defined up to scale; the sign is fixed here so that the depth
-    ``lambda = h3^T p_w`` of visible floor points is positive for any camera that looks
-    down on the floor with a right-handed image frame.
     """
     matrix = np.asarray(homography, dtype=float)
     if matrix.shape != (3, 3):

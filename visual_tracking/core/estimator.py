@@ -93,6 +93,7 @@ class DelayedKalmanFilter:
         Samples skipped since the last recorded one held the previous input, as the robot
         keeps its last command.
         """
+        require_finite(np.asarray(acceleration, dtype=float), 'acceleration')
         sample = int(sample)
         held = self._inputs.get(self._newest_input, (0.0, 0.0))
         for skipped in range(self._newest_input + 1, sample):

@@ -64,7 +64,12 @@ class DynamicCompensator:
 
         ``image_position`` (px) and ``image_velocity`` (px/s) are the estimated states.
         Does not change ``zeta``; call :meth:`advance` once the command is applied.
+        Raises ``ValueError`` for non-finite inputs: a NaN must never become a command.
         """
+        if not all(math.isfinite(value) for value in (*image_position, *image_velocity,
+                                                      *image_acceleration)):
+            raise ValueError('compensator inputs must be finite, got '
+                             f'{image_position!r}, {image_velocity!r}, {image_acceleration!r}')
         f00, f01, f10, f11, r00, r01, r10, r11 = self.camera.jacobian_entries(
             image_position, image_velocity)
         determinant = f00 * f11 - f01 * f10

@@ -17,6 +17,7 @@ from typing import Optional
 
 import numpy as np
 import rclpy
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -167,7 +168,7 @@ def main(args=None) -> None:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (ScenarioError, ValueError) as error:
+    except (ScenarioError, ValueError, ParameterException) as error:
         print(f'trajectory_node: {error}')
         raise SystemExit(2)
     finally:

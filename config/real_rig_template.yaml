@@ -1,0 +1,58 @@
+# ROS parameters for a real rig: copy, then fill in YOUR camera. Every value marked CHANGE
+# depends on the rig. Run `vt-calibrate` for the homography and `vt-colour` for the HSV
+# bounds. Units: m, rad, s on the floor; px in the image.
+
+camera_node:
+  ros__parameters:
+    source: "0"                           # CHANGE: OpenCV device index, video file or URL;
+                                          # "topic" to subscribe image_raw from a driver
+    capture_rate: 30.0                    # Hz
+    frame_id: camera
+    marker_type: colour_patch             # colour_patch | two_colour | aruco
+    hsv_min: [170, 120, 60]               # CHANGE (vt-colour): [hue 0-179, sat, val]
+    hsv_max: [8, 255, 255]                # hue min > max wraps through red
+    rear_hsv_min: [100, 120, 60]          # two_colour only: the rear patch
+    rear_hsv_max: [130, 255, 255]
+    max_separation_px: 60.0               # two_colour: largest patch distance (px)
+    min_area_px: 20.0                     # CHANGE: about a third of the marker's area (px)
+    max_area_px: 20000.0
+    min_fill_ratio: 0.5
+    max_elongation: 3.0
+    coarse_factor: 4                      # keep below the marker diameter in px
+    aruco_dictionary: DICT_4X4_50         # aruco only
+    aruco_id: -1                          # -1: any id
+    tracking: true
+    undistort: false                      # CHANGE if the lens distorts: then set both below
+    camera_matrix: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
+    distortion: [0.0, 0.0, 0.0, 0.0, 0.0]
+    marker_height: 0.0                    # CHANGE: marker height above the floor (m)
+    homography: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]   # CHANGE if marker_height > 0
+    camera_centre: [0.0, 0.0, 1.0]        # CHANGE if marker_height > 0: camera x, y, z (m)
+
+trajectory_node:
+  ros__parameters:
+    trajectory_file: /path/to/your_trajectory.yaml   # CHANGE: a file with a `trajectory:`
+                                                     # section (see paper_scenario.yaml)
+    homography: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]   # CHANGE for world-frame files
+    autostart: false                      # start with: ros2 service call
+                                          #   /trajectory_node/start std_srvs/srv/Trigger
+    start_delay: 1.0
+
+controller_node:
+  ros__parameters:
+    sample_time: 0.1                      # s
+    homography: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]   # CHANGE (vt-calibrate)
+    horizon: 5
+    Q: [1.0, 0.1]
+    R: 0.001
+    A_r: [0.65, 0.65]
+    kalman_N: 3.0                         # px^2: your detector's noise, measure it
+    kalman_V: [0.05, 0.5]
+    kalman_P0: [0.05, 0.5]
+    measurement_timeout: 0.5              # s
+    coast_samples: 5
+    max_linear_velocity: 0.3              # CHANGE: your robot's limits
+    max_angular_velocity: 3.0
+    max_linear_acceleration: 0.8
+    max_angular_acceleration: 10.0
+    publish_twist_stamped: false          # true for ros2_control's diff_drive_controller

@@ -1,0 +1,61 @@
+"""Shared fixtures for the control-core tests: the paper-like tilted camera and reference."""
+
+import numpy as np
+import pytest
+
+from visual_tracking.core.bezier import BezierSpline, Waypoint
+from visual_tracking.core.camera import (
+    GroundPlaneCamera,
+    homography_from_camera,
+    intrinsic_matrix,
+)
+
+#: Camera 2.2 m above the floor, 1.2 m behind the origin, looking 45 deg down at (0, 1, 0).
+CAMERA_POSITION = (0.0, -1.2, 2.2)
+CAMERA_LOOK_AT = (0.0, 1.0, 0.0)
+
+#: The image-frame reference of the closed-loop tests (px, s): 5 segments of 5 s, order 5.
+REFERENCE_WAYPOINTS = (
+    Waypoint([100, 400], -0.2, 40, -0.02, 0),
+    Waypoint([320, 340], -0.35, 45, -0.1, 0),
+    Waypoint([520, 260], -1.3, 40, -0.22, 0),
+    Waypoint([470, 110], -2.6, 42, -0.2, 0),
+    Waypoint([260, 90], -3.3, 42, -0.16, 0),
+    Waypoint([120, 200], -4.2, 40, -0.1, 0),
+)
+
+
+@pytest.fixture
+def intrinsics():
+    """Return the intrinsic matrix S of eq 3: f = 600 px, principal point (320, 240) px."""
+    return intrinsic_matrix(600.0, 600.0, 320.0, 240.0)
+
+
+@pytest.fixture
+def homography(intrinsics):
+    """Return the floor -> image homography of the tilted camera."""
+    return homography_from_camera(intrinsics, list(CAMERA_POSITION), list(CAMERA_LOOK_AT))
+
+
+@pytest.fixture
+def camera(homography):
+    """Return the tilted ground-plane camera."""
+    return GroundPlaneCamera(homography)
+
+
+@pytest.fixture
+def reference_waypoints():
+    """Return the waypoints of the reference (px, rad, px/s, rad/s, px/s^2)."""
+    return list(REFERENCE_WAYPOINTS)
+
+
+@pytest.fixture
+def reference(reference_waypoints):
+    """Return the image-frame reference spline (px) of the closed-loop experiments."""
+    return BezierSpline.from_waypoints(reference_waypoints, [5.0] * 5, order=5)
+
+
+@pytest.fixture
+def rng():
+    """Return a seeded generator: every test run draws the same numbers."""
+    return np.random.default_rng(20240611)

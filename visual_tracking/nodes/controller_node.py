@@ -1,0 +1,241 @@
+"""controller_node: image-based visual servoing of the robot (paper, section 3).
+
+Subscribes ``marker_pose`` (geometry_msgs/PoseWithCovarianceStamped, px, stamped with the
+capture time) and ``reference`` (trajectory_msgs/MultiDOFJointTrajectory from
+trajectory_node, latched). Every ``sample_time`` it runs the tracking supervisor (delayed
+Kalman filter, error MPC, compensator, and the safety rules of
+:mod:`visual_tracking.core.supervisor`) and publishes ``cmd_vel`` (geometry_msgs/Twist, or
+TwistStamped with ``publish_twist_stamped``), ``tracking_error`` (geometry_msgs/
+Vector3Stamped: reference minus estimate in px, ``z`` = its norm) and ``~/status``
+(diagnostic_msgs/DiagnosticArray: state and the counts of dropped measurements).
+"""
+
+from __future__ import annotations
+
+import math
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseWithCovarianceStamped, Twist, TwistStamped, Vector3Stamped
+import numpy as np
+from rcl_interfaces.msg import SetParametersResult
+import rclpy
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
+from visual_tracking.core.controller import ControllerConfig
+from visual_tracking.core.mpc import ErrorMPC
+from visual_tracking.core.supervisor import (CommandLimits, Output, SafetyConfig,
+                                             TrackingSupervisor)
+from visual_tracking.nodes.messages import reference_from_message, stamp_to_seconds
+from visual_tracking.nodes.parameters import declare, ParameterSpec
+
+LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                     reliability=ReliabilityPolicy.RELIABLE)
+
+
+def _check_homography(values) -> str | None:
+    try:
+        GroundPlaneCamera(np.reshape(values, (3, 3)))
+    except (HomographyError, ValueError) as error:
+        return f'homography: {error}'
+    return None
+
+
+CONTROLLER_PARAMETERS = [
+    ParameterSpec('sample_time', 0.1, 'control sample time Ts (s)', 1e-3, 10.0, read_only=True),
+    ParameterSpec('homography', [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+                  'floor (m) -> image (px) homography the controller believes, row-major',
+                  length=9, read_only=True, check=_check_homography),
+    ParameterSpec('horizon', 5, 'MPC prediction horizon h (samples), eq 20', 1, 200),
+    ParameterSpec('Q', [1.0, 0.1], 'MPC state weights: position (1/px^2), velocity '
+                  '(s^2/px^2), eq 62', 0.0, 1e9, length=2),
+    ParameterSpec('R', 0.001, 'MPC input weight (s^4/px^2), eq 62', 1e-12, 1e9),
+    ParameterSpec('A_r', [0.65, 0.65], 'diagonal of the reference error model A_r, eq 31',
+                  -1.0, 1.0, length=2),
+    ParameterSpec('kalman_N', 3.0, 'measurement noise variance N (px^2), eq 63', 1e-9, 1e9),
+    ParameterSpec('kalman_V', [0.05, 0.5], 'process noise per sample V: px^2, px^2/s^2, '
+                  'eq 63', 0.0, 1e9, length=2),
+    ParameterSpec('kalman_P0', [0.05, 0.5], 'initial covariance P0: px^2, px^2/s^2, eq 63',
+                  0.0, 1e9, length=2),
+    ParameterSpec('max_delay_steps', 20, 'oldest measurement used (samples)', 0, 1000),
+    ParameterSpec('measurement_timeout', 0.5, 'stop if no fresh measurement for this long (s)',
+                  1e-3, 60.0),
+    ParameterSpec('coast_samples', 5, 'samples coasted on the prediction without any usable '
+                  'measurement before stopping', 0, 1000),
+    ParameterSpec('gate_mahalanobis', 13.8, 'innovation gate: squared Mahalanobis distance '
+                  '(chi-square, 2 dof; 13.8 = 99.9 %)', 0.1, 1e9),
+    ParameterSpec('max_image_speed', 2000.0, 'gate: largest image speed a measurement may '
+                  'imply (px/s)', 1.0, 1e9),
+    ParameterSpec('max_future', 0.05, 'stamps further than this in the future are dropped (s)',
+                  0.0, 10.0),
+    ParameterSpec('max_linear_velocity', 0.5, 'limit on |v| (m/s)', 1e-6, 100.0),
+    ParameterSpec('max_angular_velocity', 4.0, 'limit on |omega| (rad/s)', 1e-6, 1000.0),
+    ParameterSpec('max_linear_acceleration', 1.0, 'limit on |dv/dt| (m/s^2)', 1e-6, 1000.0),
+    ParameterSpec('max_angular_acceleration', 20.0, 'limit on |domega/dt| (rad/s^2)', 1e-6,
+                  1e5),
+    ParameterSpec('publish_twist_stamped', False, 'publish geometry_msgs/TwistStamped (as '
+                  "Jazzy's diff_drive_controller wants) instead of Twist", read_only=True),
+    ParameterSpec('base_frame_id', 'base_link', 'frame_id of TwistStamped commands',
+                  read_only=True),
+]
+
+
+class ControllerNode(Node):
+    """Runs :class:`TrackingSupervisor` on a timer and publishes its commands."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__('controller_node', **kwargs)
+        self.parameters = declare(self, CONTROLLER_PARAMETERS, self._apply)
+        camera = GroundPlaneCamera(np.reshape(self.parameters['homography'], (3, 3)))
+        self.supervisor = TrackingSupervisor(camera, self._controller_config(),
+                                             self._limits(), self._safety())
+        self.add_on_set_parameters_callback(self._check_combination)
+        stamped = self.parameters['publish_twist_stamped']
+        self.command_publisher = self.create_publisher(
+            TwistStamped if stamped else Twist, 'cmd_vel', 10)
+        self.error_publisher = self.create_publisher(Vector3Stamped, 'tracking_error', 10)
+        self.status_publisher = self.create_publisher(DiagnosticArray, '~/status', 10)
+        self.create_subscription(PoseWithCovarianceStamped, 'marker_pose', self._on_marker, 10)
+        self.create_subscription(MultiDOFJointTrajectory, 'reference', self._on_reference,
+                                 LATCHED)
+        self.timer = self.create_timer(self.parameters['sample_time'], self._on_tick)
+        self.last_output: Output | None = None
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _controller_config(self) -> ControllerConfig:
+        values = self.parameters
+        return ControllerConfig(
+            sample_time=values['sample_time'], horizon=values['horizon'],
+            state_weight=tuple(values['Q']), input_weight=values['R'],
+            reference_model=tuple(values['A_r']), measurement_variance=values['kalman_N'],
+            process_covariance=tuple(values['kalman_V']),
+            initial_covariance=tuple(values['kalman_P0']),
+            max_delay_steps=values['max_delay_steps'])
+
+    def _limits(self) -> CommandLimits:
+        return CommandLimits(*(self.parameters[name] for name in (
+            'max_linear_velocity', 'max_angular_velocity', 'max_linear_acceleration',
+            'max_angular_acceleration')))
+
+    def _safety(self) -> SafetyConfig:
+        return SafetyConfig(*(self.parameters[name] for name in (
+            'measurement_timeout', 'coast_samples', 'gate_mahalanobis', 'max_image_speed',
+            'max_future')))
+
+    def _check_combination(self, parameters):
+        """Refuse MPC tunings that make no controller (e.g. Q all zero)."""
+        proposed = dict(self.parameters)
+        proposed.update({p.name: p.value for p in parameters if p.name in proposed})
+        try:
+            ErrorMPC(proposed['sample_time'], proposed['horizon'], proposed['Q'],
+                     proposed['R'], proposed['A_r'])
+        except ValueError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        return SetParametersResult(successful=True)
+
+    def _apply(self, changed: dict) -> None:
+        """Take accepted runtime changes; tracking restarts with the new tuning."""
+        self.parameters.update(changed)
+        supervisor = self.supervisor
+        supervisor.config = self._controller_config()
+        supervisor.limits = self._limits()
+        supervisor.safety = self._safety()
+        supervisor.controller = None
+        self.get_logger().info(f'parameters changed: {sorted(changed)}')
+
+    def _on_marker(self, message: PoseWithCovarianceStamped) -> None:
+        position = (message.pose.pose.position.x, message.pose.pose.position.y)
+        if not self.supervisor.add_measurement(stamp_to_seconds(message.header.stamp),
+                                               position, self._now()):
+            self.get_logger().debug(f'marker pose dropped: {position}')
+
+    def _on_reference(self, message: MultiDOFJointTrajectory) -> None:
+        try:
+            reference = reference_from_message(message)
+        except ValueError as error:
+            self.get_logger().error(f'reference refused, keeping the current one: {error}')
+            return
+        start = stamp_to_seconds(message.header.stamp)
+        running = start > 0.0
+        self.supervisor.set_reference(reference if running else None, start if running else None)
+        self.get_logger().info(
+            f'reference of {reference.duration:.2f} s ' +
+            (f'starts at t = {start:.3f} s' if running else 'stopped'))
+
+    def _on_tick(self) -> None:
+        output = self.supervisor.tick(self._now())
+        self.last_output = output
+        if output is not None:
+            self._publish_command(output)
+        self._publish_status(output)
+
+    def stop_robot(self) -> None:
+        """Command zero once, e.g. on shutdown, if the robot was last told to move."""
+        if self.last_output is not None and (self.last_output.linear_velocity
+                                             or self.last_output.angular_velocity):
+            self._publish_command(Output(0.0, 0.0, 'shutdown'))
+
+    def _publish_command(self, output: Output) -> None:
+        twist = Twist()
+        twist.linear.x = output.linear_velocity if math.isfinite(output.linear_velocity) else 0.0
+        twist.angular.z = (output.angular_velocity
+                           if math.isfinite(output.angular_velocity) else 0.0)
+        if self.parameters['publish_twist_stamped']:
+            stamped = TwistStamped()
+            stamped.header.stamp = self.get_clock().now().to_msg()
+            stamped.header.frame_id = self.parameters['base_frame_id']
+            stamped.twist = twist
+            self.command_publisher.publish(stamped)
+        else:
+            self.command_publisher.publish(twist)
+        if output.step is not None:
+            error = Vector3Stamped()
+            error.header.stamp = self.get_clock().now().to_msg()
+            error.vector.x = output.step.reference_position[0] - output.step.estimated_position[0]
+            error.vector.y = output.step.reference_position[1] - output.step.estimated_position[1]
+            error.vector.z = math.hypot(error.vector.x, error.vector.y)
+            self.error_publisher.publish(error)
+
+    def _publish_status(self, output: Output | None) -> None:
+        status = DiagnosticStatus(name=self.get_fully_qualified_name(),
+                                  hardware_id='visual_tracking')
+        state = self.supervisor.state
+        status.level = DiagnosticStatus.OK if state in (
+            'tracking', 'idle', 'finished', 'waiting_for_start') else DiagnosticStatus.WARN
+        status.message = state
+        status.values = [KeyValue(key='state', value=state)] + [
+            KeyValue(key=f'dropped_{reason}', value=str(count))
+            for reason, count in sorted(self.supervisor.counters.dropped.items())]
+        if output is not None:
+            status.values += [KeyValue(key='linear_velocity', value=f'{output.linear_velocity}'),
+                              KeyValue(key='angular_velocity',
+                                       value=f'{output.angular_velocity}')]
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self.status_publisher.publish(array)
+
+
+def main(args=None) -> None:
+    """Entry point of ``ros2 run visual_tracking controller_node``."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = ControllerNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ValueError, ParameterException) as error:
+        print(f'controller_node: {error}')
+        raise SystemExit(2)
+    finally:
+        if node is not None:
+            if rclpy.ok():
+                node.stop_robot()
+            node.destroy_node()
+        rclpy.try_shutdown()
