@@ -36,6 +36,7 @@ setup(
             'controller_node = visual_tracking.nodes.controller_node:main',
             'trajectory_node = visual_tracking.nodes.trajectory_node:main',
             'sim_robot_node = visual_tracking.nodes.sim_robot_node:main',
+            'vt-demo = visual_tracking.demo:main',
             'vt-simulate = visual_tracking.sim.cli:simulate_main',
             'vt-experiments = visual_tracking.sim.cli:experiments_main',
             'vt-bench = visual_tracking.sim.bench:main',

@@ -25,7 +25,7 @@ sim_robot_node:
     publish_marker_pose: false            # true: bypass vision (noisy true image point)
     marker_noise_variance: 2.0            # px^2, for publish_marker_pose
     publish_clock: true                   # this node owns simulated time
-    real_time_factor: 4.0                 # simulated s per wall s
+    # real_time_factor: simulated s per wall s (default 1.0; vt-demo runs at 4.0)
     physics_step: 0.01                    # s
     cmd_timeout: 0.5                      # s
     use_sim_time: false
@@ -46,7 +46,8 @@ trajectory_node:
     homography: [249.5670992, 94.11764706, 320.0, 0.0, -105.8823529, 416.4705882,
                  0.0, 0.2941176471, 1.0]
     knot_spacing: 0.05                    # s
-    autostart: true
+    # autostart (default true) starts the reference when loaded; vt-demo turns it off and
+    # calls ~/start once every node is connected.
     start_delay: 2.0                      # s of simulated time before t = 0
 
 controller_node:

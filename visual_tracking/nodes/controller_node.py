@@ -169,11 +169,23 @@ class ControllerNode(Node):
             (f'starts at t = {start:.3f} s' if running else 'stopped'))
 
     def _on_tick(self) -> None:
+        previous = self.supervisor.state
         output = self.supervisor.tick(self._now())
+        if self.supervisor.state != previous:
+            self._log_transition(previous)
         self.last_output = output
         if output is not None:
             self._publish_command(output)
         self._publish_status(output)
+
+    def _log_transition(self, previous: str) -> None:
+        state = self.supervisor.state
+        text = (f'{previous} -> {state} at t = {self._now():.2f} s; dropped so far: '
+                f'{dict(self.supervisor.counters.dropped)}')
+        if state in ('tracking', 'finished', 'idle', 'waiting_for_start'):
+            self.get_logger().info(text)
+        else:
+            self.get_logger().warning(text)
 
     def stop_robot(self) -> None:
         """Command zero once, e.g. on shutdown, if the robot was last told to move."""

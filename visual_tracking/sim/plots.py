@@ -66,3 +66,23 @@ def plot_runs(runs: Sequence[SimulationResult], path: str | Path, title: str,
     figure.tight_layout()
     figure.savefig(path, dpi=110)
     plt.close(figure)
+
+
+def plot_recorded_run(run, path: str | Path, image_size: tuple[int, int] = (640, 480)) -> None:
+    """Reference vs robot in the image and the commands over time, of a recorded run."""
+    reference, truth, commands = run.at_samples()
+    figure, (image_axes, command_axes) = plt.subplots(1, 2, figsize=(11, 4.2))
+    image_axes.plot(*reference.T, 'k--', linewidth=1.5, label='reference')
+    image_axes.plot(*truth.T, 'C0', linewidth=1.0, label='robot (ground truth)')
+    _image_axes(image_axes, image_size)
+    image_axes.legend(loc='best', fontsize='small')
+    image_axes.set_title('closed loop through the ROS nodes')
+    time = run.sample_instants() - run.start_time
+    command_axes.plot(time, commands[:, 0], 'C2', label='v [m/s]')
+    command_axes.plot(time, commands[:, 1], 'C3', label='omega [rad/s]')
+    command_axes.set_xlabel('t [s]')
+    command_axes.legend(loc='best', fontsize='small')
+    command_axes.set_title('commands sent (cmd_vel)')
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
