@@ -38,7 +38,8 @@ def mirrored_camera():
 
 
 def opencv_pose(position, look_at):
-    """Return the world -> camera rotation and translation, built with scipy, not the core.
+    """
+    Return the world -> camera rotation and translation, built with scipy, not the core.
 
     The optical axis (camera z) points at ``look_at``; the camera's -y axis (image up) is
     the part of the floor's +y direction orthogonal to the optical axis.

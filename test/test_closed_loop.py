@@ -1,4 +1,5 @@
-"""Closed-loop tests of Fig. 2: true unicycle, true camera, controller on image measurements.
+"""
+Closed-loop tests of Fig. 2: true unicycle, true camera, controller on image measurements.
 
 Run with ``pytest -s`` to see the measured tracking errors.
 """

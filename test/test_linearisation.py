@@ -23,7 +23,8 @@ MOTIONS = [
 
 
 def robot_motion(pose_speed, vdot, omega, times):
-    """Floor positions at ``times`` of eq 2 with ``v`` integrated from ``vdot`` (solve_ivp).
+    """
+    Floor positions at ``times`` of eq 2 with ``v`` integrated from ``vdot`` (solve_ivp).
 
     The state at ``times[len(times) // 2]`` is ``pose_speed``; the ODE is integrated from there
     forward and backward in time.

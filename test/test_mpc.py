@@ -14,7 +14,8 @@ PAPER_A_R = (0.65, 0.65)
 
 
 def residuals_eq20(error_state, inputs, sample_time, q_diagonal, r_weight, a_r_diagonal):
-    """Return eq 20 as a sum of squares, by simulating eq 17 forward.
+    """
+    Return eq 20 as a sum of squares, by simulating eq 17 forward.
 
     Per step ``sqrt(Q) (eps_r - eps)`` and ``sqrt(R) u``, with the reference error decaying as
     ``eps_r(k + i) = A_r^i eps(k)`` (eq 31); eq 20 is the sum of their squares.

@@ -1,4 +1,5 @@
-"""``vt-demo``: the full closed loop on the simulated rig, four nodes in four processes.
+"""
+``vt-demo``: the full closed loop on the simulated rig, four nodes in four processes.
 
 It starts ``sim_robot_node``, ``camera_node``, ``trajectory_node`` and ``controller_node`` as
 ``ros2 run`` would (their console scripts, with ``--ros-args --params-file``), records the run
@@ -13,12 +14,11 @@ from __future__ import annotations
 import argparse
 import json
 import os
+from pathlib import Path
 import shutil
 import signal
 import subprocess
 import sys
-import time
-from pathlib import Path
 from typing import Sequence
 
 from visual_tracking.paths import config_file
@@ -115,4 +115,3 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 if __name__ == '__main__':
     sys.exit(main())
-

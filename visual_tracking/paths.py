@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
+import sys
 
 
 def config_file(name: str) -> Path:
-    """Path of ``config/NAME`` shipped with the package.
+    """
+    Path of ``config/NAME`` shipped with the package.
 
     Looked up next to the source tree first (running from a clone), then in the share folder
     that ``pip install`` / ``colcon build`` fill (``<prefix>/share/visual_tracking/config``).

@@ -1,4 +1,5 @@
-"""Scenario and trajectory files: YAML in, validated core objects out (no ROS).
+"""
+Scenario and trajectory files: YAML in, validated core objects out (no ROS).
 
 The format is a user interface: keys are documented in ``config/paper_scenario.yaml`` and in
 the README. Every error names the offending key, e.g. ``camera.noise_variance: must be a
@@ -8,19 +9,18 @@ falls back to a default.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
 import numpy as np
-import yaml
-
 from visual_tracking.core.bezier import BezierSpline, ProjectedReference, Reference, Waypoint
-from visual_tracking.core.camera import (GroundPlaneCamera, HomographyError,
-                                         homography_from_camera, intrinsic_matrix)
+from visual_tracking.core.camera import (GroundPlaneCamera, homography_from_camera,
+                                         HomographyError, intrinsic_matrix)
 from visual_tracking.core.controller import ControllerConfig
 from visual_tracking.sim.simulator import Experiment, RobotLimits
+import yaml
 
 
 class ScenarioError(ValueError):
@@ -54,7 +54,7 @@ class Section:
         return key in self.mapping
 
     def raw(self, key: str, default: Any = None, required: bool = False) -> Any:
-        """The value of ``key`` as loaded, or ``default``."""
+        """Return the value of ``key`` as loaded, or ``default``."""
         if key not in self.mapping:
             if required:
                 raise ScenarioError(f'{self.key(key)}: required key is missing')
@@ -62,17 +62,17 @@ class Section:
         return self.mapping[key]
 
     def section(self, key: str, allowed: Iterable[str], required: bool = False) -> 'Section':
-        """A nested mapping (empty if absent and not required)."""
+        """Return a nested mapping (empty if absent and not required)."""
         return Section(self.raw(key, {}, required), self.key(key), allowed)
 
     def number(self, key: str, default: float | None = None, minimum: float | None = None,
                positive: bool = False, required: bool = False) -> float:
-        """A finite number, optionally ``>= minimum`` or ``> 0``."""
+        """Return a finite number, optionally ``>= minimum`` or ``> 0``."""
         value = self.raw(key, default, required or default is None)
         return _number(value, self.key(key), minimum, positive)
 
     def integer(self, key: str, default: int | None = None, minimum: int = 0) -> int:
-        """An integer ``>= minimum``."""
+        """Return an integer ``>= minimum``."""
         value = self.raw(key, default, default is None)
         if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
             raise ScenarioError(f'{self.key(key)}: must be an integer >= {minimum}, got {value!r}')
@@ -80,7 +80,7 @@ class Section:
 
     def array(self, key: str, shape: tuple[int, ...] | None = None, default: Any = None,
               required: bool = False) -> np.ndarray:
-        """A finite numeric array of the given shape (``None`` entries of shape are free)."""
+        """Return a finite numeric array of the given shape (``None`` entries are free)."""
         value = self.raw(key, default, required or default is None)
         return _array(value, self.key(key), shape)
 
@@ -125,7 +125,8 @@ WAYPOINT_KEYS = ('position', 'heading', 'speed', 'angular_speed', 'acceleration'
 
 
 def parse_trajectory(section: Section, homography: np.ndarray | None) -> Reference:
-    """The image-frame reference described by a ``trajectory`` section.
+    """
+    Build the image-frame reference described by a ``trajectory`` section.
 
     ``frame: image`` curves are in px; ``frame: world`` curves are in m on the floor and are
     seen through ``homography`` (eq 61), which is then required.
@@ -217,7 +218,7 @@ def parse_homography(section: Section) -> np.ndarray:
 
 
 def parse_controller(root: Section, sample_time: float) -> ControllerConfig:
-    """Controller and Kalman tuning from the ``controller`` and ``kalman`` sections."""
+    """Read the controller and Kalman tuning (``controller`` and ``kalman`` sections)."""
     defaults = ControllerConfig()
     controller = root.section('controller', ('horizon', 'Q', 'R', 'A_r', 'max_delay_steps'))
     kalman = root.section('kalman', ('N', 'V', 'P0'))

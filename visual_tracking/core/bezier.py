@@ -1,4 +1,5 @@
-"""Bernstein-Bezier curves and splines as reference trajectories (paper, section 4).
+"""
+Bernstein-Bezier curves and splines as reference trajectories (paper, section 4).
 
 A segment ``j`` is a BB curve of order ``b`` over normalised time ``lambda = t / Lambda_j``
 (eq 41). Positions are in the units of the control points: px for curves designed in the
@@ -26,7 +27,8 @@ def bernstein_basis(order: int, lam: np.ndarray) -> np.ndarray:
 
 
 def derivative_control_points(control_points: np.ndarray, derivative: int) -> np.ndarray:
-    """Control points of ``d^k r / d lambda^k``, itself a BB curve of order ``b - k``.
+    """
+    Control points of ``d^k r / d lambda^k``, itself a BB curve of order ``b - k``.
 
     ``d/dlambda`` of eq 41 is ``b sum_i B_{i,b-1} (p_{i+1} - p_i)``; applying it ``k``
     times gives ``b! / (b - k)!`` times the ``k``-th forward differences. An order below
@@ -108,8 +110,12 @@ def angular_velocity(velocity: np.ndarray, acceleration: np.ndarray) -> np.ndarr
 
 @dataclass(frozen=True)
 class Waypoint:
-    """Wanted motion at a curve end: position, heading (rad), speed, angular speed (rad/s)
-    and tangential acceleration, in the units of the frame the curve is designed in."""
+    """
+    Wanted motion at a curve end (eqs 48-51).
+
+    Position, heading (rad), speed, angular speed (rad/s) and tangential acceleration, in
+    the units of the frame the curve is designed in.
+    """
 
     position: Sequence[float]
     heading: float
@@ -120,7 +126,8 @@ class Waypoint:
 
 def end_control_points(waypoint: Waypoint, order: int, duration: float,
                        at_end: bool) -> np.ndarray:
-    """The three control points that give ``waypoint`` at a curve's start or end (eq 52-54).
+    """
+    Return the three control points that give ``waypoint`` at a curve's start or end (eq 52-54).
 
     At the start they are ``p0, p1, p2`` (eq 52-54). At the end, running time backwards
     turns eq 43 into eq 44, so the same formulas with the velocity reversed give
@@ -143,7 +150,8 @@ def end_control_points(waypoint: Waypoint, order: int, duration: float,
 
 
 def curve_between(start: Waypoint, end: Waypoint, order: int, duration: float) -> BezierCurve:
-    """A BB curve from ``start`` to ``end`` with both ends designed by eq 52-54.
+    """
+    Design a BB curve from ``start`` to ``end``, both ends by eqs 52-54.
 
     Orders above 5 have free central points; they are spread evenly between ``p2`` and
     ``p_{b-2}``, which keeps the Bezier polygon (and so the curve) free of loops.
@@ -158,7 +166,8 @@ def curve_between(start: Waypoint, end: Waypoint, order: int, duration: float) -
 
 def continuity_points(previous: BezierCurve, next_duration: float,
                       continuity: int) -> np.ndarray:
-    """The first ``continuity + 1`` control points of the next segment (eqs 56, 58, 60).
+    """
+    Return the first ``continuity + 1`` points of the next segment (eqs 56, 58, 60).
 
     ``continuity`` 0 joins positions (eq 56), 1 also velocities (eq 58), 2 also
     accelerations (eq 60), all with respect to time ``t``, so ``Lambda_{j+1} / Lambda_j``
@@ -180,7 +189,8 @@ def continuity_points(previous: BezierCurve, next_duration: float,
 
 
 class BezierSpline:
-    """BB curves joined end to end; time runs from 0 to the sum of the durations (eq 55-60).
+    """
+    BB curves joined end to end; time runs from 0 to the sum of the durations (eq 55-60).
 
     Outside ``[0, duration]`` the reference holds its end position at rest (zero velocity
     and acceleration), so a controller asked for a time past the end is told to stop there.
@@ -205,7 +215,8 @@ class BezierSpline:
     def from_control_points(cls, control_points: Sequence[Sequence[Sequence[float]]],
                             durations: Sequence[float],
                             continuity: int | None = None) -> 'BezierSpline':
-        """Build a spline from the control points of each segment.
+        """
+        Build a spline from the control points of each segment.
 
         With ``continuity`` (0, 1 or 2) a later segment may list only its free points: the
         first ``continuity + 1`` points are then implied by eqs 56, 58 and 60. A segment that
@@ -242,7 +253,8 @@ class BezierSpline:
     @classmethod
     def from_waypoints(cls, waypoints: Sequence[Waypoint], durations: Sequence[float],
                        order: int = 5) -> 'BezierSpline':
-        """A spline through ``waypoints``, each segment designed at both ends (eq 52-54).
+        """
+        Design a spline through ``waypoints``, each segment at both ends (eq 52-54).
 
         Neighbouring segments share position, heading, speed, angular speed and
         acceleration at their common waypoint, so the spline is C2 in time (eq 55-60).
@@ -277,7 +289,8 @@ class BezierSpline:
 
 
 class ProjectedReference:
-    """A floor-frame spline seen through a homography: the rational BB curve of eq 61.
+    """
+    A floor-frame spline seen through a homography: the rational BB curve of eq 61.
 
     With ``h(t) = H [r(t); 1]`` the image point is ``p = h_12 / h_3``; its derivatives follow
     from the quotient rule, ``pdot = (hdot_12 - p hdot_3) / h_3`` and

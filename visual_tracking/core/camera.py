@@ -1,4 +1,5 @@
-"""Ground-plane camera model: the homography between floor and image (paper, section 2.2).
+"""
+Ground-plane camera model: the homography between floor and image (paper, section 2.2).
 
 Conventions
 -----------
@@ -33,7 +34,8 @@ def _as_points(points: np.ndarray, name: str) -> np.ndarray:
 
 
 def validate_homography(homography: np.ndarray) -> np.ndarray:
-    """Return ``homography`` as a float 3x3 array, unchanged.
+    """
+    Return ``homography`` as a float 3x3 array, unchanged.
 
     Raises :class:`HomographyError` if it is not 3x3, not finite or (numerically) singular.
     """
@@ -49,7 +51,8 @@ def validate_homography(homography: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class GroundPlaneCamera:
-    """A camera that sees the floor plane through the homography ``H`` (eqs 4-7, 12).
+    """
+    A camera that sees the floor plane through the homography ``H`` (eqs 4-7, 12).
 
     ``H`` is defined up to scale; its sign must make the depth ``lambda = h3^T p_w`` positive
     on the visible floor, as ``S [r1 r2 t]`` of eq 4 does (``estimate_homography`` and
@@ -78,7 +81,8 @@ class GroundPlaneCamera:
         return floor @ h3[:2] + h3[2]
 
     def project(self, floor_point: np.ndarray) -> np.ndarray:
-        """Image point(s) in px of floor point(s) in m (eq 6).
+        """
+        Image point(s) in px of floor point(s) in m (eq 6).
 
         Raises :class:`HomographyError` if a point lies on or behind the camera's
         horizon (``lambda <= 0``): such a point has no image.
@@ -100,7 +104,8 @@ class GroundPlaneCamera:
                 (h[1][0] * x + h[1][1] * y + h[1][2]) / depth)
 
     def back_project(self, image_point: np.ndarray) -> np.ndarray:
-        """Floor point(s) in m seen at image point(s) in px (inverse of eq 6).
+        """
+        Floor point(s) in m seen at image point(s) in px (inverse of eq 6).
 
         Raises :class:`HomographyError` if the pixel looks at or above the horizon, so that
         its ray never meets the floor in front of the camera.
@@ -114,7 +119,8 @@ class GroundPlaneCamera:
         return floor
 
     def jacobian(self, image_point: np.ndarray) -> np.ndarray:
-        """Image Jacobian ``F = d(u, v) / d(x, y)`` at one image point (eq 7), px/m, 2x2.
+        """
+        Image Jacobian ``F = d(u, v) / d(x, y)`` at one image point (eq 7), px/m, 2x2.
 
         Eq 7 in the paper prints the prefactor as ``1 / p_w^T (h3 h2^T - h1 h3^T)``; the
         derivative of eq 6 has ``1 / (h3^T p_w)^2`` there instead. Dividing the numerator
@@ -136,7 +142,8 @@ class GroundPlaneCamera:
 
     def jacobian_entries(self, image_point: np.ndarray,
                          image_velocity: np.ndarray) -> tuple[float, ...]:
-        """Row-major entries of ``F`` then ``dF/dt``, in scalars for the control step.
+        """
+        Row-major entries of ``F`` then ``dF/dt``, in scalars for the control step.
 
         With ``F = M / lambda``, ``M_ij = h_ij - p_i h_3j``: ``dM_ij/dt = -pdot_i h_3j`` and
         ``dlambda/dt = h3[:2]^T F^{-1} pdot``, so ``dF/dt = (dM/dt - F dlambda/dt) / lambda``.
@@ -164,7 +171,8 @@ class GroundPlaneCamera:
         return np.linalg.solve(self.jacobian(image_point), velocity)
 
     def heading(self, image_point: np.ndarray, image_velocity: np.ndarray) -> np.ndarray:
-        """Floor heading ``phi`` in rad of a robot moving forward with image velocity (eq 12).
+        """
+        Floor heading ``phi`` in rad of a robot moving forward with image velocity (eq 12).
 
         Eq 12 gives ``tan(phi)`` as a ratio of the components of ``adj(F) pdot``; the
         ratio loses the quadrant (and ``adj(F) = det(F) F^{-1}`` flips it when the image is
@@ -178,7 +186,8 @@ def homography_from_camera(
     intrinsics: np.ndarray, position: np.ndarray, look_at: np.ndarray,
     up: np.ndarray = (0.0, 1.0, 0.0),
 ) -> np.ndarray:
-    """Floor -> image homography ``H = S [r1 r2 t]`` of a pinhole camera (eqs 3-4).
+    """
+    Floor -> image homography ``H = S [r1 r2 t]`` of a pinhole camera (eqs 3-4).
 
     ``intrinsics`` is ``S`` (3x3, px), ``position`` the camera centre and ``look_at`` the
     floor point on its optical axis (both m, floor is ``z = 0``); ``up`` is the floor
@@ -229,7 +238,8 @@ class HomographyEstimate:
 
 
 def estimate_homography(image_points: np.ndarray, floor_points: np.ndarray) -> HomographyEstimate:
-    """Fit the floor -> image homography to >= 4 point pairs (OpenCV DLT + refinement).
+    """
+    Fit the floor -> image homography to >= 4 point pairs (OpenCV DLT + refinement).
 
     ``image_points`` (N x 2, px) and ``floor_points`` (N x 2, m) correspond row by row.
     Raises ``ValueError`` for fewer than 4 pairs, duplicated points, or a degenerate set
@@ -269,7 +279,8 @@ def _normalising_transform(points: np.ndarray) -> np.ndarray:
 
 
 def _dlt_null_space_dimension(image: np.ndarray, floor: np.ndarray) -> int:
-    """Dimension of the null space of the (normalised) DLT system for H.
+    """
+    Dimension of the null space of the (normalised) DLT system for H.
 
     A homography is determined exactly when it is 1; collinear configurations raise it.
     """

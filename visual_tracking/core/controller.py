@@ -1,4 +1,5 @@
-"""The visual servo controller of Fig. 2: estimator, error MPC and compensator in one step.
+"""
+The visual servo controller of Fig. 2: estimator, error MPC and compensator in one step.
 
 Per sample ``k`` (time ``t_k = k Ts``)::
 
@@ -52,7 +53,8 @@ class ControlStep:
 
 
 class SampledReference:
-    """The reference on the sample grid ``t_k = k Ts``, evaluated once for all samples.
+    """
+    The reference on the sample grid ``t_k = k Ts``, evaluated once for all samples.
 
     A spline evaluation costs tens of microseconds; the control step only needs the grid.
     Samples past the grid (after the end) are evaluated on demand, where the reference
@@ -79,7 +81,8 @@ class SampledReference:
 
 
 class VisualServoController:
-    """Tracks ``reference`` (image frame) with a robot seen through ``camera``.
+    """
+    Tracks ``reference`` (image frame) with a robot seen through ``camera``.
 
     ``camera`` is the homography the controller *believes*, which may differ from the true
     one. :meth:`start` initialises the states from the first measurement; :meth:`correct`
@@ -101,7 +104,8 @@ class VisualServoController:
         self._samples: SampledReference | None = None
 
     def start(self, measured_position: np.ndarray, sample: int = 0) -> None:
-        """Begin tracking at ``sample`` with the robot seen at ``measured_position`` (px).
+        """
+        Begin tracking at ``sample`` with the robot seen at ``measured_position`` (px).
 
         The states start as the paper's simulation does: the compensator's ``zeta(0)`` is the
         reference's initial floor speed, the heading the reference's initial floor heading,

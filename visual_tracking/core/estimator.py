@@ -1,4 +1,5 @@
-"""Kalman filter for image measurements that arrive ``d`` samples late (paper, eqs 33-40).
+"""
+Kalman filter for image measurements that arrive ``d`` samples late (paper, eqs 33-40).
 
 Each image axis is the double integrator ``x(k+1) = A x(k) + B u(k)``, ``x = [p, pdot]``
 (px, px/s), ``u`` the linearised input (px/s^2), held over a sample, and ``y = C x``
@@ -35,7 +36,8 @@ _TIME_TOLERANCE = 1e-9
 
 
 class DelayedKalmanFilter:
-    """Delayed-measurement Kalman filter on ``[u, udot]`` and ``[v, vdot]``.
+    """
+    Delayed-measurement Kalman filter on ``[u, udot]`` and ``[v, vdot]``.
 
     ``measurement_variance`` is ``N`` (px^2, per axis), ``process_covariance`` the diagonal
     of ``V`` (px^2, px^2/s^2, per sample, entering through ``F = I``), ``initial_covariance``
@@ -88,7 +90,8 @@ class DelayedKalmanFilter:
         return math.floor(time / self.sample_time + _TIME_TOLERANCE)
 
     def record_input(self, sample: int, acceleration: np.ndarray) -> None:
-        """Remember the input ``u(sample)`` (px/s^2 per axis) held over that sample.
+        """
+        Remember the input ``u(sample)`` (px/s^2 per axis) held over that sample.
 
         Samples skipped since the last recorded one held the previous input, as the robot
         keeps its last command.
@@ -106,7 +109,8 @@ class DelayedKalmanFilter:
         return self.correct_at(int(sample) * self.sample_time, measurement)
 
     def correct_at(self, time: float, measurement: np.ndarray) -> bool:
-        """Use the image position (px) measured at ``time`` (s); False if it is too old.
+        """
+        Use the image position (px) measured at ``time`` (s); False if it is too old.
 
         Too old means before the delayed estimate, a second measurement of the instant
         already corrected, or more than ``max_delay_steps`` samples before the newest input.
@@ -133,7 +137,8 @@ class DelayedKalmanFilter:
         return np.array([pu, pv]), np.array([vu, vv])
 
     def present_state(self, sample: int) -> tuple[float, float, float, float]:
-        """:meth:`present` as scalars ``(u, v, udot, vdot)``, for the control step.
+        """
+        :meth:`present` as scalars ``(u, v, udot, vdot)``, for the control step.
 
         If no measurement came for more than ``max_delay_steps`` samples, the delayed estimate
         is first carried forward by prediction alone, so it never falls further behind.
@@ -148,7 +153,8 @@ class DelayedKalmanFilter:
         return self.covariance_at(int(sample) * self.sample_time)
 
     def state_at(self, time: float) -> tuple[float, float, float, float]:
-        """Predicted ``(u, v, udot, vdot)`` at ``time`` (s), not before the delayed estimate.
+        """
+        Predicted ``(u, v, udot, vdot)`` at ``time`` (s), not before the delayed estimate.
 
         Raises ``ValueError`` for a time before the newest measurement used.
         """
@@ -205,7 +211,8 @@ class DelayedKalmanFilter:
             del self._inputs[old]
 
     def _update(self, measured_u: float, measured_v: float) -> None:
-        """Correct the delayed estimate with ``y = C x + n`` (eqs 33-35).
+        """
+        Correct the delayed estimate with ``y = C x + n`` (eqs 33-35).
 
         Eq 35 prints the innovation covariance as ``C P(k_d|k) C + N``; it is the prior's,
         ``C P(k_d|k-1) C^T + N``, as used here.

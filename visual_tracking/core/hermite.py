@@ -1,4 +1,5 @@
-"""A reference given by samples of position, velocity and acceleration (quintic Hermite).
+"""
+A reference given by samples of position, velocity and acceleration (quintic Hermite).
 
 This is how a reference travels between nodes: the trajectory node samples its spline at
 knots, the controller rebuilds it here. On each knot interval the quintic with the given
@@ -26,7 +27,8 @@ _QUINTIC = np.array([
 
 
 class HermiteReference:
-    """Quintic Hermite interpolation through knots ``(t_i, p_i, pdot_i, pddot_i)``.
+    """
+    Quintic Hermite interpolation through knots ``(t_i, p_i, pdot_i, pddot_i)``.
 
     Outside ``[t_0, t_N]`` the reference holds the nearest end point at rest, like
     :class:`~visual_tracking.core.bezier.BezierSpline`. ``duration`` is ``t_N``.

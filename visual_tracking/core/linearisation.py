@@ -1,4 +1,5 @@
-"""Flatness-based dynamic compensator that makes the robot a double integrator in the image.
+"""
+Flatness-based dynamic compensator that makes the robot a double integrator in the image.
 
 Paper, section 3.1. With the integrator state ``zeta = v`` the image acceleration is
 (eq 9-10)::
@@ -17,8 +18,8 @@ is implemented. All terms come from the image position and velocity (``alpha(p, 
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 
 import numpy as np
 
@@ -36,7 +37,8 @@ class CompensatorOutput:
 
 
 class DynamicCompensator:
-    """Eq 11 with its integrator ``zeta`` (m/s), advanced by forward Euler over a sample.
+    """
+    Eq 11 with its integrator ``zeta`` (m/s), advanced by forward Euler over a sample.
 
     ``zeta`` is the commanded speed, so it is held constant over a sample, like the command
     itself. T is singular at ``zeta = 0``: below ``min_speed`` (m/s) in magnitude, ``T`` is
@@ -60,7 +62,8 @@ class DynamicCompensator:
 
     def command(self, image_position: np.ndarray, image_velocity: np.ndarray,
                 image_acceleration: np.ndarray) -> CompensatorOutput:
-        """``(v, omega)`` that realise the image acceleration ``u`` (px/s^2) now (eq 11).
+        """
+        ``(v, omega)`` that realise the image acceleration ``u`` (px/s^2) now (eq 11).
 
         ``image_position`` (px) and ``image_velocity`` (px/s) are the estimated states.
         Does not change ``zeta``; call :meth:`advance` once the command is applied.

@@ -6,7 +6,8 @@ import numpy as np
 
 
 def tracking_errors(reference: np.ndarray, position: np.ndarray) -> dict[str, float]:
-    """``SSE = sqrt(sum e_u^2 + e_v^2)`` and ``SAE = sum sqrt(e_u^2 + e_v^2)`` (eq 64), px.
+    """
+    ``SSE = sqrt(sum e_u^2 + e_v^2)`` and ``SAE = sum sqrt(e_u^2 + e_v^2)`` (eq 64), px.
 
     ``reference`` and ``position`` are K x 2 image points at the samples ``k = 1..K``.
     """
@@ -23,7 +24,7 @@ def input_effort(command: np.ndarray) -> tuple[float, float]:
 
 def paper_metrics(reference: np.ndarray, position: np.ndarray, linear_velocity: np.ndarray,
                   angular_velocity: np.ndarray) -> dict[str, float]:
-    """The six criteria of Tables 1-3: SSE, SAE (px), SSdU/SAdU of v (m/s) and omega (1/s)."""
+    """Compute the criteria of Tables 1-3: SSE, SAE (px), SSdU/SAdU of v (m/s), omega (1/s)."""
     metrics = tracking_errors(reference, position)
     metrics['SSdU_v'], metrics['SAdU_v'] = input_effort(linear_velocity)
     metrics['SSdU_w'], metrics['SAdU_w'] = input_effort(angular_velocity)

@@ -1,4 +1,5 @@
-"""Analytic error model-predictive control of the double integrator (paper, eqs 17-32).
+"""
+Analytic error model-predictive control of the double integrator (paper, eqs 17-32).
 
 Each image axis has the error model ``eps(k+1) = A eps(k) + B u_B(k)`` (eq 17-19) with
 ``eps = x_r - x``, ``x = [p, pdot]``. The plant input is ``u = u_r - u_B``: the reference's
@@ -14,7 +15,7 @@ from visual_tracking.core.validation import require_finite, require_positive
 
 
 def error_model(sample_time: float) -> tuple[np.ndarray, np.ndarray]:
-    """``A`` and ``B`` of the discrete error model (eq 19), exact for a held input."""
+    """Return ``A``, ``B`` of the discrete error model (eq 19), exact for a held input."""
     ts = require_positive(sample_time, 'sample_time')
     return np.array([[1.0, ts], [0.0, 1.0]]), np.array([[0.5 * ts * ts], [ts]])
 
@@ -33,7 +34,8 @@ def prediction_matrices(a_matrix: np.ndarray, b_matrix: np.ndarray,
 
 
 class ErrorMPC:
-    """Receding-horizon law of eq 32 for horizon ``h`` and the weights of eq 20.
+    """
+    Receding-horizon law of eq 32 for horizon ``h`` and the weights of eq 20.
 
     ``state_weight`` is the diagonal of ``Q`` (on position and velocity error, per step
     ``1..h``), ``input_weight`` is ``R``, ``reference_model`` the diagonal of ``A_r`` (eq 31);
@@ -61,8 +63,8 @@ class ErrorMPC:
         self.a_r_bar = np.vstack([np.linalg.matrix_power(a_r, i + 1) for i in range(self.horizon)])
         hessian = self.b_bar.T @ self.q_bar @ self.b_bar + self.r_bar
         # eq 32: u_bar = (B'QB + R)^-1 B'Q (A_r_bar - A_bar) eps(k|k).
-        self.sequence_gain = np.linalg.solve(hessian,
-                                             self.b_bar.T @ self.q_bar @ (self.a_r_bar - self.a_bar))
+        wanted = self.a_r_bar - self.a_bar
+        self.sequence_gain = np.linalg.solve(hessian, self.b_bar.T @ self.q_bar @ wanted)
         # Receding horizon: only u_B(k|k) is applied.
         self.gain = self.sequence_gain[0].copy()
         self._gain_position, self._gain_velocity = self.gain.tolist()

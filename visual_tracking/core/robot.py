@@ -9,7 +9,8 @@ import numpy as np
 
 def integrate_unicycle(pose: np.ndarray, linear_velocity: float, angular_velocity: float,
                        duration: float) -> np.ndarray:
-    """Pose ``[x, y, phi]`` (m, m, rad) after holding ``(v, omega)`` for ``duration`` s.
+    """
+    Pose ``[x, y, phi]`` (m, m, rad) after holding ``(v, omega)`` for ``duration`` s.
 
     Exact solution of eq 2 for constant inputs: the robot moves along a circular arc, whose
     chord has length ``v T sinc(omega T / 2)`` and points along the mid-arc heading

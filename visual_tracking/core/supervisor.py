@@ -1,4 +1,5 @@
-"""The controller as a robot should run it: timing, gating, limits and safe stops.
+"""
+The controller as a robot should run it: timing, gating, limits and safe stops.
 
 :class:`TrackingSupervisor` wraps :class:`~visual_tracking.core.controller.VisualServoController`
 for a live system where measurements arrive with capture stamps on a clock, the reference
@@ -25,9 +26,9 @@ keeps the robot safe (no ROS here, so the rules are tested without DDS):
 
 from __future__ import annotations
 
-import math
 from collections import Counter
 from dataclasses import dataclass, field
+import math
 from typing import Optional
 
 import numpy as np
@@ -157,7 +158,7 @@ class TrackingSupervisor:
     # The control tick -------------------------------------------------------------------
 
     def tick(self, now: float) -> Optional[Output]:
-        """The command for the sample at clock time ``now``; None when nothing is commanded."""
+        """Decide the command at clock time ``now``; None when nothing is commanded."""
         if self.reference is None or self.start_time is None:
             return self._stop_or_idle('idle')
         sample = round((now - self.start_time) / self.config.sample_time)
@@ -211,7 +212,8 @@ class TrackingSupervisor:
             self.controller.compensator.zeta = self._command[0]
 
     def _feed(self, sample: int) -> bool:
-        """Correct the estimator with every measurement captured up to this sample's time.
+        """
+        Correct the estimator with every measurement captured up to this sample's time.
 
         Returns whether any was used. After ``max_consecutive_outliers`` gated measurements
         in a row the next one is used regardless: a run of "outliers" means the estimate, not

@@ -1,4 +1,5 @@
-"""camera_node: finds the robot's marker in each image and publishes its pixel pose.
+"""
+camera_node: finds the robot's marker in each image and publishes its pixel pose.
 
 Input: ``image_raw`` (sensor_msgs/Image, sensor-data QoS) when ``source`` is ``topic``;
 otherwise frames captured here from an OpenCV source (a device index such as ``0``, a video
@@ -206,7 +207,7 @@ def main(args=None) -> None:
         pass
     except (ValueError, ParameterException) as error:
         print(f'camera_node: {error}')
-        raise SystemExit(2)
+        raise SystemExit(2) from None
     finally:
         if node is not None:
             node.destroy_node()

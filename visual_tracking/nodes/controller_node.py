@@ -1,4 +1,5 @@
-"""controller_node: image-based visual servoing of the robot (paper, section 3).
+"""
+controller_node: image-based visual servoing of the robot (paper, section 3).
 
 Subscribes ``marker_pose`` (geometry_msgs/PoseWithCovarianceStamped, px, stamped with the
 capture time) and ``reference`` (trajectory_msgs/MultiDOFJointTrajectory from
@@ -244,7 +245,7 @@ def main(args=None) -> None:
         pass
     except (ValueError, ParameterException) as error:
         print(f'controller_node: {error}')
-        raise SystemExit(2)
+        raise SystemExit(2) from None
     finally:
         if node is not None:
             if rclpy.ok():

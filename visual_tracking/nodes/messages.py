@@ -1,4 +1,5 @@
-"""Packing core values into standard ROS messages and back (no mathematics here).
+"""
+Packing core values into standard ROS messages and back (no mathematics here).
 
 Pixel-space poses break REP 103's SI rule, as it allows when documented: in ``marker_pose``
 ``position.x, position.y`` are the image ``u, v`` in px (``z = 0``), the orientation is the
@@ -10,11 +11,11 @@ from __future__ import annotations
 import math
 from typing import Optional
 
-import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import (PoseStamped, PoseWithCovarianceStamped, Quaternion, Transform,
                                Twist)
 from nav_msgs.msg import Path
+import numpy as np
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
 from visual_tracking.core.hermite import HermiteReference
@@ -26,7 +27,7 @@ IMAGE_JOINT = 'image'
 
 
 def stamp_to_seconds(stamp: Time) -> float:
-    """A ``builtin_interfaces/Time`` as float seconds."""
+    """Convert a ``builtin_interfaces/Time`` to float seconds."""
     return stamp.sec + stamp.nanosec * 1e-9
 
 
@@ -73,7 +74,8 @@ def marker_pose_message(stamp: Time, frame_id: str, image_point: tuple[float, fl
 
 def reference_message(reference, knots: np.ndarray, start: Optional[Time],
                       frame_id: str) -> MultiDOFJointTrajectory:
-    """The reference sampled at ``knots`` (s): positions px, velocities px/s, accel px/s^2.
+    """
+    Sample the reference at ``knots`` (s): positions px, velocities px/s, accel px/s^2.
 
     ``header.stamp`` is the time at which ``t = 0`` of the reference is (zero: not started).
     """

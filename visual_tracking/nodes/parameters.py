@@ -1,4 +1,5 @@
-"""Declaring and validating node parameters the ros2/demos way, from one table per node.
+"""
+Declaring and validating node parameters the ros2/demos way, from one table per node.
 
 Each node lists :class:`ParameterSpec` entries; :func:`declare` turns them into declared
 parameters with a ``ParameterDescriptor`` (description, range, read-only) and registers a
@@ -8,8 +9,8 @@ of the wrong length, or refused by the spec's own check.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 from typing import Any, Callable, Optional, Sequence
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
@@ -20,7 +21,8 @@ from rclpy.parameter import Parameter
 
 @dataclass(frozen=True)
 class ParameterSpec:
-    """One parameter: name, default (its type fixes the parameter type), and its rules.
+    """
+    One parameter: name, default (its type fixes the parameter type), and its rules.
 
     ``minimum``/``maximum`` bound a number, or every element of a number array;
     ``length`` fixes an array's length; ``check`` returns a reason to refuse a value, or None.
@@ -36,7 +38,7 @@ class ParameterSpec:
     check: Optional[Callable[[Any], Optional[str]]] = None
 
     def descriptor(self) -> ParameterDescriptor:
-        """The descriptor shown by ``ros2 param describe``."""
+        """Build the descriptor shown by ``ros2 param describe``."""
         descriptor = ParameterDescriptor(description=self.description, read_only=self.read_only)
         constraints = []
         if self.length is not None:
@@ -78,7 +80,8 @@ class ParameterSpec:
 
 def declare(node: Node, specs: Sequence[ParameterSpec],
             apply: Optional[Callable[[dict], None]] = None) -> dict:
-    """Declare ``specs`` on ``node`` and return their current values by name.
+    """
+    Declare ``specs`` on ``node`` and return their current values by name.
 
     Values loaded from a parameter file are checked like runtime changes: a bad one raises
     ``ValueError`` naming the parameter, so a node never starts misconfigured. Later changes

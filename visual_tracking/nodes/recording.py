@@ -1,4 +1,5 @@
-"""Recording topics to an MCAP file that Foxglove and rosbag2 open (ros2msg schemas, CDR).
+"""
+Recording topics to an MCAP file that Foxglove and rosbag2 open (ros2msg schemas, CDR).
 
 rosbag2's own writer is not available from PyPI; this writes the same layout with the
 ``mcap`` library: one ``ros2msg`` schema per message type (its ``.msg`` text with the
@@ -8,9 +9,9 @@ definitions it depends on appended, as rosbag2 does) and CDR-serialised messages
 from __future__ import annotations
 
 import os
+from pathlib import Path
 import re
 import sys
-from pathlib import Path
 
 from mcap.writer import Writer
 from rclpy.serialization import serialize_message
@@ -37,7 +38,7 @@ def _message_file(package: str, name: str) -> Path:
 
 
 def _dependencies(package: str, text: str) -> list[tuple[str, str]]:
-    """The message types the fields of a ``.msg`` text refer to, as ``(package, name)``."""
+    """List the message types a ``.msg`` text refers to, as ``(package, name)``."""
     found = []
     for line in text.splitlines():
         tokens = line.split('#', 1)[0].split()
@@ -56,7 +57,7 @@ def _dependencies(package: str, text: str) -> list[tuple[str, str]]:
 
 
 def message_definition(type_name: str) -> str:
-    """The ``ros2msg`` schema text of ``pkg/msg/Type`` with its dependencies appended."""
+    """Return the ``ros2msg`` schema of ``pkg/msg/Type`` with its dependencies appended."""
     package, _, name = type_name.split('/')
     main = _message_file(package, name).read_text()
     seen, order, queue = {(package, name)}, [], _dependencies(package, main)

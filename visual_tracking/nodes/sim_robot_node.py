@@ -1,4 +1,5 @@
-"""sim_robot_node: a simulated robot and overhead camera, so the loop runs without hardware.
+"""
+sim_robot_node: a simulated robot and overhead camera, so the loop runs without hardware.
 
 The robot integrates the unicycle (eq 2) under the last ``cmd_vel`` (zero after
 ``cmd_timeout``, like diff_drive_controller). The camera sees it through the TRUE homography:
@@ -19,7 +20,8 @@ from __future__ import annotations
 
 import math
 
-from geometry_msgs.msg import PointStamped, PoseStamped, Twist, TwistStamped
+from geometry_msgs.msg import (PointStamped, PoseStamped, PoseWithCovarianceStamped, Twist,
+                               TwistStamped)
 import numpy as np
 import rclpy
 from rclpy.clock import Clock, ClockType
@@ -29,7 +31,6 @@ from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock as ClockMessage
 from sensor_msgs.msg import Image
-from geometry_msgs.msg import PoseWithCovarianceStamped
 
 from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
 from visual_tracking.core.robot import integrate_unicycle
@@ -133,7 +134,7 @@ class SimRobotNode(Node):
             self._publish_clock()
 
     def parameters_changed(self, changed: dict) -> None:
-        """Accepted runtime changes take effect from the next step."""
+        """Take accepted runtime changes; they act from the next step."""
         self.parameters.update(changed)
 
     def _clock_seconds(self) -> float:
@@ -246,7 +247,7 @@ def main(args=None) -> None:
         pass
     except (ValueError, ParameterException) as error:
         print(f'sim_robot_node: {error}')
-        raise SystemExit(2)
+        raise SystemExit(2) from None
     finally:
         if node is not None:
             node.destroy_node()

@@ -1,4 +1,5 @@
-"""trajectory_node: serves a Bernstein-Bezier reference (eqs 41-61) to the controller.
+"""
+trajectory_node: serves a Bernstein-Bezier reference (eqs 41-61) to the controller.
 
 Publishes (latched, TRANSIENT_LOCAL depth 1, as nav2 does for maps and plans):
   ``reference``       trajectory_msgs/MultiDOFJointTrajectory, the reference sampled at knots
@@ -15,6 +16,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Optional
 
+from nav_msgs.msg import Path as PathMessage
 import numpy as np
 import rclpy
 from rclpy.exceptions import ParameterException
@@ -22,7 +24,6 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
-from nav_msgs.msg import Path as PathMessage
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
@@ -49,7 +50,7 @@ def resolve_trajectory_file(name: str) -> Path:
 
 
 def load_reference(name: str, homography: list[float]):
-    """The image-frame reference of a trajectory file (its ``trajectory`` section)."""
+    """Load the image-frame reference of a trajectory file (its ``trajectory`` section)."""
     path = resolve_trajectory_file(name)
     document = load_yaml(path)
     if isinstance(document, dict) and 'trajectory' in document:
@@ -170,7 +171,7 @@ def main(args=None) -> None:
         pass
     except (ScenarioError, ValueError, ParameterException) as error:
         print(f'trajectory_node: {error}')
-        raise SystemExit(2)
+        raise SystemExit(2) from None
     finally:
         if node is not None:
             node.destroy_node()

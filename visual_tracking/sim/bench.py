@@ -1,4 +1,5 @@
-"""``vt-bench``: cost of one controller step and of a whole simulated run.
+"""
+``vt-bench``: cost of one controller step and of a whole simulated run.
 
 The controller step (estimator + MPC + compensator, ``correct`` and ``step``) is timed on
 the paper's scenario, sample by sample, and compared with the same step whose MPC input is
@@ -11,8 +12,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 from pathlib import Path
+import time
 from typing import Sequence
 
 import numpy as np
@@ -26,7 +27,7 @@ from visual_tracking.sim.simulator import Experiment, simulate
 
 
 def numerical_gain_mpc(mpc: ErrorMPC) -> ErrorMPC:
-    """A copy of ``mpc`` whose feedback minimises eq 28 numerically at every call."""
+    """Copy ``mpc`` into one whose feedback minimises eq 28 numerically at every call."""
 
     class NumericalMPC(ErrorMPC):
         def feedback(self, position_error: float, velocity_error: float) -> float:
@@ -53,7 +54,8 @@ def numerical_gain_mpc(mpc: ErrorMPC) -> ErrorMPC:
 
 def time_controller_steps(experiment: Experiment, runs: int, numerical: bool = False,
                           seed: int = 0) -> tuple[np.ndarray, float]:
-    """Per-step wall times (s) of ``correct`` + ``step``, and the largest command gap.
+    """
+    Per-step wall times (s) of ``correct`` + ``step``, and the largest command gap.
 
     The gap compares the numerical-QP controller with the analytic one on the same
     measurements (0 when ``numerical`` is False).
@@ -111,15 +113,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         'simulated_seconds_per_run': experiment.sample_count * experiment.controller.sample_time,
         'whole_run_median_ms': float(np.median(run_times) * 1e3),
     }
-    print(f"controller step (estimator + MPC + compensator): median "
-          f"{figures['controller_step_median_us']:.1f} us, p99 "
-          f"{figures['controller_step_p99_us']:.1f} us over {figures['steps_timed']} steps")
-    print(f"same step with the QP solved numerically: median "
-          f"{figures['numerical_qp_step_median_us']:.1f} us "
-          f"({figures['speedup_vs_numerical_qp']:.0f}x slower; largest command gap "
-          f"{gap:.2e})")
-    print(f"whole {figures['simulated_seconds_per_run']:.1f} s run simulated: median "
-          f"{figures['whole_run_median_ms']:.2f} ms")
+    step, p99 = figures['controller_step_median_us'], figures['controller_step_p99_us']
+    numerical, speedup = figures['numerical_qp_step_median_us'], figures['speedup_vs_numerical_qp']
+    run_ms, simulated = figures['whole_run_median_ms'], figures['simulated_seconds_per_run']
+    print(f'controller step (estimator + MPC + compensator): median {step:.1f} us, '
+          f'p99 {p99:.1f} us over {analytic_steps.size} steps')
+    print(f'same step with the QP solved numerically: median {numerical:.1f} us '
+          f'({speedup:.0f}x slower; largest command gap {gap:.2e})')
+    print(f'whole {simulated:.1f} s run simulated: median {run_ms:.2f} ms')
     print(json.dumps(figures))
     if args.json:
         Path(args.json).write_text(json.dumps(figures, indent=2))

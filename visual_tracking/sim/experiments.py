@@ -1,4 +1,5 @@
-"""The paper's three simulation experiments (section 5, Tables 1-3) on a scenario.
+"""
+The paper's three simulation experiments (section 5, Tables 1-3) on a scenario.
 
 Each experiment varies one thing of the scenario and repeats every variant with seeds
 ``seed, seed + 1, ...``; a row of a table is the mean of the metrics over the repeats.
@@ -12,7 +13,7 @@ from typing import Callable
 
 import numpy as np
 
-from visual_tracking.core.camera import GroundPlaneCamera, estimate_homography
+from visual_tracking.core.camera import estimate_homography, GroundPlaneCamera
 from visual_tracking.sim.simulator import Experiment, simulate, SimulationResult
 
 METRIC_NAMES = ('SSE', 'SAE', 'SSdU_v', 'SAdU_v', 'SSdU_w', 'SAdU_w')
@@ -65,7 +66,8 @@ class Variant:
 def perturbed_homographies(camera: GroundPlaneCamera, image_size: tuple[int, int],
                            count: int, corner_deviation: float,
                            rng: np.random.Generator) -> list[np.ndarray]:
-    """Homographies as a calibration with errors would give them (Fig. 3b).
+    """
+    Homographies as a calibration with errors would give them (Fig. 3b).
 
     The image corners of the visible floor are displaced by Gaussian errors of
     ``corner_deviation`` px and a homography is fitted to the displaced corners and the

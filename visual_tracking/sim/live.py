@@ -1,4 +1,5 @@
-"""The supervised loop on clock time, with a camera of its own rate and injected faults.
+"""
+The supervised loop on clock time, with a camera of its own rate and injected faults.
 
 Where :mod:`visual_tracking.sim.simulator` reproduces the paper's discrete experiment, this
 runs what the ROS nodes run: a camera capturing frames at ``frame_rate`` that reach the
@@ -10,9 +11,9 @@ out-of-order and duplicated stamps), with the true robot pose known throughout.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 import heapq
 import math
-from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -67,7 +68,8 @@ def run_live(experiment: Experiment, rng: np.random.Generator, faults: Faults = 
              frame_rate: float = 30.0, latency: float = 0.2, start_time: float = 1.0,
              limits: CommandLimits = CommandLimits(), safety: SafetyConfig = SafetyConfig(),
              extra_time: float = 1.0) -> LiveRun:
-    """Run ``experiment`` through the supervisor on a clock starting at 0 s.
+    """
+    Run ``experiment`` through the supervisor on a clock starting at 0 s.
 
     The robot rests at its initial pose until the reference starts at ``start_time``;
     frames are captured every ``1 / frame_rate`` s and delivered ``latency`` s later
@@ -105,8 +107,8 @@ def run_live(experiment: Experiment, rng: np.random.Generator, faults: Faults = 
             _, _, stamp, position = heapq.heappop(deliveries)
             supervisor.add_measurement(stamp, position, tick)
         output = supervisor.tick(tick)
-        command = (0.0, 0.0) if output is None else (output.linear_velocity,
-                                                      output.angular_velocity)
+        command = ((0.0, 0.0) if output is None
+                   else (output.linear_velocity, output.angular_velocity))
         run.time.append(tick)
         run.outputs.append(output)
         run.true_image.append(_true_image(experiment, pose, tick))
@@ -125,7 +127,7 @@ def _true_image(experiment: Experiment, pose: np.ndarray, time: float) -> tuple[
 
 def _frames(experiment: Experiment, pose: np.ndarray, capture: float, latency: float,
             faults: Faults, deviation: float, rng: np.random.Generator):
-    """The deliveries ``(arrival, stamp, position)`` caused by one captured frame."""
+    """List the deliveries ``(arrival, stamp, position)`` of one captured frame."""
     in_loss = faults.loss_start <= capture < faults.loss_start + faults.loss_duration
     if in_loss or rng.random() < faults.drop_probability:
         return []

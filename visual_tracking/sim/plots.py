@@ -27,7 +27,8 @@ def _image_axes(axes: plt.Axes, image_size: tuple[int, int]) -> None:
 def plot_runs(runs: Sequence[SimulationResult], path: str | Path, title: str,
               image_size: tuple[int, int] = (640, 480),
               quadrilaterals: Sequence[np.ndarray] = ()) -> None:
-    """Reference vs robot in the image, the extended inputs and ``(v, omega)`` over time.
+    """
+    Plot reference vs robot in the image, the extended inputs and ``(v, omega)``.
 
     All ``runs`` are overlaid, as in the paper's figures. ``quadrilaterals`` (image corners
     of the visible floor as each controller homography sees it) add the panel of Fig. 3b.
@@ -69,7 +70,7 @@ def plot_runs(runs: Sequence[SimulationResult], path: str | Path, title: str,
 
 
 def plot_recorded_run(run, path: str | Path, image_size: tuple[int, int] = (640, 480)) -> None:
-    """Reference vs robot in the image and the commands over time, of a recorded run."""
+    """Plot reference vs robot in the image and the commands of a recorded run."""
     reference, truth, commands = run.at_samples()
     figure, (image_axes, command_axes) = plt.subplots(1, 2, figsize=(11, 4.2))
     image_axes.plot(*reference.T, 'k--', linewidth=1.5, label='reference')

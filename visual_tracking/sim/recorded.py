@@ -34,7 +34,7 @@ class RecordedRun:
         return self.start_time + self.sample_time * np.arange(1, count + 1)
 
     def at_samples(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Reference, true image position (interpolated) and command in force, per sample."""
+        """Return reference, true image position and command in force, per sample."""
         instants = self.sample_instants()
         reference, _, _ = self.reference.evaluate(instants - self.start_time)
         truth = np.column_stack([np.interp(instants, self.truth_times, self.truth_image[:, i])
@@ -45,6 +45,6 @@ class RecordedRun:
         return reference, truth, commands
 
     def metrics(self) -> dict[str, float]:
-        """The six criteria of Tables 1-3 over the recorded run."""
+        """Compute the six criteria of Tables 1-3 over the recorded run."""
         reference, truth, commands = self.at_samples()
         return paper_metrics(reference, truth, commands[:, 0], commands[:, 1])

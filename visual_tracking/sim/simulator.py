@@ -1,4 +1,5 @@
-"""Closed loop of Fig. 2 in discrete time: true robot, true camera, noisy delayed measurements.
+"""
+Closed loop of Fig. 2 in discrete time: true robot, true camera, noisy delayed measurements.
 
 The controller sees only ``z(k) = H_true(q(k)) + n(k)``, delivered ``delay_steps`` samples
 late, and may believe a homography other than the true one (Table 1). Metrics compare the
@@ -60,7 +61,7 @@ class Experiment:
 
     @property
     def sample_count(self) -> int:
-        """Samples ``k = 0..K-1`` simulated: the duration (default: the reference's) over Ts."""
+        """Count the samples ``k = 0..K-1``: the duration (default: the reference's) over Ts."""
         duration = self.reference.duration if self.duration is None else self.duration
         return int(round(duration / self.controller.sample_time))
 
@@ -82,7 +83,8 @@ class SimulationResult:
 
 
 def simulate(experiment: Experiment, rng: np.random.Generator) -> SimulationResult:
-    """Run ``experiment`` once with measurement noise drawn from ``rng``.
+    """
+    Run ``experiment`` once with measurement noise drawn from ``rng``.
 
     Before the start the robot rests at ``initial_pose`` and is seen, so the controller
     starts from a (noisy) measurement of it; afterwards the measurement of sample ``k``

@@ -1,4 +1,5 @@
-"""vt-bench-detect: timing and accuracy of the marker detectors on synthetic frames.
+"""
+vt-bench-detect: timing and accuracy of the marker detectors on synthetic frames.
 
 Timing: median and 99th percentile per frame, single thread, at 640x480 and 1280x720, for
 the full-frame search, the tracking-window search and a plain full-resolution pipeline

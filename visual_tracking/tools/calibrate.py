@@ -1,4 +1,5 @@
-"""vt-calibrate: floor -> image homography from point pairs or ArUco tags, into a rig YAML.
+"""
+vt-calibrate: floor -> image homography from point pairs or ArUco tags, into a rig YAML.
 
 Point pairs: ``--points FILE``, a CSV with the header ``u,v,x,y`` (px, px, m, m) or a YAML
 list of ``{u, v, x, y}`` mappings (or ``[u, v, x, y]`` rows). ArUco: ``--aruco FILE`` maps

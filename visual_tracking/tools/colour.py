@@ -1,4 +1,5 @@
-"""vt-colour: suggest HSV thresholds for a colour marker from a region of a photo.
+"""
+vt-colour: suggest HSV thresholds for a colour marker from a region of a photo.
 
 The marker's pixels in the region ``--roi X Y W H`` (px) are separated from the grey floor
 by Otsu's threshold on saturation. Hue is circular: the hues are rotated so that their

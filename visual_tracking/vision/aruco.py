@@ -1,4 +1,5 @@
-"""ArUco tag detection (``cv2.aruco.ArucoDetector``, OpenCV >= 4.7 API): id, centre, heading.
+"""
+ArUco tag detection (``cv2.aruco.ArucoDetector``, OpenCV >= 4.7 API): id, centre, heading.
 
 The centre is the intersection of the tag's diagonals, which is the exact image of the
 tag's centre under perspective (a homography maps lines to lines), unlike the mean of the

@@ -1,4 +1,5 @@
-"""Colour-patch marker detection: the centre of the largest patch (paper, section 5).
+"""
+Colour-patch marker detection: the centre of the largest patch (paper, section 5).
 
 The full-frame search never converts the whole frame to HSV. It
 
@@ -94,7 +95,8 @@ class ColourPatchParameters:
 
 
 class ColourPatchDetector:
-    """Finds the centre of the largest gated colour patch (no heading).
+    """
+    Finds the centre of the largest gated colour patch (no heading).
 
     ``detect`` never raises for bad images: wrong dtype, channel count, size, or no marker
     give a :class:`~visual_tracking.vision.result.Detection` with ``found=False`` and a
@@ -158,7 +160,8 @@ class ColourPatchDetector:
 
     def _coarse_candidates(self, stats: np.ndarray, pixel_area: float
                            ) -> tuple[np.ndarray, np.ndarray]:
-        """Coarse components that could pass the gates, largest first, and area bounds (px).
+        """
+        Coarse components that could pass the gates, largest first, and area bounds (px).
 
         A coarse component of ``a`` px stands for between ``(sqrt(a) -/+ _EDGE_PX)^2`` coarse
         px of the full-resolution patch (its edge may fall anywhere between samples); times

@@ -1,4 +1,5 @@
-"""Corrections of a detected image point: lens distortion and marker height.
+"""
+Corrections of a detected image point: lens distortion and marker height.
 
 Order: undistort first (the floor homography ``H`` relates floor points to *ideal*,
 undistorted pixels), then correct for the marker's height.
@@ -29,7 +30,8 @@ from visual_tracking.vision.result import Detection
 
 def undistort_image_point(image_point: np.ndarray, camera_matrix: np.ndarray,
                           distortion: np.ndarray) -> np.ndarray:
-    """Ideal (undistorted) pixel(s) of distorted pixel(s) (..., 2), same camera matrix (px).
+    """
+    Ideal (undistorted) pixel(s) of distorted pixel(s) (..., 2), same camera matrix (px).
 
     ``distortion`` is OpenCV's coefficient vector ``(k1, k2, p1, p2[, k3, ...])``. Only the
     point is undistorted, not the image (``cv2.undistortPoints`` with ``P = camera_matrix``).
@@ -46,7 +48,8 @@ def undistort_image_point(image_point: np.ndarray, camera_matrix: np.ndarray,
 
 def camera_centre_from_homography(homography: np.ndarray, intrinsics: np.ndarray
                                   ) -> np.ndarray:
-    """Camera centre ``C`` (m, world frame) from ``H = s S [r1 r2 t]`` and ``S`` (eq 4).
+    """
+    Camera centre ``C`` (m, world frame) from ``H = s S [r1 r2 t]`` and ``S`` (eq 4).
 
     ``S^{-1} H`` is ``[r1 r2 t]`` up to the scale ``s``, fixed by ``|r1| = 1`` (the mean of
     ``|r1|`` and ``|r2|`` for robustness to an imperfect ``H``); ``r3 = r1 x r2`` and
@@ -66,7 +69,8 @@ def camera_centre_from_homography(homography: np.ndarray, intrinsics: np.ndarray
 
 def floor_image_point(image_point: np.ndarray, homography: np.ndarray,
                       camera_centre: np.ndarray, marker_height_m: float) -> np.ndarray:
-    """Image point(s) (px) of the floor point under a marker seen at ``image_point`` (px).
+    """
+    Image point(s) (px) of the floor point under a marker seen at ``image_point`` (px).
 
     ``homography`` is the floor -> image ``H``, ``camera_centre`` the camera centre (m) and
     ``marker_height_m`` the marker's height above the floor (m, below the camera). See the
@@ -86,7 +90,8 @@ def floor_image_point(image_point: np.ndarray, homography: np.ndarray,
 
 
 class PointCorrection:
-    """Undistortion and/or height correction applied to detections (positions and heading).
+    """
+    Undistortion and/or height correction applied to detections (positions and heading).
 
     The heading is corrected by mapping a point ``step_px`` ahead along it as well.
     """

@@ -1,4 +1,5 @@
-"""HSV colour thresholds, including red hues that wrap around 0.
+"""
+HSV colour thresholds, including red hues that wrap around 0.
 
 Hue is in OpenCV 8-bit units (degrees / 2, 0..179), saturation and value in 0..255, as
 ``cv2.cvtColor(..., cv2.COLOR_BGR2HSV)`` produces them. A range with ``hue_min > hue_max``
@@ -63,7 +64,7 @@ class HsvRange:
 
     @property
     def wraps(self) -> bool:
-        """True when the hue interval passes through 0 (red)."""
+        """Tell whether the hue interval passes through 0 (red)."""
         return self.hue_min > self.hue_max
 
     def bounds(self) -> list:

@@ -12,7 +12,8 @@ MIN_IMAGE_SIDE_PX = 8
 
 def prepare_bgr(image: object, expected_size: Sequence[int] | None = None
                 ) -> tuple[np.ndarray | None, str]:
-    """Return ``(array, '')`` for a usable ``H x W x 3`` uint8 BGR image, else ``(None, why)``.
+    """
+    Return ``(array, '')`` for a usable ``H x W x 3`` uint8 BGR image, else ``(None, why)``.
 
     ``expected_size`` is ``(width, height)`` in px when the detector was configured for one
     camera. Arrays whose pixels are not adjacent in memory (e.g. ``image[:, ::2]``) are
@@ -39,7 +40,8 @@ def prepare_bgr(image: object, expected_size: Sequence[int] | None = None
 
 def clip_window(window: Sequence[float], width: int, height: int
                 ) -> tuple[int, int, int, int] | None:
-    """Clip a search window ``(x0, y0, x1, y1)`` (px, x1/y1 exclusive) to the image.
+    """
+    Clip a search window ``(x0, y0, x1, y1)`` (px, x1/y1 exclusive) to the image.
 
     Returns integer bounds, or ``None`` when the window is non-finite or misses the image.
     """

@@ -1,4 +1,5 @@
-"""Conversion between ``sensor_msgs/Image`` fields and numpy BGR arrays, without cv_bridge.
+"""
+Conversion between ``sensor_msgs/Image`` fields and numpy BGR arrays, without cv_bridge.
 
 The functions take and return the plain message fields (``height``, ``width``, ``encoding``,
 ``step``, ``is_bigendian``, ``data``) so that this module needs no ROS import. ``step`` is
@@ -63,7 +64,8 @@ def _as_byte_array(data: object) -> np.ndarray:
 
 def image_fields_to_bgr(height: int, width: int, encoding: str, step: int, data: object,
                         is_bigendian: int = 0) -> np.ndarray:
-    """Decode ``sensor_msgs/Image`` fields into a new ``height x width x 3`` uint8 BGR array.
+    """
+    Decode ``sensor_msgs/Image`` fields into a new ``height x width x 3`` uint8 BGR array.
 
     Raises :class:`ImageFormatError` for an unknown encoding, non-positive size, a ``step``
     (bytes per row) smaller than ``width`` times the bytes per pixel, or a ``data`` length
@@ -97,7 +99,8 @@ def image_fields_to_bgr(height: int, width: int, encoding: str, step: int, data:
 
 
 def bgr_to_image_fields(image: np.ndarray, encoding: str = 'bgr8') -> dict:
-    """Encode a ``height x width x 3`` uint8 BGR array as ``sensor_msgs/Image`` fields.
+    """
+    Encode a ``height x width x 3`` uint8 BGR array as ``sensor_msgs/Image`` fields.
 
     Returns a dict with ``height``, ``width``, ``encoding``, ``is_bigendian`` (0), ``step``
     (unpadded, bytes per row) and ``data`` (bytes). Raises :class:`ImageFormatError` for an

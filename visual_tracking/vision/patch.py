@@ -1,4 +1,5 @@
-"""Full-resolution measurement of colour patches inside a search window.
+"""
+Full-resolution measurement of colour patches inside a search window.
 
 The centroid of a patch is the mean of its pixel coordinates (the first moments of the
 binary mask, pixel centres at integer coordinates). Shape gating rejects false patches:
@@ -96,7 +97,8 @@ def _elongation(component: np.ndarray) -> float:
 
 
 def label_components(mask: np.ndarray) -> tuple:
-    """8-connected components with stats (``cv2.connectedComponentsWithStats`` output).
+    """
+    8-connected components with stats (``cv2.connectedComponentsWithStats`` output).
 
     Grana's block-based algorithm is the fastest of OpenCV's on sparse masks here.
     """

@@ -1,4 +1,5 @@
-"""One frame in, one marker measurement out: detector + tracking mode + point correction.
+"""
+One frame in, one marker measurement out: detector + tracking mode + point correction.
 
 :class:`MarkerPipeline` is what the camera node runs per image. It is built from a flat
 :class:`PipelineConfig` (the camera node's parameters), so the same settings work from a
@@ -26,7 +27,8 @@ MARKER_TYPES = ('colour_patch', 'two_colour', 'aruco')
 
 @dataclass(frozen=True)
 class PipelineConfig:
-    """Detector settings; HSV triples are ``[hue 0..179, sat 0..255, val 0..255]``.
+    """
+    Detector settings; HSV triples are ``[hue 0..179, sat 0..255, val 0..255]``.
 
     ``hsv_min``/``hsv_max`` bound the (front) patch colour, ``rear_hsv_*`` the rear patch of a
     two-colour marker; a hue minimum above the maximum wraps through red. Areas are in px.
@@ -101,7 +103,7 @@ class MarkerPipeline:
                 np.asarray(config.camera_centre, dtype=float), config.marker_height)
 
     def process(self, image: np.ndarray) -> Detection:
-        """The marker in ``image`` (BGR uint8); never raises for a bad image."""
+        """Find the marker in ``image`` (BGR uint8); never raises for a bad image."""
         detection = (self.tracker.update(image) if self.tracker is not None
                      else self.detector.detect(image))
         if self.correction is not None:

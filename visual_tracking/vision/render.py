@@ -1,4 +1,5 @@
-"""Synthetic overhead-camera images of a floor with a marker, with exact ground truth.
+"""
+Synthetic overhead-camera images of a floor with a marker, with exact ground truth.
 
 The floor (grey, low-frequency texture, optional clutter patches) is rendered once through
 the floor -> image homography ``H`` and blurred once. Per frame only a window around the
@@ -136,7 +137,8 @@ def polygon_centroid(polygon: np.ndarray) -> np.ndarray:
 
 def similar_colour_clutter(colour_bgr: Sequence[int], region_m: Sequence[float],
                            count: int = 12, seed: int = 0) -> list:
-    """Clutter that a colour detector must reject, scattered over ``region_m``.
+    """
+    Clutter that a colour detector must reject, scattered over ``region_m``.
 
     ``region_m = (x_min, x_max, y_min, y_max)``. Cycles through: thin stripes and specks of
     the marker's own colour (caught by the HSV threshold, rejected by the shape and area
@@ -169,7 +171,8 @@ def similar_colour_clutter(colour_bgr: Sequence[int], region_m: Sequence[float],
 
 
 class SceneRenderer:
-    """Renders marker poses into ``image_size = (width, height)`` BGR frames through ``H``.
+    """
+    Renders marker poses into ``image_size = (width, height)`` BGR frames through ``H``.
 
     ``blur_sigma_px`` (Gaussian optics blur, px) and ``noise_sigma`` (grey levels) are fixed
     per renderer because the floor and the noise field are precomputed; ``gain`` and
@@ -222,7 +225,8 @@ class SceneRenderer:
         return self.camera.project(floor_points)
 
     def _paint(self, image: np.ndarray, layers: list) -> None:
-        """Blend polygons / warped textures into ``image`` in place.
+        """
+        Blend polygons / warped textures into ``image`` in place.
 
         ``layers`` holds ``(polygon_px, colour_bgr)`` or ``(texture, texture_to_image)``,
         where ``texture_to_image`` maps texture pixel coordinates to image px (3x3).
@@ -311,7 +315,8 @@ class SceneRenderer:
 
     def render(self, pose: Sequence[float], marker: Marker, gain: float = 1.0,
                offset: float = 0.0) -> RenderedFrame:
-        """Render the marker at floor pose ``(x, y, phi)`` (m, m, rad) with lighting applied.
+        """
+        Render the marker at floor pose ``(x, y, phi)`` (m, m, rad) with lighting applied.
 
         Each pixel is ``gain * radiance + offset + noise``, saturated to 0..255.
         """

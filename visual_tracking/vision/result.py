@@ -14,7 +14,8 @@ WINDOW = 'window'
 
 @dataclass(frozen=True)
 class Detection:
-    """A marker measurement in image coordinates (px; ``u`` right, ``v`` down).
+    """
+    A marker measurement in image coordinates (px; ``u`` right, ``v`` down).
 
     ``position`` is the image point of the marker (shape ``(2,)``, px, pixel centres at
     integer coordinates) or ``None`` when ``found`` is false, in which case ``reason`` says
@@ -39,7 +40,7 @@ class Detection:
 
     @property
     def lost(self) -> bool:
-        """True when the marker was not found."""
+        """Tell whether the marker was not found."""
         return not self.found
 
 

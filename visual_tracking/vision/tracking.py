@@ -1,4 +1,5 @@
-"""Tracking mode: after a lock, search only a window around the predicted marker position.
+"""
+Tracking mode: after a lock, search only a window around the predicted marker position.
 
 A window search costs a small fraction of a full-frame search. When the marker is not in
 the window (fast motion, occlusion, a bad prediction), the same frame is searched in full;
@@ -25,7 +26,8 @@ class WindowDetector(Protocol):
 
 
 class MarkerTracker:
-    """Window search around a prediction, full-frame fallback, explicit lock state.
+    """
+    Window search around a prediction, full-frame fallback, explicit lock state.
 
     The window is a square of half side ``window_scale * radius_px + motion_margin_px``
     about the prediction, where ``radius_px`` is the marker's image radius at the last
@@ -46,12 +48,12 @@ class MarkerTracker:
 
     @property
     def locked(self) -> bool:
-        """True after a detection, until a frame in which the marker was not found."""
+        """Tell whether locked: after a detection, until a frame without the marker."""
         return self._last is not None
 
     @property
     def last_detection(self) -> Detection | None:
-        """The last successful detection while locked, else None."""
+        """Return the last successful detection while locked, else None."""
         return self._last
 
     def reset(self) -> None:
@@ -60,7 +62,8 @@ class MarkerTracker:
 
     def update(self, image: np.ndarray, predicted_position: Sequence[float] | None = None
                ) -> Detection:
-        """Detect in ``image``; ``predicted_position`` (px) centres the window when locked.
+        """
+        Detect in ``image``; ``predicted_position`` (px) centres the window when locked.
 
         Without a (finite) prediction the window is centred on the last detection.
         ``Detection.search`` tells which search produced the result.

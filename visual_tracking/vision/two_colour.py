@@ -1,4 +1,5 @@
-"""Two-colour marker: a front and a rear colour patch give position and image heading.
+"""
+Two-colour marker: a front and a rear colour patch give position and image heading.
 
 The heading is the image angle ``atan2(dv, du)`` of the rear -> front centroid vector
 (rad; ``v`` points down, so positive angles turn clockwise on screen). The position is

@@ -1,0 +1,11 @@
+"""The ament pep257 docstring rules on the package."""
+
+from ament_pep257.main import main
+import pytest
+
+
+@pytest.mark.linter
+@pytest.mark.pep257
+def test_pep257():
+    rc = main(argv=['visual_tracking', 'test'])
+    assert rc == 0, 'Found code style errors / warnings'
