@@ -18,7 +18,7 @@ sim_robot_node:
     marker_colour_bgr: [40, 40, 210]      # red disc
     render_noise: 2.0                     # grey levels
     render_blur: 0.7                      # px
-    camera_rate: 30.0                     # Hz
+    camera_rate: 20.0                     # Hz
     camera_latency: 0.2                   # s: two control samples, as in the paper
     drop_probability: 0.0
     publish_image: true

@@ -76,7 +76,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--output', default='demo_output', help='folder for plot, MCAP, logs')
     parser.add_argument('--domain-id', type=int, default=None,
                         help='ROS_DOMAIN_ID (default: from the process id, 100..199)')
-    parser.add_argument('--real-time-factor', type=float, default=4.0,
+    parser.add_argument('--real-time-factor', type=float, default=2.0,
                         help='simulated seconds per wall second')
     parser.add_argument('--timeout', type=float, default=180.0, help='wall-clock limit (s)')
     args = parser.parse_args(argv)

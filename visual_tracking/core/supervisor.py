@@ -11,7 +11,9 @@ keeps the robot safe (no ROS here, so the rules are tested without DDS):
   (out of order, duplicated) and stamps from the future are dropped and counted.
 * **Outliers.** A measurement whose innovation has a squared Mahalanobis distance above
   ``gate_mahalanobis`` (chi-square, 2 dof), or that implies an image speed above
-  ``max_image_speed``, is dropped and counted.
+  ``max_image_speed``, is dropped and counted. The innovation gate opens only after
+  ``gate_warmup`` measurements since a (re)start: until then the estimate is the prior, whose
+  covariance (the paper's P0) says nothing about a robot that starts off the reference.
 * **Lost marker.** Without measurements the estimator's prediction is used (coasting) for
   ``coast_samples`` samples; after that, or after ``measurement_timeout`` s without a fresh
   measurement, the robot decelerates to zero within the acceleration limits and holds zero.
@@ -63,6 +65,7 @@ class SafetyConfig:
     max_image_speed: float = 2000.0
     max_future: float = 0.05
     max_consecutive_outliers: int = 3
+    gate_warmup: int = 10
 
 
 @dataclass
@@ -119,6 +122,7 @@ class TrackingSupervisor:
         self._resume_after: Optional[float] = None
         self._ticks_blind = 0
         self._consecutive_outliers = 0
+        self._used_since_start = 0
         self.state = 'idle'
 
     # Inputs -----------------------------------------------------------------------------
@@ -207,6 +211,7 @@ class TrackingSupervisor:
         self._resume_after = None
         self._ticks_blind = 0
         self._consecutive_outliers = 0
+        self._used_since_start = 0
         if self._command[0] != 0.0:
             # Resuming while still moving: continue from the speed actually commanded.
             self.controller.compensator.zeta = self._command[0]
@@ -227,7 +232,8 @@ class TrackingSupervisor:
         used = False
         for measurement in ready:
             time = measurement.stamp - self.start_time
-            trusted = self._consecutive_outliers >= self.safety.max_consecutive_outliers
+            trusted = (self._consecutive_outliers >= self.safety.max_consecutive_outliers
+                       or self._used_since_start < self.safety.gate_warmup)
             if not trusted and not self._within_gate(time, measurement.position):
                 self.counters.count('outlier')
                 self._consecutive_outliers += 1
@@ -235,6 +241,7 @@ class TrackingSupervisor:
             if estimator.correct_at(time, measurement.position):
                 self._last_used = measurement
                 self._consecutive_outliers = 0
+                self._used_since_start += 1
                 used = True
             else:
                 self.counters.count('too_old')

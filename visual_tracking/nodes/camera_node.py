@@ -21,15 +21,13 @@ import cv2
 from geometry_msgs.msg import PoseWithCovarianceStamped
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
-import rclpy
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Image
 
 from visual_tracking.nodes.messages import marker_pose_message
 from visual_tracking.nodes.parameters import declare, ParameterSpec
+from visual_tracking.nodes.runner import spin_node
 from visual_tracking.vision.image_conversion import (bgr_to_image_fields, image_fields_to_bgr,
                                                      ImageFormatError)
 from visual_tracking.vision.pipeline import MARKER_TYPES, MarkerPipeline, PipelineConfig
@@ -198,17 +196,4 @@ class CameraNode(Node):
 
 def main(args=None) -> None:
     """Entry point of ``ros2 run visual_tracking camera_node``."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = CameraNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ValueError, ParameterException) as error:
-        print(f'camera_node: {error}')
-        raise SystemExit(2) from None
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    spin_node(CameraNode, args)

@@ -19,9 +19,6 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseWithCovarianceStamped, Twist, TwistStamped, Vector3Stamped
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
-import rclpy
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -33,6 +30,7 @@ from visual_tracking.core.supervisor import (CommandLimits, Output, SafetyConfig
                                              TrackingSupervisor)
 from visual_tracking.nodes.messages import reference_from_message, stamp_to_seconds
 from visual_tracking.nodes.parameters import declare, ParameterSpec
+from visual_tracking.nodes.runner import spin_node
 
 LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                      reliability=ReliabilityPolicy.RELIABLE)
@@ -71,8 +69,12 @@ CONTROLLER_PARAMETERS = [
                   '(chi-square, 2 dof; 13.8 = 99.9 %)', 0.1, 1e9),
     ParameterSpec('max_image_speed', 2000.0, 'gate: largest image speed a measurement may '
                   'imply (px/s)', 1.0, 1e9),
+    ParameterSpec('gate_warmup', 10, 'measurements used after a (re)start before the '
+                  'innovation gate applies', 0, 10000),
     ParameterSpec('max_future', 0.05, 'stamps further than this in the future are dropped (s)',
                   0.0, 10.0),
+    ParameterSpec('max_consecutive_outliers', 3, 'after this many gated measurements in a '
+                  'row the next one is used (the estimate, not the camera, is off)', 0, 1000),
     ParameterSpec('max_linear_velocity', 0.5, 'limit on |v| (m/s)', 1e-6, 100.0),
     ParameterSpec('max_angular_velocity', 4.0, 'limit on |omega| (rad/s)', 1e-6, 1000.0),
     ParameterSpec('max_linear_acceleration', 1.0, 'limit on |dv/dt| (m/s^2)', 1e-6, 1000.0),
@@ -127,7 +129,7 @@ class ControllerNode(Node):
     def _safety(self) -> SafetyConfig:
         return SafetyConfig(*(self.parameters[name] for name in (
             'measurement_timeout', 'coast_samples', 'gate_mahalanobis', 'max_image_speed',
-            'max_future')))
+            'max_future', 'max_consecutive_outliers', 'gate_warmup')))
 
     def _check_combination(self, parameters):
         """Refuse MPC tunings that make no controller (e.g. Q all zero)."""
@@ -188,8 +190,8 @@ class ControllerNode(Node):
         else:
             self.get_logger().warning(text)
 
-    def stop_robot(self) -> None:
-        """Command zero once, e.g. on shutdown, if the robot was last told to move."""
+    def on_shutdown(self) -> None:
+        """Command zero once, on Ctrl-C, if the robot was last told to move."""
         if self.last_output is not None and (self.last_output.linear_velocity
                                              or self.last_output.angular_velocity):
             self._publish_command(Output(0.0, 0.0, 'shutdown'))
@@ -236,19 +238,4 @@ class ControllerNode(Node):
 
 def main(args=None) -> None:
     """Entry point of ``ros2 run visual_tracking controller_node``."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = ControllerNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ValueError, ParameterException) as error:
-        print(f'controller_node: {error}')
-        raise SystemExit(2) from None
-    finally:
-        if node is not None:
-            if rclpy.ok():
-                node.stop_robot()
-            node.destroy_node()
-        rclpy.try_shutdown()
+    spin_node(ControllerNode, args)

@@ -23,10 +23,7 @@ import math
 from geometry_msgs.msg import (PointStamped, PoseStamped, PoseWithCovarianceStamped, Twist,
                                TwistStamped)
 import numpy as np
-import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock as ClockMessage
@@ -38,6 +35,7 @@ from visual_tracking.nodes.controller_node import _check_homography
 from visual_tracking.nodes.messages import (marker_pose_message, seconds_to_stamp,
                                             yaw_quaternion)
 from visual_tracking.nodes.parameters import declare, ParameterSpec
+from visual_tracking.nodes.runner import spin_node
 from visual_tracking.vision.image_conversion import bgr_to_image_fields
 from visual_tracking.vision.render import DiscMarker, SceneRenderer
 
@@ -238,17 +236,4 @@ class SimRobotNode(Node):
 
 def main(args=None) -> None:
     """Entry point of ``ros2 run visual_tracking sim_robot_node``."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = SimRobotNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ValueError, ParameterException) as error:
-        print(f'sim_robot_node: {error}')
-        raise SystemExit(2) from None
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    spin_node(SimRobotNode, args)

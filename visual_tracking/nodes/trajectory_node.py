@@ -18,9 +18,6 @@ from typing import Optional
 
 from nav_msgs.msg import Path as PathMessage
 import numpy as np
-import rclpy
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
@@ -30,6 +27,7 @@ from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
 from visual_tracking.core.hermite import knot_times
 from visual_tracking.nodes.messages import path_message, reference_message, seconds_to_stamp
 from visual_tracking.nodes.parameters import declare, ParameterSpec
+from visual_tracking.nodes.runner import spin_node
 from visual_tracking.paths import config_file
 from visual_tracking.scenario import (load_yaml, parse_trajectory, ScenarioError, Section,
                                       TRAJECTORY_KEYS)
@@ -162,17 +160,4 @@ class TrajectoryNode(Node):
 
 def main(args=None) -> None:
     """Entry point of ``ros2 run visual_tracking trajectory_node``."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = TrajectoryNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ScenarioError, ValueError, ParameterException) as error:
-        print(f'trajectory_node: {error}')
-        raise SystemExit(2) from None
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    spin_node(TrajectoryNode, args)
