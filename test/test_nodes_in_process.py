@@ -65,7 +65,8 @@ def test_closed_loop_through_vision_tracks_the_reference(rig):
     assert second_half.mean() < 1.5
     assert second_half.max() < 4.0
     assert controller.supervisor.state == 'finished'
-    assert camera.frames > 0.9 * simulator.parameters["camera_rate"] * (start + reference.duration)
+    rate = simulator.parameters['camera_rate']
+    assert camera.frames > 0.9 * rate * (start + reference.duration)
     commands = np.array(probe.commands)
     assert np.all(np.isfinite(commands))
     assert np.all(np.abs(commands[:, 0]) <= controller.parameters['max_linear_velocity'])

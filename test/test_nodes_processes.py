@@ -5,6 +5,7 @@ import os
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 pytestmark = pytest.mark.ros
@@ -17,11 +18,17 @@ def test_demo_runs_the_full_loop_in_separate_processes(tmp_path):
     result = subprocess.run(demo, env=environment, capture_output=True, text=True, timeout=180)
     assert result.returncode == 0, result.stdout + result.stderr
     metrics = json.loads((tmp_path / 'metrics.json').read_text())
-    print(f'separate processes: {metrics}')
-    # The in-process loop of the same rig gives SAE ~ 550 px over 250 samples, mostly the
-    # first second's correction of the 23 px initial offset; 1500 px means a mean error
-    # under 6 px, which a loop that loses the robot or runs late cannot reach.
-    assert metrics['SAE'] < 1500.0
+    samples = np.loadtxt(tmp_path / 'samples.csv', delimiter=',', skiprows=1)
+    error = np.hypot(samples[:, 1] - samples[:, 3], samples[:, 2] - samples[:, 4])
+    second_half = error[len(error) // 2:]
+    print(f'separate processes: {metrics}; second half mean {second_half.mean():.2f} px, '
+          f'max {second_half.max():.2f} px')
+    # The same rig in one process settles to 0.4 px mean; four processes on two shared cores
+    # add timing jitter (late frames, a tick or a command late), which costs a few px at times.
+    # 3 px mean over the second half still fails a loop that lags or loses the robot.
+    assert len(samples) == 250
+    assert second_half.mean() < 3.0
+    assert np.all(np.isfinite(samples))
     assert (tmp_path / 'run.mcap').stat().st_size > 10_000
     assert (tmp_path / 'demo.png').exists()
     for name in ('sim_robot_node', 'camera_node', 'trajectory_node', 'controller_node'):

@@ -76,7 +76,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--output', default='demo_output', help='folder for plot, MCAP, logs')
     parser.add_argument('--domain-id', type=int, default=None,
                         help='ROS_DOMAIN_ID (default: from the process id, 100..199)')
-    parser.add_argument('--real-time-factor', type=float, default=2.0,
+    parser.add_argument('--real-time-factor', type=float, default=1.0,
                         help='simulated seconds per wall second')
     parser.add_argument('--timeout', type=float, default=180.0, help='wall-clock limit (s)')
     args = parser.parse_args(argv)
@@ -86,6 +86,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     domain = args.domain_id if args.domain_id is not None else 100 + os.getpid() % 100
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     os.environ['ROS_DOMAIN_ID'] = str(domain)
+    # Raw frames between processes need a shared-memory segment larger than one frame.
+    os.environ.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE',
+                          str(config_file('fastdds_large_data.xml')))
     from visual_tracking.demo_observer import observe  # rclpy reads the environment at import
     print(f'vt-demo: starting {", ".join(NODES)} on ROS_DOMAIN_ID={domain} '
           f'(logs in {output}/)')
@@ -103,13 +106,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     metrics = run.metrics()
     plot_recorded_run(run, output / 'demo.png')
     (output / 'metrics.json').write_text(json.dumps(metrics, indent=2))
+    run.write_csv(output / 'samples.csv')
     print(f'vt-demo: tracked {run.duration:.1f} s of reference in '
           f'{run.wall_seconds:.1f} s wall time, {len(run.command_times)} commands')
     print('metrics (eqs 64-65, true robot vs reference at the sample instants):')
     for name, value in metrics.items():
         print(f'  {name:>20}: {value:.4g}')
     print(f'vt-demo: wrote {output / "demo.png"}, {output / "run.mcap"} (Foxglove), '
-          f'{output / "metrics.json"}')
+          f'{output / "metrics.json"}, {output / "samples.csv"}')
     return 0
 
 

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import signal
 import sys
+import threading
 from typing import Callable, Optional
 
 import rclpy
@@ -13,27 +15,31 @@ from rclpy.signals import SignalHandlerOptions
 
 
 def spin_node(node_class: Callable[[], Node], args: Optional[list] = None) -> None:
-    """Create and spin one node; Ctrl-C stops it after its ``on_shutdown`` (if any) ran.
-
-    rclpy's own SIGINT handler is turned off so that Ctrl-C arrives as KeyboardInterrupt while
-    the context is still valid: a node can then still publish (the controller sends a zero
-    command) before it is destroyed. Nodes are spun with bounded waits, since Python only
-    raises KeyboardInterrupt between calls into rclpy. A configuration error (a parameter file value out of
-    range, a bad trajectory file) ends the process with its reason and exit code 2.
     """
+    Create and spin one node; SIGINT or SIGTERM stop it after its ``on_shutdown`` (if any).
+
+    rclpy's own signal handler is turned off and SIGINT/SIGTERM only set a flag, checked
+    between bounded waits: the context is still valid when the node stops, so it can still
+    publish (the controller sends a zero command), and no exception is injected into a call
+    into rclpy halfway. A configuration error (a parameter file value out of range, a bad
+    trajectory file) ends the process with its reason and exit code 2.
+    """
+    stop = threading.Event()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    previous = {number: signal.signal(number, lambda *_: stop.set())
+                for number in (signal.SIGINT, signal.SIGTERM)}
     node = None
     try:
         node = node_class()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        while rclpy.ok():
-            # A bounded wait returns to Python regularly, where Ctrl-C is raised.
+        while rclpy.ok() and not stop.is_set():
             executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except ExternalShutdownException:
         pass
     except (ValueError, ParameterException) as error:
-        print(f'{getattr(node_class, "__name__", "node")}: {error}', file=sys.stderr)
+        name = getattr(node_class, '__name__', 'node')
+        print(f'{name}: {error}', file=sys.stderr)
         raise SystemExit(2) from None
     finally:
         if node is not None:
@@ -41,3 +47,5 @@ def spin_node(node_class: Callable[[], Node], args: Optional[list] = None) -> No
                 node.on_shutdown()
             node.destroy_node()
         rclpy.try_shutdown()
+        for number, handler in previous.items():
+            signal.signal(number, handler)

@@ -44,6 +44,14 @@ class RecordedRun:
         commands = np.where(index[:, None] >= 0, self.commands[np.clip(index, 0, None)], 0.0)
         return reference, truth, commands
 
+    def write_csv(self, path) -> None:
+        """Write the per-sample table: time (s), reference and true image point (px), v, omega."""
+        reference, truth, commands = self.at_samples()
+        table = np.column_stack([self.sample_instants() - self.start_time, reference, truth,
+                                 commands])
+        np.savetxt(path, table, delimiter=',', fmt='%.6g',
+                   header='t,reference_u,reference_v,true_u,true_v,v,omega', comments='')
+
     def metrics(self) -> dict[str, float]:
         """Compute the six criteria of Tables 1-3 over the recorded run."""
         reference, truth, commands = self.at_samples()
