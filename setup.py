@@ -43,6 +43,7 @@ setup(
             'vt-calibrate = visual_tracking.tools.calibrate:main',
             'vt-colour = visual_tracking.tools.colour:main',
             'vt-bench-detect = visual_tracking.tools.bench_detect:main',
+            'vt-bench-latency = visual_tracking.nodes.latency_bench:main',
         ],
     },
 )

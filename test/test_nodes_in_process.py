@@ -1,4 +1,5 @@
-"""The four nodes in one process, closed loop on the simulated rig through the vision path.
+"""
+The four nodes in one process, closed loop on the simulated rig through the vision path.
 
 The simulated robot owns the clock (``/clock``) and is stepped by the test, so the run is on
 simulated time: 27 s of trajectory take a few seconds, whatever the machine's load.

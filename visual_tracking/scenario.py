@@ -146,7 +146,7 @@ def parse_trajectory(section: Section, homography: np.ndarray | None) -> Referen
             spline = _spline_from_waypoints(section, durations)
     except ScenarioError:
         raise
-    except ValueError as error:
+    except (ValueError, ArithmeticError) as error:
         raise ScenarioError(f'{section.path}: {error}') from None
     if frame == 'image':
         return spline

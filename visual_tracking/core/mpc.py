@@ -64,7 +64,11 @@ class ErrorMPC:
         hessian = self.b_bar.T @ self.q_bar @ self.b_bar + self.r_bar
         # eq 32: u_bar = (B'QB + R)^-1 B'Q (A_r_bar - A_bar) eps(k|k).
         wanted = self.a_r_bar - self.a_bar
-        self.sequence_gain = np.linalg.solve(hessian, self.b_bar.T @ self.q_bar @ wanted)
+        with np.errstate(all='ignore'):
+            self.sequence_gain = np.linalg.solve(hessian, self.b_bar.T @ self.q_bar @ wanted)
+        if not np.all(np.isfinite(self.sequence_gain)):
+            raise ValueError(f'Q, R and horizon {horizon} give a non-finite MPC gain '
+                             '(weights too far apart for floating point)')
         # Receding horizon: only u_B(k|k) is applied.
         self.gain = self.sequence_gain[0].copy()
         self._gain_position, self._gain_velocity = self.gain.tolist()

@@ -96,6 +96,12 @@ class Counters:
         self.dropped[reason] += 1
 
 
+#: Image coordinates beyond this (px) are no camera's: refused before any arithmetic.
+MAX_PIXEL_COORDINATE = 1e6
+#: Clock readings beyond this (s, about 3 million years) are treated as a broken clock.
+MAX_CLOCK_SECONDS = 1e14
+
+
 def _towards(value: float, target: float, step: float) -> float:
     return min(max(target, value - step), value + step)
 
@@ -132,11 +138,15 @@ class TrackingSupervisor:
         self.reference = reference
         self.start_time = start_time
         self.controller = None
+        self._last_sample = None
 
     def add_measurement(self, stamp: float, position: tuple[float, float], now: float) -> bool:
         """Queue an image position (px) captured at clock time ``stamp``; False if dropped."""
         if not (math.isfinite(stamp) and all(math.isfinite(float(p)) for p in position)):
             self.counters.count('non_finite')
+            return False
+        if max(abs(float(p)) for p in position) > MAX_PIXEL_COORDINATE:
+            self.counters.count('out_of_range')
             return False
         if stamp > now + self.safety.max_future:
             self.counters.count('from_future')
@@ -163,6 +173,9 @@ class TrackingSupervisor:
 
     def tick(self, now: float) -> Optional[Output]:
         """Decide the command at clock time ``now``; None when nothing is commanded."""
+        if not math.isfinite(now) or abs(now) > MAX_CLOCK_SECONDS:
+            self.counters.count('invalid_clock')
+            return self._stop('invalid_clock')
         if self.reference is None or self.start_time is None:
             return self._stop_or_idle('idle')
         sample = round((now - self.start_time) / self.config.sample_time)
@@ -207,6 +220,7 @@ class TrackingSupervisor:
             self.controller = None
             return
         self._pending.clear()
+        self._last_sample = None
         self._last_used = latest
         self._resume_after = None
         self._ticks_blind = 0
@@ -254,8 +268,8 @@ class TrackingSupervisor:
             return True  # the estimator refuses it as too old, and that is counted
         predicted_u, predicted_v, _, _ = estimator.state_at(time)
         variance = estimator.covariance_at(time)[0, 0] + estimator.measurement_variance
-        distance = ((position[0] - predicted_u) ** 2 + (position[1] - predicted_v) ** 2) / variance
-        return distance <= self.safety.gate_mahalanobis
+        distance = math.hypot(position[0] - predicted_u, position[1] - predicted_v)
+        return distance * distance / variance <= self.safety.gate_mahalanobis
 
     def _control(self, sample: int, state: str) -> Output:
         if self._last_sample is not None and sample <= self._last_sample:

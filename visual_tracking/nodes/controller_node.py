@@ -8,7 +8,8 @@ Kalman filter, error MPC, compensator, and the safety rules of
 :mod:`visual_tracking.core.supervisor`) and publishes ``cmd_vel`` (geometry_msgs/Twist, or
 TwistStamped with ``publish_twist_stamped``), ``tracking_error`` (geometry_msgs/
 Vector3Stamped: reference minus estimate in px, ``z`` = its norm) and ``~/status``
-(diagnostic_msgs/DiagnosticArray: state and the counts of dropped measurements).
+(diagnostic_msgs/DiagnosticArray at 1 Hz and on every change of state: the state and the
+counts of dropped measurements).
 """
 
 from __future__ import annotations
@@ -107,6 +108,7 @@ class ControllerNode(Node):
                                  LATCHED)
         self.timer = self.create_timer(self.parameters['sample_time'], self._on_tick)
         self.last_output: Output | None = None
+        self._last_status = -float('inf')
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -179,7 +181,12 @@ class ControllerNode(Node):
         self.last_output = output
         if output is not None:
             self._publish_command(output)
-        self._publish_status(output)
+        now = self._now()
+        changed = self.supervisor.state != previous
+        if changed or not 0.0 <= now - self._last_status < 1.0:
+            # Diagnostics at 1 Hz (and on every change of state), as diagnostic_updater does.
+            self._last_status = now
+            self._publish_status(output)
 
     def _log_transition(self, previous: str) -> None:
         state = self.supervisor.state

@@ -11,14 +11,16 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Sequence
 
+import cv2
 import numpy as np
 
+from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
 from visual_tracking.vision.aruco import ArucoMarkerDetector
 from visual_tracking.vision.detection import ColourPatchDetector, ColourPatchParameters
 from visual_tracking.vision.geometry import PointCorrection
 from visual_tracking.vision.hsv import HsvRange
 from visual_tracking.vision.patch import PatchGate
-from visual_tracking.vision.result import Detection
+from visual_tracking.vision.result import Detection, not_found
 from visual_tracking.vision.tracking import MarkerTracker
 from visual_tracking.vision.two_colour import TwoColourDetector
 
@@ -68,6 +70,34 @@ def _hsv(low: Sequence[int], high: Sequence[int]) -> HsvRange:
                     val_min=low[2], val_max=high[2])
 
 
+#: Lengths of distortion vectors cv2.undistortPoints accepts.
+_DISTORTION_LENGTHS = (0, 4, 5, 8, 12, 14)
+
+
+def _check_correction(config: PipelineConfig) -> None:
+    """Refuse undistortion and height settings that could not correct any point."""
+    if config.undistort:
+        matrix = np.asarray(config.camera_matrix, dtype=float)
+        if matrix.size != 9 or not np.all(np.isfinite(matrix)) or matrix[0] <= 0 or (
+                matrix[4] <= 0):
+            raise ValueError('camera_matrix must be 9 finite values with fx, fy > 0')
+        if len(config.distortion) not in _DISTORTION_LENGTHS or not np.all(
+                np.isfinite(config.distortion)):
+            raise ValueError(f'distortion must have {_DISTORTION_LENGTHS} finite values, got '
+                             f'{len(config.distortion)}')
+    if config.marker_height != 0.0:
+        centre = np.asarray(config.camera_centre, dtype=float)
+        if centre.size != 3 or not np.all(np.isfinite(centre)) or not (
+                0.0 <= config.marker_height < centre[2]):
+            raise ValueError('marker_height must be below the camera: camera_centre z = '
+                             f'{centre[2] if centre.size == 3 else "?"} m, marker_height = '
+                             f'{config.marker_height} m')
+        try:
+            GroundPlaneCamera(np.reshape(config.homography, (3, 3)))
+        except (HomographyError, ValueError) as error:
+            raise ValueError(f'homography: {error}') from None
+
+
 class MarkerPipeline:
     """Detects the configured marker; ``ValueError`` names a bad setting at construction."""
 
@@ -95,6 +125,7 @@ class MarkerPipeline:
         self.tracker = (MarkerTracker(detector, config.motion_margin_px)
                         if config.tracking else None)
         self.correction = None
+        _check_correction(config)
         if config.undistort or config.marker_height != 0.0:
             self.correction = PointCorrection(
                 np.reshape(config.camera_matrix, (3, 3)) if config.undistort else None,
@@ -107,5 +138,9 @@ class MarkerPipeline:
         detection = (self.tracker.update(image) if self.tracker is not None
                      else self.detector.detect(image))
         if self.correction is not None:
-            detection = self.correction.apply(detection)
+            try:
+                detection = self.correction.apply(detection)
+            except (cv2.error, ValueError) as error:
+                # e.g. a detection that maps above the horizon once lifted to the floor.
+                return not_found(f'point correction failed: {error}')
         return detection
