@@ -29,10 +29,22 @@ RECORDED_TOPICS = ('cmd_vel', 'marker_pose', 'ground_truth', 'ground_truth_image
 
 
 def _executable(name: str) -> list[str]:
-    """How to start a node: its console script next to this interpreter, else on PATH."""
-    local = Path(sys.executable).with_name(name)
-    if local.exists():
-        return [str(local)]
+    """
+    Find how to start a node, as ``ros2 run`` would.
+
+    Next to this interpreter (pip install), in the package's lib folder (colcon install
+    space), or on PATH.
+    """
+    candidates = [Path(sys.executable).with_name(name)]
+    try:
+        from ament_index_python.packages import get_package_prefix
+        candidates.append(Path(get_package_prefix('visual_tracking')) / 'lib' / 'visual_tracking'
+                          / name)
+    except (ImportError, LookupError, OSError):
+        pass
+    for candidate in candidates:
+        if candidate.exists():
+            return [str(candidate)]
     found = shutil.which(name)
     if found is None:
         raise FileNotFoundError(f'{name} is not installed (pip install . or colcon build)')

@@ -10,6 +10,7 @@ from typing import Callable, Optional
 import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
@@ -25,7 +26,13 @@ def spin_node(node_class: Callable[[], Node], args: Optional[list] = None) -> No
     trajectory file) ends the process with its reason and exit code 2.
     """
     stop = threading.Event()
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    name = getattr(node_class, '__name__', 'node')
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except rclpy_implementation.RCLError as error:
+        # rcl parses --ros-args (and the parameter files) here: report, do not trace back.
+        print(f'{name}: cannot start: {error}', file=sys.stderr)
+        raise SystemExit(2) from None
     previous = {number: signal.signal(number, lambda *_: stop.set())
                 for number in (signal.SIGINT, signal.SIGTERM)}
     node = None
@@ -38,7 +45,6 @@ def spin_node(node_class: Callable[[], Node], args: Optional[list] = None) -> No
     except ExternalShutdownException:
         pass
     except (ValueError, ParameterException) as error:
-        name = getattr(node_class, '__name__', 'node')
         print(f'{name}: {error}', file=sys.stderr)
         raise SystemExit(2) from None
     finally:
