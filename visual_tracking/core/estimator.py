@@ -96,12 +96,14 @@ class DelayedKalmanFilter:
         Samples skipped since the last recorded one held the previous input, as the robot
         keeps its last command.
         """
-        require_finite(np.asarray(acceleration, dtype=float), 'acceleration')
+        acceleration_u, acceleration_v = float(acceleration[0]), float(acceleration[1])
+        if not (math.isfinite(acceleration_u) and math.isfinite(acceleration_v)):
+            raise ValueError(f'acceleration must be finite, got {acceleration!r}')
         sample = int(sample)
         held = self._inputs.get(self._newest_input, (0.0, 0.0))
         for skipped in range(self._newest_input + 1, sample):
             self._inputs[skipped] = held
-        self._inputs[sample] = (float(acceleration[0]), float(acceleration[1]))
+        self._inputs[sample] = (acceleration_u, acceleration_v)
         self._newest_input = max(self._newest_input, sample)
 
     def correct(self, sample: int, measurement: np.ndarray) -> bool:

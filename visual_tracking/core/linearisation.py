@@ -69,8 +69,9 @@ class DynamicCompensator:
         Does not change ``zeta``; call :meth:`advance` once the command is applied.
         Raises ``ValueError`` for non-finite inputs: a NaN must never become a command.
         """
-        if not all(math.isfinite(value) for value in (*image_position, *image_velocity,
-                                                      *image_acceleration)):
+        if not math.isfinite(sum(image_position) + sum(image_velocity)
+                             + sum(image_acceleration)):
+            # One sum is non-finite exactly when an input is (or the inputs overflow).
             raise ValueError('compensator inputs must be finite, got '
                              f'{image_position!r}, {image_velocity!r}, {image_acceleration!r}')
         f00, f01, f10, f11, r00, r01, r10, r11 = self.camera.jacobian_entries(

@@ -95,36 +95,35 @@ def simulate(experiment: Experiment, rng: np.random.Generator) -> SimulationResu
     camera = experiment.controller_camera or experiment.true_camera
     controller = VisualServoController(camera, experiment.reference, experiment.controller)
     deviation = np.sqrt(experiment.noise_variance)
+    noise = (deviation * rng.standard_normal((count, 2))).tolist()
     pose = np.array(experiment.initial_pose, dtype=float)
-    poses = np.empty((count, 3))
-    true_image = np.empty((count, 2))
-    measured = np.empty((count, 2))
-    estimated = np.empty((count, 2))
-    reference = np.empty((count, 2))
-    commands = np.empty((count, 2))
-    accelerations = np.empty((count, 2))
-    noise = deviation * rng.standard_normal((count, 2))
+    delay = experiment.delay_steps
+    # Per-sample rows as lists: element writes into numpy arrays cost more than the step.
+    poses, true_image, measured, rows = [], [], [], []
     command = (0.0, 0.0)
     for k in range(count):
-        poses[k] = pose
+        poses.append(pose)
         try:
-            true_image[k] = experiment.true_camera.project_point(pose[0], pose[1])
+            u, v = experiment.true_camera.project_point(pose[0], pose[1])
         except HomographyError:
             raise SimulationError(f'the robot left the camera view at t = {k * ts:.2f} s '
                                   f'(floor pose {np.round(pose, 3).tolist()})') from None
-        measured[k] = true_image[k] + noise[k]
+        true_image.append((u, v))
+        measured.append((u + noise[k][0], v + noise[k][1]))
         if k == 0:
-            controller.start(measured[0], sample=0)
-        elif k - experiment.delay_steps >= 1:
-            controller.correct(k - experiment.delay_steps, measured[k - experiment.delay_steps])
+            controller.start(np.array(measured[0]), sample=0)
+        elif k - delay >= 1:
+            controller.correct(k - delay, measured[k - delay])
         decision = controller.step(k)
         command = experiment.limits.apply(
             command, (decision.linear_velocity, decision.angular_velocity), ts)
-        commands[k] = command
-        reference[k] = decision.reference_position
-        estimated[k] = decision.estimated_position
-        accelerations[k] = decision.image_acceleration
+        rows.append((*command, *decision.reference_position, *decision.estimated_position,
+                     *decision.image_acceleration))
         pose = integrate_unicycle(pose, command[0], command[1], ts)
+    table = np.array(rows)
+    commands, reference = table[:, 0:2], table[:, 2:4]
+    estimated, accelerations = table[:, 4:6], table[:, 6:8]
+    true_image, measured, poses = np.array(true_image), np.array(measured), np.array(poses)
     metrics = paper_metrics(reference[1:], true_image[1:], commands[:, 0], commands[:, 1])
     return SimulationResult(np.arange(count) * ts, reference, true_image, measured, estimated,
                             poses, commands[:, 0], commands[:, 1], accelerations, metrics)
