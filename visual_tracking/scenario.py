@@ -19,7 +19,8 @@ from visual_tracking.core.bezier import BezierSpline, ProjectedReference, Refere
 from visual_tracking.core.camera import (GroundPlaneCamera, homography_from_camera,
                                          HomographyError, intrinsic_matrix)
 from visual_tracking.core.controller import ControllerConfig
-from visual_tracking.sim.simulator import Experiment, RobotLimits
+from visual_tracking.core.limits import CommandLimits
+from visual_tracking.sim.simulator import Experiment
 import yaml
 
 
@@ -271,7 +272,7 @@ def parse_scenario(document: Any) -> Scenario:
             raise ScenarioError(f'controller_homography: {error}') from None
     robot = root.section('robot', ROBOT_KEYS, required=True)
     initial_pose = robot.array('initial_pose', (3,), required=True)
-    limits = RobotLimits(*(robot.number(key, math.inf, positive=True) if robot.has(key)
+    limits = CommandLimits(*(robot.number(key, math.inf, positive=True) if robot.has(key)
                            else math.inf for key in ROBOT_KEYS[1:]))
     reference = parse_trajectory(root.section('trajectory', TRAJECTORY_KEYS, required=True),
                                  controller_homography)

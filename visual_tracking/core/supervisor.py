@@ -33,26 +33,10 @@ from dataclasses import dataclass, field
 import math
 from typing import Optional
 
-import numpy as np
-
 from visual_tracking.core.bezier import Reference
 from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
 from visual_tracking.core.controller import ControllerConfig, ControlStep, VisualServoController
-
-
-@dataclass(frozen=True)
-class CommandLimits:
-    """Limits of the command sent to the robot (m/s, rad/s, m/s^2, rad/s^2)."""
-
-    max_linear_velocity: float = 0.5
-    max_angular_velocity: float = 4.0
-    max_linear_acceleration: float = 1.0
-    max_angular_acceleration: float = 20.0
-
-    def __post_init__(self) -> None:
-        for name, value in vars(self).items():
-            if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f'{name} must be a finite number > 0, got {value!r}')
+from visual_tracking.core.limits import CommandLimits
 
 
 @dataclass(frozen=True)
@@ -100,10 +84,6 @@ class Counters:
 MAX_PIXEL_COORDINATE = 1e6
 #: Clock readings beyond this (s, about 3 million years) are treated as a broken clock.
 MAX_CLOCK_SECONDS = 1e14
-
-
-def _towards(value: float, target: float, step: float) -> float:
-    return min(max(target, value - step), value + step)
 
 
 class TrackingSupervisor:
@@ -299,13 +279,7 @@ class TrackingSupervisor:
         return Output(applied[0], applied[1], state, sample, decision)
 
     def _limit(self, wanted: tuple[float, float]) -> tuple[float, float]:
-        ts = self.config.sample_time
-        limits = self.limits
-        linear = _towards(self._command[0], wanted[0], limits.max_linear_acceleration * ts)
-        angular = _towards(self._command[1], wanted[1], limits.max_angular_acceleration * ts)
-        return (float(np.clip(linear, -limits.max_linear_velocity, limits.max_linear_velocity)),
-                float(np.clip(angular, -limits.max_angular_velocity,
-                              limits.max_angular_velocity)))
+        return self.limits.apply(self._command, wanted, self.config.sample_time)
 
     def _stop(self, state: str) -> Output:
         """Decelerate towards zero within the acceleration limits (then hold zero)."""

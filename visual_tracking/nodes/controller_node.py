@@ -24,32 +24,24 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
+from visual_tracking.core.camera import GroundPlaneCamera
 from visual_tracking.core.controller import ControllerConfig
 from visual_tracking.core.mpc import ErrorMPC
 from visual_tracking.core.supervisor import (CommandLimits, Output, SafetyConfig,
                                              TrackingSupervisor)
 from visual_tracking.nodes.messages import reference_from_message, stamp_to_seconds
-from visual_tracking.nodes.parameters import declare, ParameterSpec
+from visual_tracking.nodes.parameters import check_homography, declare, ParameterSpec
 from visual_tracking.nodes.runner import spin_node
 
 LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                      reliability=ReliabilityPolicy.RELIABLE)
 
 
-def _check_homography(values) -> str | None:
-    try:
-        GroundPlaneCamera(np.reshape(values, (3, 3)))
-    except (HomographyError, ValueError) as error:
-        return f'homography: {error}'
-    return None
-
-
 CONTROLLER_PARAMETERS = [
     ParameterSpec('sample_time', 0.1, 'control sample time Ts (s)', 1e-3, 10.0, read_only=True),
     ParameterSpec('homography', [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
                   'floor (m) -> image (px) homography the controller believes, row-major',
-                  length=9, read_only=True, check=_check_homography),
+                  length=9, read_only=True, check=check_homography),
     ParameterSpec('horizon', 5, 'MPC prediction horizon h (samples), eq 20', 1, 200),
     ParameterSpec('Q', [1.0, 0.1], 'MPC state weights: position (1/px^2), velocity '
                   '(s^2/px^2), eq 62', 0.0, 1e9, length=2),

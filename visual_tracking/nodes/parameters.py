@@ -13,10 +13,13 @@ from dataclasses import dataclass
 import math
 from typing import Any, Callable, Optional, Sequence
 
+import numpy as np
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+
+from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
 
 
 @dataclass(frozen=True)
@@ -76,6 +79,15 @@ class ParameterSpec:
                 if self.maximum is not None and number > self.maximum:
                     return f'{self.name} must be <= {self.maximum}, got {number}'
         return self.check(value) if self.check is not None else None
+
+
+def check_homography(values: Sequence[float]) -> Optional[str]:
+    """Refuse a row-major 3x3 homography that is singular or not finite."""
+    try:
+        GroundPlaneCamera(np.reshape(values, (3, 3)))
+    except (HomographyError, ValueError) as error:
+        return f'homography: {error}'
+    return None
 
 
 def declare(node: Node, specs: Sequence[ParameterSpec],

@@ -31,10 +31,9 @@ from sensor_msgs.msg import Image
 
 from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
 from visual_tracking.core.robot import integrate_unicycle
-from visual_tracking.nodes.controller_node import _check_homography
 from visual_tracking.nodes.messages import (marker_pose_message, seconds_to_stamp,
                                             yaw_quaternion)
-from visual_tracking.nodes.parameters import declare, ParameterSpec
+from visual_tracking.nodes.parameters import check_homography, declare, ParameterSpec
 from visual_tracking.nodes.runner import spin_node
 from visual_tracking.vision.image_conversion import bgr_to_image_fields
 from visual_tracking.vision.render import DiscMarker, SceneRenderer
@@ -42,7 +41,7 @@ from visual_tracking.vision.render import DiscMarker, SceneRenderer
 SIM_PARAMETERS = [
     ParameterSpec('homography', [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
                   'TRUE floor (m) -> image (px) homography of the simulated camera, row-major',
-                  length=9, read_only=True, check=_check_homography),
+                  length=9, read_only=True, check=check_homography),
     ParameterSpec('initial_pose', [0.0, 0.0, 0.0], 'robot start pose x (m), y (m), phi (rad)',
                   length=3, read_only=True),
     ParameterSpec('image_width', 640, 'rendered image width (px)', 8, 8192, read_only=True),

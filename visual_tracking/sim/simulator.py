@@ -9,40 +9,20 @@ commands actually sent to the robot.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from visual_tracking.core.bezier import Reference
 from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
 from visual_tracking.core.controller import ControllerConfig, VisualServoController
+from visual_tracking.core.limits import CommandLimits, UNLIMITED
 from visual_tracking.core.metrics import paper_metrics
 from visual_tracking.core.robot import integrate_unicycle
 
 
 class SimulationError(RuntimeError):
     """The closed loop left the conditions it can be simulated in (robot out of view)."""
-
-
-@dataclass(frozen=True)
-class RobotLimits:
-    """Optional actuator limits of the true robot: the command is clipped to them (SI units)."""
-
-    max_linear_velocity: float = float('inf')
-    max_angular_velocity: float = float('inf')
-    max_linear_acceleration: float = float('inf')
-    max_angular_acceleration: float = float('inf')
-
-    def apply(self, previous: tuple[float, float], command: tuple[float, float],
-              sample_time: float) -> tuple[float, float]:
-        """Clip ``(v, omega)`` to the speed limits and to the reachable change in a sample."""
-        limited = []
-        for last, wanted, speed, rate in zip(
-                previous, command, (self.max_linear_velocity, self.max_angular_velocity),
-                (self.max_linear_acceleration, self.max_angular_acceleration)):
-            step = rate * sample_time
-            limited.append(min(max(wanted, last - step, -speed), last + step, speed))
-        return limited[0], limited[1]
 
 
 @dataclass(frozen=True)
@@ -57,7 +37,7 @@ class Experiment:
     noise_variance: float = 2.0
     delay_steps: int = 2
     duration: float | None = None
-    limits: RobotLimits = field(default_factory=RobotLimits)
+    limits: CommandLimits = UNLIMITED
 
     @property
     def sample_count(self) -> int:

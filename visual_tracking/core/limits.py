@@ -1,0 +1,40 @@
+"""Speed and acceleration limits of a unicycle command ``(v, omega)``."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+
+@dataclass(frozen=True)
+class CommandLimits:
+    """
+    Limits on ``|v|`` (m/s), ``|omega|`` (rad/s) and their rates (m/s^2, rad/s^2).
+
+    ``math.inf`` means unlimited. The defaults suit a small robot-soccer robot.
+    """
+
+    max_linear_velocity: float = 0.5
+    max_angular_velocity: float = 4.0
+    max_linear_acceleration: float = 1.0
+    max_angular_acceleration: float = 20.0
+
+    def __post_init__(self) -> None:
+        for name, value in vars(self).items():
+            if not value > 0.0:
+                raise ValueError(f'{name} must be > 0 (inf: unlimited), got {value!r}')
+
+    def apply(self, previous: tuple[float, float], wanted: tuple[float, float],
+              sample_time: float) -> tuple[float, float]:
+        """Return ``wanted`` limited in speed and in its change from ``previous`` over a sample."""
+        limited = []
+        for last, target, speed, rate in zip(
+                previous, wanted, (self.max_linear_velocity, self.max_angular_velocity),
+                (self.max_linear_acceleration, self.max_angular_acceleration)):
+            step = rate * sample_time
+            limited.append(min(max(target, last - step, -speed), last + step, speed))
+        return limited[0], limited[1]
+
+
+#: No limits at all (an ideal simulated robot).
+UNLIMITED = CommandLimits(math.inf, math.inf, math.inf, math.inf)
