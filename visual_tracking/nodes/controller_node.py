@@ -14,6 +14,7 @@ counts of dropped measurements).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -116,14 +117,12 @@ class ControllerNode(Node):
             max_delay_steps=values['max_delay_steps'])
 
     def _limits(self) -> CommandLimits:
-        return CommandLimits(*(self.parameters[name] for name in (
-            'max_linear_velocity', 'max_angular_velocity', 'max_linear_acceleration',
-            'max_angular_acceleration')))
+        return CommandLimits(**{field.name: self.parameters[field.name]
+                                for field in dataclasses.fields(CommandLimits)})
 
     def _safety(self) -> SafetyConfig:
-        return SafetyConfig(*(self.parameters[name] for name in (
-            'measurement_timeout', 'coast_samples', 'gate_mahalanobis', 'max_image_speed',
-            'max_future', 'max_consecutive_outliers', 'gate_warmup')))
+        return SafetyConfig(**{field.name: self.parameters[field.name]
+                               for field in dataclasses.fields(SafetyConfig)})
 
     def _check_combination(self, parameters):
         """Refuse MPC tunings that make no controller (e.g. Q all zero)."""
