@@ -66,6 +66,6 @@ controller_node:
     coast_samples: 5
     max_linear_velocity: 0.5              # m/s
     max_angular_velocity: 4.0             # rad/s
-    max_linear_acceleration: 1.0          # m/s^2
-    max_angular_acceleration: 20.0        # rad/s^2
+    max_linear_acceleration: 3.0          # m/s^2: a watchdog stop from 0.3 m/s takes one sample
+    max_angular_acceleration: 40.0        # rad/s^2
     publish_twist_stamped: false

@@ -33,7 +33,7 @@ from visual_tracking.sim.live import Faults, run_live
 TOLERANCE = 1e-9
 #: Clock time (s) at which the marker is lost: mid-trajectory (the reference runs 1..26 s).
 LOSS_START = 10.0
-#: The shipped limits (0.5 m/s, 4 rad/s, 1 m/s^2, 20 rad/s^2).
+#: The shipped limits (0.5 m/s, 4 rad/s, 3 m/s^2, 40 rad/s^2).
 DEFAULT_LIMITS = CommandLimits()
 #: Limits that stop the robot from any allowed speed within one sample (0.1 s), so that
 #: "stopped within measurement_timeout + Ts of the loss" is achievable by design.
@@ -195,15 +195,16 @@ def test_marker_loss_stops_within_timeout_plus_one_sample(runs, experiment):
     assert run.supervisor.counters.dropped['non_finite'] == 0
 
 
-def test_marker_loss_with_default_limits_stops_after_deceleration(runs, experiment):
-    """With 1 m/s^2 the stop takes timeout + the deceleration from the speed at the loss."""
+def test_marker_loss_with_default_limits_stops_within_timeout_plus_one_sample(runs, experiment):
+    """With the shipped limits braking from the reference speed fits in the one sample."""
     run = runs('loss_1s_default_limits')
     ts = experiment.controller.sample_time
     speed = max(abs(out.linear_velocity) for t, out in zip(run.time, run.outputs)
                 if out is not None and run.loss_time - 0.2 <= t <= run.loss_time + 0.5)
-    deceleration = math.ceil(speed / (DEFAULT_LIMITS.max_linear_acceleration * ts)) * ts
+    assert speed <= DEFAULT_LIMITS.max_linear_acceleration * ts
     delay = stop_delay(run, run.loss_time, LOSS_START + 1.2)
-    assert delay <= SAFETY.measurement_timeout + ts + deceleration + 1e-9, (delay, speed)
+    print(f'stop {delay:.3f} s after the loss with the shipped limits (speed {speed:.3f} m/s)')
+    assert delay <= SAFETY.measurement_timeout + ts + 1e-9, (delay, speed)
 
 
 def test_stale_frames_resent_with_old_stamps_stop_the_robot(runs, experiment):

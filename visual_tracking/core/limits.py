@@ -11,13 +11,15 @@ class CommandLimits:
     """
     Limits on ``|v|`` (m/s), ``|omega|`` (rad/s) and their rates (m/s^2, rad/s^2).
 
-    ``math.inf`` means unlimited. The defaults suit a small robot-soccer robot.
+    ``math.inf`` means unlimited. The defaults suit a small robot-soccer robot; their
+    accelerations stop it from 0.3 m/s and 4 rad/s within one 0.1 s sample, so a watchdog stop
+    is complete one sample after the timeout.
     """
 
     max_linear_velocity: float = 0.5
     max_angular_velocity: float = 4.0
-    max_linear_acceleration: float = 1.0
-    max_angular_acceleration: float = 20.0
+    max_linear_acceleration: float = 3.0
+    max_angular_acceleration: float = 40.0
 
     def __post_init__(self) -> None:
         for name, value in vars(self).items():

@@ -71,8 +71,8 @@ CONTROLLER_PARAMETERS = [
                   'row the next one is used (the estimate, not the camera, is off)', 0, 1000),
     ParameterSpec('max_linear_velocity', 0.5, 'limit on |v| (m/s)', 1e-6, 100.0),
     ParameterSpec('max_angular_velocity', 4.0, 'limit on |omega| (rad/s)', 1e-6, 1000.0),
-    ParameterSpec('max_linear_acceleration', 1.0, 'limit on |dv/dt| (m/s^2)', 1e-6, 1000.0),
-    ParameterSpec('max_angular_acceleration', 20.0, 'limit on |domega/dt| (rad/s^2)', 1e-6,
+    ParameterSpec('max_linear_acceleration', 3.0, 'limit on |dv/dt| (m/s^2)', 1e-6, 1000.0),
+    ParameterSpec('max_angular_acceleration', 40.0, 'limit on |domega/dt| (rad/s^2)', 1e-6,
                   1e5),
     ParameterSpec('publish_twist_stamped', False, 'publish geometry_msgs/TwistStamped (as '
                   "Jazzy's diff_drive_controller wants) instead of Twist", read_only=True),
