@@ -304,3 +304,17 @@ def test_spline_evaluates_arrays_of_mixed_times(reference):
     np.testing.assert_allclose(velocity.reshape(-1, 2), expected, atol=1e-12)
     np.testing.assert_array_equal(velocity[0, 0], [0.0, 0.0])
     np.testing.assert_array_equal(velocity[1, 2], [0.0, 0.0])
+
+
+@pytest.mark.parametrize('radius, rate', [(2.0, 0.5), (50.0, -0.3)])
+def test_speed_heading_and_turn_rate_of_a_circle_match_the_closed_form(radius, rate):
+    # r(t) = R [cos(W t), sin(W t)]: speed |R W|, heading W t +- pi/2, turn rate W (eqs 45-47).
+    time = np.linspace(0.0, 3.0, 7)
+    velocity = radius * rate * np.column_stack([-np.sin(rate * time), np.cos(rate * time)])
+    acceleration = -radius * rate ** 2 * np.column_stack([np.cos(rate * time),
+                                                          np.sin(rate * time)])
+    np.testing.assert_allclose(bezier.tangential_velocity(velocity), abs(radius * rate))
+    heading = rate * time + np.sign(rate) * np.pi / 2
+    np.testing.assert_allclose(np.exp(1j * bezier.curve_heading(velocity)), np.exp(1j * heading),
+                               atol=1e-12)
+    np.testing.assert_allclose(bezier.angular_velocity(velocity, acceleration), rate)

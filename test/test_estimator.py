@@ -52,6 +52,17 @@ class ReferenceFilter:
         return position, velocity, other.axes[0].P.copy()
 
 
+def assert_present_matches(estimator, truth, sample, inputs):
+    """Check the present estimate and covariance against the reference filter predicted."""
+    position, velocity = estimator.present(sample)
+    expected_position, expected_velocity, expected_covariance = truth.predicted_to(sample,
+                                                                                   inputs)
+    np.testing.assert_allclose(position, expected_position, **TOLERANCE)
+    np.testing.assert_allclose(velocity, expected_velocity, **TOLERANCE)
+    np.testing.assert_allclose(estimator.present_covariance(sample), expected_covariance,
+                               **TOLERANCE)
+
+
 def make_filter(position=(100.0, 200.0), velocity=(10.0, -5.0), max_delay_steps=20):
     estimator = DelayedKalmanFilter(SAMPLE_TIME, NOISE, PROCESS, INITIAL, max_delay_steps)
     estimator.reset(0, position, velocity)
@@ -101,12 +112,7 @@ def test_delayed_present_estimate_is_undelayed_filter_predicted_forward(delay, r
                 truth.predict(inputs)
             truth.update(measurements[k - delay])
         assert estimator.delayed_sample == max(0, k - delay)
-        position, velocity = estimator.present(k)
-        expected_position, expected_velocity, expected_covariance = truth.predicted_to(k, inputs)
-        np.testing.assert_allclose(position, expected_position, **TOLERANCE)
-        np.testing.assert_allclose(velocity, expected_velocity, **TOLERANCE)
-        np.testing.assert_allclose(estimator.present_covariance(k), expected_covariance,
-                                   **TOLERANCE)
+        assert_present_matches(estimator, truth, k, inputs)
         estimator.record_input(k, inputs[k])
 
 
@@ -129,12 +135,7 @@ def test_variable_delay_uses_newer_samples_like_the_undelayed_filter(rng):
                     truth.predict(inputs)
                 truth.update(measurements[sample])
                 newest_used, used = sample, used + 1
-        position, velocity = estimator.present(k)
-        expected_position, expected_velocity, expected_covariance = truth.predicted_to(k, inputs)
-        np.testing.assert_allclose(position, expected_position, **TOLERANCE)
-        np.testing.assert_allclose(velocity, expected_velocity, **TOLERANCE)
-        np.testing.assert_allclose(estimator.present_covariance(k), expected_covariance,
-                                   **TOLERANCE)
+        assert_present_matches(estimator, truth, k, inputs)
         estimator.record_input(k, inputs[k])
     assert 0.5 * steps < used < steps  # the schedule did exercise both cases
 

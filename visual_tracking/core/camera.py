@@ -138,15 +138,16 @@ class GroundPlaneCamera:
                            image_velocity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``F`` (px/m) and ``dF/dt`` (px/(m s)) at one image point and velocity (eqs 7, 9)."""
         entries = self.jacobian_entries(image_point, image_velocity)
-        return (np.array(entries[:4]).reshape(2, 2), np.array(entries[4:]).reshape(2, 2))
+        return (np.array(entries[:4]).reshape(2, 2), np.array(entries[4:8]).reshape(2, 2))
 
     def jacobian_entries(self, image_point: np.ndarray,
                          image_velocity: np.ndarray) -> tuple[float, ...]:
         """
-        Row-major entries of ``F`` then ``dF/dt``, in scalars for the control step.
+        Row-major entries of ``F`` and ``dF/dt``, then ``F^{-1} pdot``, for the control step.
 
         With ``F = M / lambda``, ``M_ij = h_ij - p_i h_3j``: ``dM_ij/dt = -pdot_i h_3j`` and
         ``dlambda/dt = h3[:2]^T F^{-1} pdot``, so ``dF/dt = (dM/dt - F dlambda/dt) / lambda``.
+        The floor velocity ``F^{-1} pdot`` (m/s) needed on the way is returned too.
         """
         u, v = float(image_point[0]), float(image_point[1])
         du, dv = float(image_velocity[0]), float(image_velocity[1])
@@ -158,12 +159,15 @@ class GroundPlaneCamera:
         f00, f01 = (h00 - u * h20) * inverse_depth, (h01 - u * h21) * inverse_depth
         f10, f11 = (h10 - v * h20) * inverse_depth, (h11 - v * h21) * inverse_depth
         determinant = f00 * f11 - f01 * f10
-        depth_rate = (h20 * (f11 * du - f01 * dv) + h21 * (f00 * dv - f10 * du)) / determinant
+        floor_dx = (f11 * du - f01 * dv) / determinant
+        floor_dy = (f00 * dv - f10 * du) / determinant
+        depth_rate = h20 * floor_dx + h21 * floor_dy
         return (f00, f01, f10, f11,
                 (-du * h20 - f00 * depth_rate) * inverse_depth,
                 (-du * h21 - f01 * depth_rate) * inverse_depth,
                 (-dv * h20 - f10 * depth_rate) * inverse_depth,
-                (-dv * h21 - f11 * depth_rate) * inverse_depth)
+                (-dv * h21 - f11 * depth_rate) * inverse_depth,
+                floor_dx, floor_dy)
 
     def floor_velocity(self, image_point: np.ndarray, image_velocity: np.ndarray) -> np.ndarray:
         """Floor velocity ``[xdot, ydot]`` in m/s of an image motion: ``F^{-1} pdot`` (eq 7)."""

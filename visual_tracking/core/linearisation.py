@@ -74,12 +74,9 @@ class DynamicCompensator:
             # One sum is non-finite exactly when an input is (or the inputs overflow).
             raise ValueError('compensator inputs must be finite, got '
                              f'{image_position!r}, {image_velocity!r}, {image_acceleration!r}')
-        f00, f01, f10, f11, r00, r01, r10, r11 = self.camera.jacobian_entries(
-            image_position, image_velocity)
+        f00, f01, f10, f11, r00, r01, r10, r11, floor_dx, floor_dy = (
+            self.camera.jacobian_entries(image_position, image_velocity))
         determinant = f00 * f11 - f01 * f10
-        du, dv = float(image_velocity[0]), float(image_velocity[1])
-        floor_dx = (f11 * du - f01 * dv) / determinant
-        floor_dy = (f00 * dv - f10 * du) / determinant
         if self.zeta != 0.0:
             self._direction = 1.0 if self.zeta > 0.0 else -1.0
         if math.hypot(floor_dx, floor_dy) > self.min_speed:

@@ -268,11 +268,11 @@ class TrackingSupervisor:
             return self._stop('non_finite_command')
         applied = self._limit(wanted)
         compensator = self.controller.compensator
-        # Back-calculation anti-windup: zeta follows the speed the robot is really given.
-        compensator.zeta = min(max(compensator.zeta, -self.limits.max_linear_velocity),
+        # Back-calculation anti-windup: zeta(k+1) continues from the speed the robot is really
+        # given (its step Ts*zetadot kept), then saturates at the speed limit.
+        zeta = applied[0] + (compensator.zeta - wanted[0])
+        compensator.zeta = min(max(zeta, -self.limits.max_linear_velocity),
                                self.limits.max_linear_velocity)
-        if applied[0] != wanted[0]:
-            compensator.zeta = applied[0] + (compensator.zeta - wanted[0])
         self._command = applied
         self._last_sample = sample
         self.state = state

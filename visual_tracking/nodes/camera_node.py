@@ -25,11 +25,10 @@ from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Image
 
-from visual_tracking.nodes.messages import marker_pose_message
+from visual_tracking.nodes.messages import image_message, marker_pose_message
 from visual_tracking.nodes.parameters import declare, ParameterSpec
 from visual_tracking.nodes.runner import spin_node
-from visual_tracking.vision.image_conversion import (bgr_to_image_fields, image_fields_to_bgr,
-                                                     ImageFormatError)
+from visual_tracking.vision.image_conversion import image_fields_to_bgr, ImageFormatError
 from visual_tracking.vision.pipeline import MARKER_TYPES, MarkerPipeline, PipelineConfig
 from visual_tracking.vision.result import Detection
 
@@ -182,10 +181,7 @@ class CameraNode(Node):
         else:
             cv2.putText(canvas, detection.reason[:60], (5, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.5,
                         (0, 0, 255), 1)
-        message = Image(**bgr_to_image_fields(canvas))
-        message.header.stamp = stamp
-        message.header.frame_id = self.parameters['frame_id']
-        self.debug_publisher.publish(message)
+        self.debug_publisher.publish(image_message(canvas, stamp, self.parameters['frame_id']))
 
     def destroy_node(self) -> None:
         """Release the capture device with the node."""

@@ -14,7 +14,6 @@ captured itself, which is what it does with a local camera (``source:=0``).
 from __future__ import annotations
 
 import argparse
-import array
 import json
 import os
 from pathlib import Path
@@ -59,8 +58,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     from visual_tracking.nodes.camera_node import CameraNode
     from visual_tracking.nodes.controller_node import ControllerNode
-    from visual_tracking.nodes.messages import reference_message, seconds_to_stamp
-    from visual_tracking.vision.image_conversion import bgr_to_image_fields
+    from visual_tracking.nodes.messages import (image_message, reference_message,
+                                                seconds_to_stamp)
 
     class ImmediateController(ControllerNode):
         """The controller node with its control step run on each measurement."""
@@ -101,11 +100,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         before = len(received)
         stamp_wall, stamp = time.perf_counter(), seconds_to_stamp(clock_now())
         if index % 2 == 0:
-            fields = bgr_to_image_fields(image)
-            fields['data'] = array.array('B', fields['data'])
-            message = Image(**fields)
-            message.header.stamp = stamp
-            images.publish(message)
+            images.publish(image_message(image, stamp, 'camera'))
             latencies = over_dds
         else:
             # What camera_node does with a frame it captured itself (source:=0).

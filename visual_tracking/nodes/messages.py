@@ -8,6 +8,7 @@ image heading about the optical axis, and the covariance is in px^2 and rad^2.
 
 from __future__ import annotations
 
+import array
 import math
 from typing import Optional
 
@@ -16,9 +17,11 @@ from geometry_msgs.msg import (PoseStamped, PoseWithCovarianceStamped, Quaternio
                                Twist)
 from nav_msgs.msg import Path
 import numpy as np
+from sensor_msgs.msg import Image
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
 from visual_tracking.core.hermite import HermiteReference
+from visual_tracking.vision.image_conversion import bgr_to_image_fields
 
 #: Variance (rad^2) reported for a heading the marker does not measure: "unknown".
 UNKNOWN_VARIANCE = 1e9
@@ -52,6 +55,21 @@ def quaternion_yaw(orientation: Quaternion) -> float:
     """Yaw (rad) of a quaternion (rotation about z)."""
     return math.atan2(2.0 * (orientation.w * orientation.z + orientation.x * orientation.y),
                       1.0 - 2.0 * (orientation.y ** 2 + orientation.z ** 2))
+
+
+def image_message(bgr: np.ndarray, stamp: Time, frame_id: str) -> Image:
+    """
+    Pack a BGR array into a stamped ``bgr8`` ``sensor_msgs/Image``.
+
+    The pixels go in as an ``array.array``: given ``bytes``, the generated setter checks every
+    byte in Python, about 7 ms for a 640x480 frame.
+    """
+    fields = bgr_to_image_fields(bgr)
+    fields['data'] = array.array('B', fields['data'])
+    message = Image(**fields)
+    message.header.stamp = stamp
+    message.header.frame_id = frame_id
+    return message
 
 
 def marker_pose_message(stamp: Time, frame_id: str, image_point: tuple[float, float],

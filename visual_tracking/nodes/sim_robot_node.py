@@ -31,11 +31,10 @@ from sensor_msgs.msg import Image
 
 from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
 from visual_tracking.core.robot import integrate_unicycle
-from visual_tracking.nodes.messages import (marker_pose_message, seconds_to_stamp,
-                                            yaw_quaternion)
+from visual_tracking.nodes.messages import (image_message, marker_pose_message,
+                                            seconds_to_stamp, yaw_quaternion)
 from visual_tracking.nodes.parameters import check_homography, declare, ParameterSpec
 from visual_tracking.nodes.runner import spin_node
-from visual_tracking.vision.image_conversion import bgr_to_image_fields
 from visual_tracking.vision.render import DiscMarker, SceneRenderer
 
 SIM_PARAMETERS = [
@@ -201,10 +200,8 @@ class SimRobotNode(Node):
         frame = self.parameters['camera_frame_id']
         if self.renderer is not None:
             rendered = self.renderer.render(self.pose, self.marker)
-            image = Image(**bgr_to_image_fields(rendered.image))
-            image.header.stamp = stamp
-            image.header.frame_id = frame
-            self.outbox.append((due, self.image_publisher, image))
+            self.outbox.append((due, self.image_publisher,
+                                image_message(rendered.image, stamp, frame)))
         if self.parameters['publish_marker_pose'] and true_image is not None:
             deviation = math.sqrt(self.parameters['marker_noise_variance'])
             measured = np.array(true_image) + deviation * self.rng.standard_normal(2)

@@ -26,30 +26,25 @@ from visual_tracking.scenario import load_scenario
 from visual_tracking.sim.simulator import Experiment, simulate
 
 
-def numerical_gain_mpc(mpc: ErrorMPC) -> ErrorMPC:
-    """Copy ``mpc`` into one whose feedback minimises eq 28 numerically at every call."""
+class NumericalMPC(ErrorMPC):
+    """The error MPC with eq 28 minimised numerically at every call instead of eq 32."""
 
-    class NumericalMPC(ErrorMPC):
-        def feedback(self, position_error: float, velocity_error: float) -> float:
-            state = np.array([position_error, velocity_error])
-            wanted = self.a_r_bar @ state - self.a_bar @ state
-            weighted_b = self.q_bar @ self.b_bar
+    def feedback(self, position_error: float, velocity_error: float) -> float:
+        """Return ``u_B(k)``: the first input of the numerically found optimal sequence."""
+        state = np.array([position_error, velocity_error])
+        wanted = self.a_r_bar @ state - self.a_bar @ state
+        weighted_b = self.q_bar @ self.b_bar
 
-            def cost(inputs: np.ndarray) -> float:
-                deviation = wanted - self.b_bar @ inputs
-                return deviation @ self.q_bar @ deviation + inputs @ self.r_bar @ inputs
+        def cost(inputs: np.ndarray) -> float:
+            deviation = wanted - self.b_bar @ inputs
+            return deviation @ self.q_bar @ deviation + inputs @ self.r_bar @ inputs
 
-            def gradient(inputs: np.ndarray) -> np.ndarray:
-                return (-2.0 * weighted_b.T @ (wanted - self.b_bar @ inputs)
-                        + 2.0 * self.r_bar @ inputs)
+        def gradient(inputs: np.ndarray) -> np.ndarray:
+            return -2.0 * weighted_b.T @ (wanted - self.b_bar @ inputs) + 2.0 * self.r_bar @ inputs
 
-            result = minimize(cost, np.zeros(self.horizon), jac=gradient, method='L-BFGS-B',
-                              options={'gtol': 1e-10, 'ftol': 1e-15})
-            return float(result.x[0])
-
-    numerical = NumericalMPC.__new__(NumericalMPC)
-    numerical.__dict__.update(mpc.__dict__)
-    return numerical
+        result = minimize(cost, np.zeros(self.horizon), jac=gradient, method='L-BFGS-B',
+                          options={'gtol': 1e-10, 'ftol': 1e-15})
+        return float(result.x[0])
 
 
 def time_controller_steps(experiment: Experiment, runs: int, numerical: bool = False,
@@ -67,7 +62,10 @@ def time_controller_steps(experiment: Experiment, runs: int, numerical: bool = F
         controller = VisualServoController(camera, experiment.reference, experiment.controller)
         analytic = VisualServoController(camera, experiment.reference, experiment.controller)
         if numerical:
-            controller.mpc = numerical_gain_mpc(controller.mpc)
+            config = experiment.controller
+            controller.mpc = NumericalMPC(config.sample_time, config.horizon,
+                                          config.state_weight, config.input_weight,
+                                          config.reference_model)
         controller.start(measured[0])
         analytic.start(measured[0])
         delay = experiment.delay_steps

@@ -17,11 +17,10 @@ import math
 
 import numpy as np
 
-from visual_tracking.core.camera import HomographyError
 from visual_tracking.core.robot import integrate_unicycle
 from visual_tracking.core.supervisor import (CommandLimits, Output, SafetyConfig,
                                              TrackingSupervisor)
-from visual_tracking.sim.simulator import Experiment, SimulationError
+from visual_tracking.sim.simulator import Experiment, true_image_point
 
 
 @dataclass(frozen=True)
@@ -111,18 +110,11 @@ def run_live(experiment: Experiment, rng: np.random.Generator, faults: Faults = 
                    else (output.linear_velocity, output.angular_velocity))
         run.time.append(tick)
         run.outputs.append(output)
-        run.true_image.append(_true_image(experiment, pose, tick))
+        run.true_image.append(true_image_point(experiment.true_camera, pose, tick))
         reference, _, _ = experiment.reference.evaluate(np.array(tick - start_time))
         run.reference.append(tuple(reference.tolist()))
     run.supervisor = supervisor
     return run
-
-
-def _true_image(experiment: Experiment, pose: np.ndarray, time: float) -> tuple[float, float]:
-    try:
-        return experiment.true_camera.project_point(pose[0], pose[1])
-    except HomographyError:
-        raise SimulationError(f'the robot left the camera view at t = {time:.2f} s') from None
 
 
 def _frames(experiment: Experiment, pose: np.ndarray, capture: float, latency: float,
@@ -131,7 +123,7 @@ def _frames(experiment: Experiment, pose: np.ndarray, capture: float, latency: f
     in_loss = faults.loss_start <= capture < faults.loss_start + faults.loss_duration
     if in_loss or rng.random() < faults.drop_probability:
         return []
-    position = np.array(_true_image(experiment, pose, capture))
+    position = np.array(true_image_point(experiment.true_camera, pose, capture))
     position += deviation * rng.standard_normal(2)
     if rng.random() < faults.outlier_probability:
         angle = rng.uniform(0.0, 2.0 * math.pi)

@@ -25,6 +25,16 @@ class SimulationError(RuntimeError):
     """The closed loop left the conditions it can be simulated in (robot out of view)."""
 
 
+def true_image_point(camera: GroundPlaneCamera, pose: np.ndarray,
+                     time: float) -> tuple[float, float]:
+    """Image point (px) where the true camera sees the robot; SimulationError if out of view."""
+    try:
+        return camera.project_point(pose[0], pose[1])
+    except HomographyError:
+        raise SimulationError(f'the robot left the camera view at t = {time:.2f} s '
+                              f'(floor pose {np.round(pose, 3).tolist()})') from None
+
+
 @dataclass(frozen=True)
 class Experiment:
     """One closed-loop experiment: everything but the random seed."""
@@ -83,11 +93,7 @@ def simulate(experiment: Experiment, rng: np.random.Generator) -> SimulationResu
     command = (0.0, 0.0)
     for k in range(count):
         poses.append(pose)
-        try:
-            u, v = experiment.true_camera.project_point(pose[0], pose[1])
-        except HomographyError:
-            raise SimulationError(f'the robot left the camera view at t = {k * ts:.2f} s '
-                                  f'(floor pose {np.round(pose, 3).tolist()})') from None
+        u, v = true_image_point(experiment.true_camera, pose, k * ts)
         true_image.append((u, v))
         measured.append((u + noise[k][0], v + noise[k][1]))
         if k == 0:
