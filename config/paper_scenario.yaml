@@ -15,6 +15,8 @@ camera:                     # the TRUE camera, floor (m) -> image (px)
     look_at: [0.0, 1.0, 0.0]     # m, floor point on the optical axis
   # alternatively: homography: [[h11, h12, h13], [h21, h22, h23], [h31, h32, h33]]
   noise_variance: 2.0       # px^2, white Gaussian on u and v
+  # heading_noise_variance: 0.01   # rad^2, optional: the camera also measures the marker
+  #   heading (two-colour or ArUco marker) with this noise; absent: position only
   delay_steps: 2            # samples between capture and use
 
 # controller_homography: [[...], [...], [...]]   # optional: what the controller believes

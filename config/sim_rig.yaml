@@ -68,4 +68,14 @@ controller_node:
     max_angular_velocity: 4.0             # rad/s
     max_linear_acceleration: 3.0          # m/s^2: a watchdog stop from 0.3 m/s takes one sample
     max_angular_acceleration: 40.0        # rad/s^2
+    # Recovery (issue: recovery): a start, resume or drift farther than rejoin_distance px
+    # from the reference plans a Bezier transition back onto it; pause instead stops the
+    # reference clock while the robot is not tracking.
+    rejoin_distance: 30.0                 # px
+    rejoin_interval: 1.0                  # s between two plans
+    rejoin_policy: transition             # transition | pause
+    rejoin_limit_fraction: 0.8            # of each command limit a transition may use
+    max_consecutive_outliers: 3           # a consistent run of this many re-anchors the estimate
+    reanchor_residual: 8.0                # px: how straight that run must be
+    max_heading_variance: 0.1             # rad^2: marker headings up to this are used
     publish_twist_stamped: false

@@ -69,9 +69,9 @@ class RecordingSupervisor(TrackingSupervisor):
         super().__init__(*args, **kwargs)
         self.received = []
 
-    def add_measurement(self, stamp, position, now):
+    def add_measurement(self, stamp, position, now, heading=None):
         """Record, then queue as usual."""
-        accepted = super().add_measurement(stamp, position, now)
+        accepted = super().add_measurement(stamp, position, now, heading)
         self.received.append((stamp, tuple(position), now, accepted))
         return accepted
 
@@ -84,11 +84,11 @@ class StaleSupervisor(RecordingSupervisor):
         self.history = []
         self.replayed = 0
 
-    def add_measurement(self, stamp, position, now):
+    def add_measurement(self, stamp, position, now, heading=None):
         """Before ``STALE_FROM`` keep the last frames; after it replay them in a loop."""
         if now < STALE_FROM:
             self.history = (self.history + [(stamp, position)])[-6:]
-            return super().add_measurement(stamp, position, now)
+            return super().add_measurement(stamp, position, now, heading)
         old_stamp, old_position = self.history[self.replayed % len(self.history)]
         self.replayed += 1
         return super().add_measurement(old_stamp, old_position, now)
@@ -279,7 +279,7 @@ def test_outliers_are_counted(runs):
     baseline = clean.supervisor.counters.dropped['outlier']
     counted = dropped['outlier'] + dropped['too_fast']
     # Every 50 px outlier is far outside the gate (chi-square 13.8 at ~2-5 px^2); only a run
-    # of more than max_consecutive_outliers in a row forces one through.
+    # of max_consecutive_outliers in a row that lies on one line would re-anchor on them.
     assert counted >= 0.9 * injected
     assert counted <= injected + 2 * baseline + 10
 

@@ -193,7 +193,8 @@ def _spline_from_waypoints(section: Section, durations: np.ndarray) -> BezierSpl
     return BezierSpline.from_waypoints(waypoints, durations.tolist(), order)
 
 
-CAMERA_KEYS = ('homography', 'intrinsics', 'pose', 'noise_variance', 'delay_steps')
+CAMERA_KEYS = ('homography', 'intrinsics', 'pose', 'noise_variance', 'delay_steps',
+               'heading_noise_variance')
 
 
 def parse_homography(section: Section) -> np.ndarray:
@@ -242,6 +243,19 @@ def parse_controller(root: Section, sample_time: float) -> ControllerConfig:
         max_delay_steps=controller.integer('max_delay_steps', defaults.max_delay_steps, 0))
 
 
+def parse_heading_noise_variance(section: Section) -> float | None:
+    """
+    Read the optional ``camera.heading_noise_variance`` (rad^2, >= 0).
+
+    When given, the camera also measures the marker heading (two-colour or ArUco marker)
+    with this noise variance; ``None`` when the key is absent (the camera measures the
+    position only).
+    """
+    if not section.has('heading_noise_variance'):
+        return None
+    return section.number('heading_noise_variance', minimum=0.0)
+
+
 @dataclass(frozen=True)
 class Scenario:
     """A scenario file: one experiment and how often to repeat it."""
@@ -286,7 +300,8 @@ def parse_scenario(document: Any) -> Scenario:
         noise_variance=camera_section.number('noise_variance', 0.0, minimum=0.0),
         delay_steps=camera_section.integer('delay_steps', 0, 0),
         duration=duration,
-        limits=limits)
+        limits=limits,
+        heading_noise_variance=parse_heading_noise_variance(camera_section))
     return Scenario(experiment, root.integer('repeats', 1, 1), root.integer('seed', 0, 0))
 
 

@@ -174,6 +174,17 @@ class GroundPlaneCamera:
         velocity = _as_points(image_velocity, 'image_velocity')
         return np.linalg.solve(self.jacobian(image_point), velocity)
 
+    def floor_heading(self, image_point: np.ndarray, image_heading: float) -> float:
+        """
+        Floor heading (rad) of a direction seen at ``image_heading`` (rad) at ``image_point``.
+
+        A floor direction ``d`` appears as ``F d`` (eq 7), so the image direction
+        ``[cos psi, sin psi]`` is the floor direction ``F^{-1} [cos psi, sin psi]``.
+        """
+        direction = self.floor_velocity(image_point, np.array([np.cos(image_heading),
+                                                               np.sin(image_heading)]))
+        return float(np.arctan2(direction[1], direction[0]))
+
     def heading(self, image_point: np.ndarray, image_velocity: np.ndarray) -> np.ndarray:
         """
         Floor heading ``phi`` in rad of a robot moving forward with image velocity (eq 12).

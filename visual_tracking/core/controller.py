@@ -5,8 +5,13 @@ Per sample ``k`` (time ``t_k = k Ts``)::
 
     x_hat(k|k)   delayed Kalman filter, eqs 33-40
     eps(k|k)     = x_r(k) - x_hat(k|k),            x_r = [r, rdot] of the reference
-    u(k)         = rddot_r(k) - K eps(k|k)        feedforward + error MPC, eqs 17-32
+    u(k)         = u_F(k) - K eps(k|k)            feedforward + error MPC, eqs 17-32
     v, omega     = compensator(x_hat, u)          eq 11, with v = zeta
+    (v, omega)   limited; the estimator is told the u that the limited command realises
+
+The feedforward is the zero-order-hold one, ``u_F(k) = (rdot(t_{k+1}) - rdot(t_k)) / Ts``:
+with the input held over a sample (eq 19) it makes the sampled reference velocity exact,
+where ``rddot(t_k)`` is only its first-order approximation.
 
 The controller never sees the robot's pose: only delayed image measurements.
 """
@@ -14,19 +19,32 @@ The controller never sees the robot's pose: only delayed image measurements.
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
+from typing import Optional
 
 import numpy as np
 
-from visual_tracking.core.bezier import Reference
+from visual_tracking.core.bezier import BezierCurve, Reference
 from visual_tracking.core.camera import GroundPlaneCamera
 from visual_tracking.core.estimator import DelayedKalmanFilter
+from visual_tracking.core.limits import CommandLimits, UNLIMITED
 from visual_tracking.core.linearisation import DynamicCompensator
 from visual_tracking.core.mpc import ErrorMPC
+from visual_tracking.core.rejoin import (ImageState, plan_transition, RejoinConfig,
+                                         TransitionReference)
 
 
 @dataclass(frozen=True)
 class ControllerConfig:
-    """Tuning of the controller (names and units as in eqs 62-63)."""
+    """
+    Tuning of the controller (names and units as in eqs 62-63).
+
+    ``heading_speed`` (m/s): below this floor speed the heading is not taken from the
+    image velocity (eq 12 is ill-conditioned there) but carried by the unicycle model or set
+    from a measured marker heading. ``forward_only``: ``zeta`` is kept >= 0, so a robot far
+    from its reference turns towards it instead of backing up along it (the references and
+    transitions here all run forwards).
+    """
 
     sample_time: float = 0.1
     horizon: int = 5
@@ -37,11 +55,13 @@ class ControllerConfig:
     process_covariance: tuple[float, float] = (0.05, 0.5)
     initial_covariance: tuple[float, float] = (0.05, 0.5)
     max_delay_steps: int = 20
+    heading_speed: float = 0.03
+    forward_only: bool = True
 
 
 @dataclass(frozen=True)
 class ControlStep:
-    """What one step decided, for the robot and for diagnostics (px, px/s, px/s^2, rad)."""
+    """What one step decided, for the robot and for diagnostics (m/s, rad/s, px, px/s, rad)."""
 
     linear_velocity: float
     angular_velocity: float
@@ -52,13 +72,19 @@ class ControlStep:
     heading: float
 
 
+class NonFiniteCommand(ValueError):
+    """The control law produced a non-finite command (it is never applied)."""
+
+
 class SampledReference:
     """
     The reference on the sample grid ``t_k = k Ts``, evaluated once for all samples.
 
-    A spline evaluation costs tens of microseconds; the control step only needs the grid.
-    Samples past the grid (after the end) are evaluated on demand, where the reference
-    holds its end point at rest.
+    Each sample holds ``r(t_k)``, ``rdot(t_k)`` and the zero-order-hold feedforward
+    ``u_F(k) = (rdot(t_{k+1}) - rdot(t_k)) / Ts``, with ``t_{k+1}`` clamped to the end so the
+    reference's stop at its end is not a one-sample impulse. A spline evaluation costs tens
+    of microseconds; the control step only needs the grid. Samples past the grid are
+    evaluated on demand.
     """
 
     def __init__(self, reference: Reference, sample_time: float, first_sample: int) -> None:
@@ -67,17 +93,21 @@ class SampledReference:
         self.first_sample = first_sample
         last_sample = int(np.ceil(reference.duration / sample_time)) + 1
         samples = np.arange(first_sample, max(last_sample, first_sample) + 1)
-        position, velocity, acceleration = reference.evaluate(samples * sample_time)
-        self._grid = np.hstack([position, velocity, acceleration]).tolist()
+        self._grid = self._rows(samples * sample_time).tolist()
+
+    def _rows(self, times: np.ndarray) -> np.ndarray:
+        position, velocity, _ = self.reference.evaluate(times)
+        later = np.minimum(times + self.sample_time, max(self.reference.duration, times.max()))
+        _, next_velocity, _ = self.reference.evaluate(later)
+        feedforward = (next_velocity - velocity) / self.sample_time
+        return np.hstack([position, velocity, feedforward])
 
     def at(self, sample: int) -> list[float]:
-        """``[r_u, r_v, rdot_u, rdot_v, rddot_u, rddot_v]`` at sample ``k``."""
+        """``[r_u, r_v, rdot_u, rdot_v, uF_u, uF_v]`` at sample ``k``."""
         index = sample - self.first_sample
         if 0 <= index < len(self._grid):
             return self._grid[index]
-        position, velocity, acceleration = self.reference.evaluate(
-            np.array(sample * self.sample_time))
-        return [*position.tolist(), *velocity.tolist(), *acceleration.tolist()]
+        return self._rows(np.array([sample * self.sample_time]))[0].tolist()
 
 
 class VisualServoController:
@@ -85,55 +115,152 @@ class VisualServoController:
     Tracks ``reference`` (image frame) with a robot seen through ``camera``.
 
     ``camera`` is the homography the controller *believes*, which may differ from the true
-    one. :meth:`start` initialises the states from the first measurement; :meth:`correct`
-    feeds each measurement with the sample it was taken at; :meth:`step` is called once per
-    sample and returns the command to hold until the next one.
+    one; ``limits`` are the robot's command limits, applied to every command, so that the
+    estimator can be told what the robot really does. :meth:`start` initialises the states
+    from the first measurement; :meth:`correct` feeds each measurement with the sample it was
+    taken at; :meth:`step` is called once per sample and returns the command to hold until
+    the next one; :meth:`rejoin` puts a transition curve in front of the reference.
     """
 
     def __init__(self, camera: GroundPlaneCamera, reference: Reference,
-                 config: ControllerConfig = ControllerConfig()) -> None:
+                 config: ControllerConfig = ControllerConfig(),
+                 limits: CommandLimits = UNLIMITED) -> None:
         self.camera = camera
         self.reference = reference
         self.config = config
+        self.limits = limits
         self.mpc = ErrorMPC(config.sample_time, config.horizon, config.state_weight,
                             config.input_weight, config.reference_model)
         self.estimator = DelayedKalmanFilter(
             config.sample_time, config.measurement_variance, config.process_covariance,
             config.initial_covariance, config.max_delay_steps)
         self.compensator: DynamicCompensator | None = None
+        self.transition: TransitionReference | None = None
+        self.command = (0.0, 0.0)
         self._samples: SampledReference | None = None
+        self._last_input = (0.0, 0.0)
 
-    def start(self, measured_position: np.ndarray, sample: int = 0) -> None:
+    def start(self, measured_position: np.ndarray, sample: int = 0,
+              heading: Optional[float] = None, command: tuple[float, float] = (0.0, 0.0),
+              at_rest: bool = False) -> None:
         """
         Begin tracking at ``sample`` with the robot seen at ``measured_position`` (px).
 
         The states start as the paper's simulation does: the compensator's ``zeta(0)`` is the
-        reference's initial floor speed, the heading the reference's initial floor heading,
-        and the image velocity estimate the reference's; the position is the measurement.
+        reference's floor speed at ``sample`` and the heading its floor heading, both taken
+        where the reference is; the image velocity estimate is that floor velocity seen at the
+        *measured* position, ``F(p) zeta [cos phi, sin phi]``. ``heading`` (rad, floor), when
+        the marker measures it, replaces the reference's. ``command`` is what the robot was
+        last told, the base of the rate limits; a robot ``at_rest``, or one resuming while
+        moving, starts from that speed instead of the reference's.
         """
+        self.transition = None
         self._samples = SampledReference(self.reference, self.config.sample_time, sample)
-        velocity = np.array(self._samples.at(sample)[2:4])
-        floor_velocity = self.camera.floor_velocity(measured_position, velocity)
+        self.command = (float(command[0]), float(command[1]))
+        reference_position = np.array(self._samples.at(sample)[0:2])
+        floor_velocity = self.camera.floor_velocity(reference_position,
+                                                    np.array(self._samples.at(sample)[2:4]))
+        speed = float(np.hypot(*floor_velocity))
+        if heading is None:
+            heading = float(np.arctan2(floor_velocity[1], floor_velocity[0]))
+        if at_rest or self.command[0] != 0.0:
+            speed = self.command[0]
+        velocity = self.camera.jacobian(np.asarray(measured_position, dtype=float)) @ (
+            speed * np.array([math.cos(heading), math.sin(heading)]))
         self.estimator.reset(sample, measured_position, velocity)
-        self.compensator = DynamicCompensator(
-            self.camera, float(np.hypot(*floor_velocity)),
-            float(np.arctan2(floor_velocity[1], floor_velocity[0])))
+        # A turn on the spot aims to close its angle over two samples (see the compensator).
+        self.compensator = DynamicCompensator(self.camera, speed, heading,
+                                              heading_speed=self.config.heading_speed,
+                                              turn_time=2.0 * self.config.sample_time)
+        self._last_input = (0.0, 0.0)
 
     def correct(self, sample: int, measured_position: np.ndarray) -> bool:
         """Feed the image position (px) measured at ``sample``; False if it was too old."""
         return self.estimator.correct(sample, measured_position)
 
-    def step(self, sample: int) -> ControlStep:
-        """Decide the command ``(v, omega)`` to hold over sample ``k = sample``."""
+    def observe_heading(self, measured_position: np.ndarray, image_heading: float) -> None:
+        """
+        Use a measured marker heading (rad, image angle ``atan2(dv, du)``).
+
+        ``measured_position`` (px) is where the marker was seen. The compensator takes the
+        heading only at low speed, where eq 12 cannot give it.
+        """
+        self._require_started().set_heading(
+            self.camera.floor_heading(measured_position, image_heading))
+
+    def tracking_error(self, sample: int) -> float:
+        """Distance (px) from the estimate to the tracked reference at ``sample``."""
+        self._require_started()
+        pu, pv, _, _ = self.estimator.present_state(sample)
+        ru, rv = self._samples.at(sample)[0:2]
+        return math.hypot(ru - pu, rv - pv)
+
+    def rejoin(self, sample: int, config: RejoinConfig) -> Optional[BezierCurve]:
+        """
+        Plan a transition from the present estimate to the reference, and track it.
+
+        Returns the curve (px, starting at ``t_k``), or None if none is feasible within
+        the limits (the reference is then tracked directly, as before).
+        """
+        compensator = self._require_started()
+        pu, pv, vu, vv = self.estimator.present_state(sample)
+        at_rest = compensator.floor_speed <= compensator.heading_speed and (
+            abs(compensator.zeta) <= compensator.heading_speed)
+        state = ImageState((pu, pv), (0.0, 0.0) if at_rest else (vu, vv),
+                           (0.0, 0.0) if at_rest else self._last_input, compensator.heading)
+        time = sample * self.config.sample_time
+        curve = plan_transition(self.camera, self.reference, time, state, self.limits, config)
+        if curve is not None:
+            self.transition = TransitionReference(self.reference, curve, time)
+            self._samples = SampledReference(self.transition, self.config.sample_time, sample)
+        return curve
+
+    def shift_reference(self, reference: Reference, sample: int) -> None:
+        """Track ``reference`` from ``sample`` on, keeping the estimate (a paused clock)."""
+        self._require_started()
+        self.reference = reference
+        self.transition = None
+        self._samples = SampledReference(reference, self.config.sample_time, sample)
+
+    def _require_started(self) -> DynamicCompensator:
         if self.compensator is None or self._samples is None:
             raise RuntimeError('start() the controller before stepping it')
+        return self.compensator
+
+    def step(self, sample: int) -> ControlStep:
+        """
+        Decide the command ``(v, omega)`` to hold over sample ``k = sample``, within limits.
+
+        The limits bound ``|v|``, ``|omega|`` and their change from the last command; ``zeta``
+        continues from the speed applied (back-calculation anti-windup), saturated so that
+        the next command is reachable. The estimator records the image acceleration that the
+        applied command realises (:meth:`DynamicCompensator.realised_acceleration`), not the
+        one asked for. Raises :class:`NonFiniteCommand` rather than return a NaN.
+        """
+        compensator = self._require_started()
+        ts = self.config.sample_time
         pu, pv, vu, vv = self.estimator.present_state(sample)
-        ru, rv, dru, drv, ddru, ddrv = self._samples.at(sample)
-        # u = u_r - u_B with u_B from eq 32 on eps(k|k) = x_r - x_hat, per image axis.
-        acceleration = (ddru - self.mpc.feedback(ru - pu, dru - vu),
-                        ddrv - self.mpc.feedback(rv - pv, drv - vv))
-        command = self.compensator.command((pu, pv), (vu, vv), acceleration)
-        self.estimator.record_input(sample, acceleration)
-        self.compensator.advance(command.zeta_rate, self.config.sample_time)
-        return ControlStep(command.linear_velocity, command.angular_velocity, (ru, rv),
-                           (pu, pv), (vu, vv), acceleration, command.heading)
+        ru, rv, dru, drv, feed_u, feed_v = self._samples.at(sample)
+        # u = u_F - u_B with u_B from eq 32 on eps(k|k) = x_r - x_hat, per image axis.
+        acceleration = (feed_u - self.mpc.feedback(ru - pu, dru - vu),
+                        feed_v - self.mpc.feedback(rv - pv, drv - vv))
+        wanted = compensator.command((pu, pv), (vu, vv), acceleration)
+        if not (math.isfinite(wanted.linear_velocity) and math.isfinite(wanted.angular_velocity)
+                and math.isfinite(wanted.zeta_rate)):
+            raise NonFiniteCommand(f'non-finite command {wanted}')
+        speed, omega = self.limits.apply(
+            self.command, (wanted.linear_velocity, wanted.angular_velocity), ts)
+        limits = self.limits
+        reach = limits.max_linear_acceleration * ts
+        slowest = 0.0 if self.config.forward_only else -limits.max_linear_velocity
+        next_speed = min(max(speed + ts * wanted.zeta_rate, speed - reach, slowest),
+                         speed + reach, limits.max_linear_velocity)
+        speed_rate = (next_speed - speed) / ts
+        realised = compensator.realised_acceleration(speed, speed_rate, omega)
+        self.estimator.record_input(sample, realised)
+        self._last_input = realised
+        compensator.zeta = speed
+        compensator.advance(speed_rate, ts, omega)
+        self.command = (speed, omega)
+        return ControlStep(speed, omega, (ru, rv), (pu, pv), (vu, vv), realised,
+                           wanted.heading)

@@ -26,6 +26,7 @@ covariance; the update is written out in scalars because it runs in every contro
 from __future__ import annotations
 
 import math
+from typing import Optional
 
 import numpy as np
 
@@ -75,6 +76,47 @@ class DelayedKalmanFilter:
         self._covariance = (p0, 0.0, p1)
         self._inputs: dict[int, tuple[float, float]] = {}
         self._newest_input = int(sample) - 1
+
+    def squared_innovation(self, time: float,
+                           position: tuple[float, float]) -> Optional[float]:
+        """
+        Squared Mahalanobis distance (chi-square, 2 dof) of a measurement at ``time`` (s).
+
+        None if the measurement is older than the delayed estimate (it cannot be used).
+        """
+        if time < self._time - _TIME_TOLERANCE:
+            return None
+        predicted_u, predicted_v, _, _ = self.state_at(time)
+        variance = self.covariance_at(time)[0, 0] + self.measurement_variance
+        distance = math.hypot(position[0] - predicted_u, position[1] - predicted_v)
+        return distance * distance / variance
+
+    def reanchor(self, time: float, position: np.ndarray, velocity: np.ndarray,
+                 covariance: Optional[tuple[float, float, float]] = None) -> bool:
+        """
+        Restart the delayed estimate at ``time`` (s) from ``position`` and ``velocity``.
+
+        Unlike :meth:`reset`, the inputs recorded since ``time`` are kept, so the present
+        estimate is predicted from the new anchor through what the robot was told since.
+        ``covariance`` is ``(P00, P01, P11)`` in units of ``N`` (a fit's), default P0.
+        False (and nothing changed) if ``time`` is before the delayed estimate, whose older
+        inputs are gone.
+        """
+        state = [float(position[0]), float(position[1]), float(velocity[0]), float(velocity[1])]
+        if not (math.isfinite(sum(state)) and math.isfinite(time)):
+            raise ValueError(f're-anchor state and time must be finite, got {state} at {time}')
+        if time < self._time - _TIME_TOLERANCE:
+            return False
+        self._advance_delayed(time)
+        self._state = state
+        if covariance is None:
+            p0, p1 = self.initial_covariance
+            self._covariance = (p0, 0.0, p1)
+        else:
+            scale = self.measurement_variance
+            self._covariance = tuple(scale * float(value) for value in covariance)
+        self._corrected = True
+        return True
 
     @property
     def delayed_time(self) -> float:

@@ -44,21 +44,34 @@ class DynamicCompensator:
     itself. T is singular at ``zeta = 0``: below ``min_speed`` (m/s) in magnitude, ``T`` is
     evaluated with ``zeta = +-min_speed`` (the sign of the last non-zero ``zeta``), which keeps
     ``omega`` finite; that regime is only passed through (a stop or a reversal), never tracked.
-    Likewise the heading is taken from the image velocity only while the floor speed seen
-    exceeds ``min_speed``; below it the last heading is kept, because eq 12 is 0/0 at rest.
+    With ``turn_time`` (s) > 0, ``T`` is also evaluated with ``|zeta| >= turn_time |a|`` (``a``
+    the floor acceleration asked for), so that near rest the robot turns towards ``a`` by at
+    most the angle to it over ``turn_time`` instead of at the rate limit.
+    The heading comes from the image velocity (eq 12) only while the floor speed seen exceeds
+    ``heading_speed`` (m/s): below it eq 12 is ill-conditioned (0/0 at rest, and the velocity
+    estimate is mostly noise), so the heading is carried on by the unicycle model,
+    ``phi(k+1) = phi(k) + Ts omega(k)``, or set from a measured marker heading.
     """
 
     def __init__(self, camera: GroundPlaneCamera, initial_speed: float, initial_heading: float,
-                 min_speed: float = 1e-3) -> None:
+                 min_speed: float = 1e-3, heading_speed: float = 0.03,
+                 turn_time: float = 0.0) -> None:
         if not (math.isfinite(initial_speed) and math.isfinite(initial_heading)):
             raise ValueError('initial_speed and initial_heading must be finite')
         if not min_speed > 0.0:
             raise ValueError(f'min_speed must be > 0, got {min_speed}')
+        if not heading_speed >= min_speed:
+            raise ValueError(f'heading_speed must be >= min_speed, got {heading_speed}')
         self.camera = camera
         self.min_speed = float(min_speed)
+        self.heading_speed = float(heading_speed)
+        self.turn_time = float(turn_time)
         self.zeta = float(initial_speed)
         self.heading = float(initial_heading)
+        self.floor_speed = 0.0
         self._direction = 1.0 if initial_speed >= 0.0 else -1.0
+        self._jacobian = (1.0, 0.0, 0.0, 1.0)
+        self._alpha = (0.0, 0.0)
 
     def command(self, image_position: np.ndarray, image_velocity: np.ndarray,
                 image_acceleration: np.ndarray) -> CompensatorOutput:
@@ -79,23 +92,58 @@ class DynamicCompensator:
         determinant = f00 * f11 - f01 * f10
         if self.zeta != 0.0:
             self._direction = 1.0 if self.zeta > 0.0 else -1.0
-        if math.hypot(floor_dx, floor_dy) > self.min_speed:
+        self.floor_speed = math.hypot(floor_dx, floor_dy)
+        if self.floor_speed > self.heading_speed:
             # A robot driving backwards moves against its heading.
             self.heading = math.atan2(self._direction * floor_dy, self._direction * floor_dx)
         cos_phi, sin_phi = math.cos(self.heading), math.sin(self.heading)
-        zeta = self.zeta if abs(self.zeta) >= self.min_speed else (
-            self._direction * self.min_speed)
         alpha_u = r00 * floor_dx + r01 * floor_dy
         alpha_v = r10 * floor_dx + r11 * floor_dy
+        self._jacobian = (f00, f01, f10, f11)
+        self._alpha = (alpha_u, alpha_v)
         # T = F [[c, -zeta s], [s, zeta c]]; its inverse is [[c, s], [-s/zeta, c/zeta]] F^{-1}.
         residual_u = float(image_acceleration[0]) - alpha_u
         residual_v = float(image_acceleration[1]) - alpha_v
         floor_ax = (f11 * residual_u - f01 * residual_v) / determinant
         floor_ay = (f00 * residual_v - f10 * residual_u) / determinant
+        # omega = |a| sin(angle to a) / zeta: near rest that is a bang-bang turn. Dividing by at
+        # least |a| turn_time bounds the turn to the angle over turn_time (a stable turn on
+        # the spot); at tracking speeds the bound is inactive and this is eq 11.
+        zeta = self._direction * max(abs(self.zeta), self.min_speed,
+                                     self.turn_time * math.hypot(floor_ax, floor_ay))
         zeta_rate = cos_phi * floor_ax + sin_phi * floor_ay
         omega = (cos_phi * floor_ay - sin_phi * floor_ax) / zeta
         return CompensatorOutput(self.zeta, omega, zeta_rate, self.heading)
 
-    def advance(self, zeta_rate: float, sample_time: float) -> None:
-        """Integrate ``zeta`` over one sample: ``zeta(k+1) = zeta(k) + Ts zetadot(k)``."""
+    def realised_acceleration(self, speed: float, speed_rate: float,
+                              omega: float) -> tuple[float, float]:
+        """
+        Image acceleration (px/s^2) that ``(zeta, zetadot, omega)`` give (eqs 9-10).
+
+        ``pddot = alpha + T(zeta) [zetadot, omega]^T`` at the state of the last
+        :meth:`command`: when a limit changed the command, this, not the ``u`` that was asked
+        for, is what the robot's image motion follows, so the estimator must predict with it.
+        Unlike eq 11, this direction is regular at ``zeta = 0`` (turning on the spot does not
+        move the image point).
+        """
+        f00, f01, f10, f11 = self._jacobian
+        cos_phi, sin_phi = math.cos(self.heading), math.sin(self.heading)
+        floor_ax = cos_phi * speed_rate - sin_phi * speed * omega
+        floor_ay = sin_phi * speed_rate + cos_phi * speed * omega
+        return (self._alpha[0] + f00 * floor_ax + f01 * floor_ay,
+                self._alpha[1] + f10 * floor_ax + f11 * floor_ay)
+
+    def advance(self, zeta_rate: float, sample_time: float, omega: float = 0.0) -> None:
+        """
+        Integrate over one sample: ``zeta(k+1) = zeta(k) + Ts zetadot(k)``, and the heading.
+
+        ``omega`` (rad/s) is the turn rate applied over the sample; it carries the heading
+        where eq 12 cannot give it (see the class doc).
+        """
         self.zeta += sample_time * zeta_rate
+        self.heading += sample_time * omega
+
+    def set_heading(self, heading: float) -> None:
+        """Take a measured floor heading (rad), used while eq 12 is ill-conditioned."""
+        if math.isfinite(heading) and self.floor_speed <= self.heading_speed:
+            self.heading = float(heading)

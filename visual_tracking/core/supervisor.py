@@ -14,16 +14,36 @@ keeps the robot safe (no ROS here, so the rules are tested without DDS):
   ``max_image_speed``, is dropped and counted. The innovation gate opens only after
   ``gate_warmup`` measurements since a (re)start: until then the estimate is the prior, whose
   covariance (the paper's P0) says nothing about a robot that starts off the reference.
+* **Re-anchoring** (:mod:`visual_tracking.core.reanchor`). The gate must never lock out a
+  robot the estimate has lost (after a limit bound, a bump, a wrong start heading).
+  ``max_consecutive_outliers`` measurements in a row outside the gate that agree with each
+  other -- a straight constant-velocity line through them leaves no residual above
+  ``reanchor_residual`` px, at an image speed below ``max_image_speed`` -- are one moving
+  marker, not noise: the estimate is restarted on that line at the newest of them (counted
+  as ``re_anchor``), and the gate warms up again. Isolated outliers never agree, so they
+  stay dropped.
+* **Rejoining** (:mod:`visual_tracking.core.rejoin`). At a start or resume whose measurement
+  is more than ``rejoin.distance`` px from the reference, and while tracking whenever the
+  estimate drifts that far from what is tracked (at most once per ``rejoin.interval`` s), a
+  transition curve to the reference is planned and tracked (counted as ``rejoin``). With
+  ``rejoin.policy = pause`` the reference clock also stops while the robot is not tracking
+  and resumes where it was lost.
+* **Measured heading.** A measurement may carry the marker's image heading; the controller
+  starts from it and uses it at low speed (eq 12 is ill-conditioned there).
 * **Lost marker.** Without measurements the estimator's prediction is used (coasting) for
   ``coast_samples`` samples; after that, or after ``measurement_timeout`` s without a fresh
   measurement, the robot decelerates to zero within the acceleration limits and holds zero.
   When measurements return, tracking restarts from the newest one, and the command ramps up
   within the limits again (no jump).
-* **Limits.** ``|v|``, ``|omega|`` and their changes per sample are limited; the compensator's
-  integrator ``zeta`` is saturated at the speed limit and set back to the speed actually
-  commanded (back-calculation anti-windup), so it never winds up against a limit.
+* **Limits.** ``|v|``, ``|omega|`` and their changes per sample are limited inside the
+  controller (:meth:`VisualServoController.step`), whose estimator is told what the limited
+  command realises, and whose integrator ``zeta`` never winds up against a limit.
 * **Ends.** Before the reference starts nothing is commanded; at its end the robot stops.
-  A non-finite command is never output: it stops the robot and is counted.
+  A non-finite command is never output: it stops the robot and is counted as a fault.
+
+Counters: ``dropped`` counts inputs refused (by reason), ``faults`` what went wrong inside
+(broken clock, non-finite command, estimate out of view), ``events`` the recoveries
+(``rejoin``, ``re_anchor``).
 """
 
 from __future__ import annotations
@@ -35,8 +55,11 @@ from typing import Optional
 
 from visual_tracking.core.bezier import Reference
 from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
-from visual_tracking.core.controller import ControllerConfig, ControlStep, VisualServoController
+from visual_tracking.core.controller import (ControllerConfig, ControlStep, NonFiniteCommand,
+                                             VisualServoController)
 from visual_tracking.core.limits import CommandLimits
+from visual_tracking.core.reanchor import ReanchorRule, Screening
+from visual_tracking.core.rejoin import RejoinConfig, RejoinTrigger, TransitionReference
 
 
 @dataclass(frozen=True)
@@ -50,6 +73,13 @@ class SafetyConfig:
     max_future: float = 0.05
     max_consecutive_outliers: int = 3
     gate_warmup: int = 10
+    reanchor_residual: float = 8.0
+
+
+def reanchor_rule(safety: SafetyConfig) -> ReanchorRule:
+    """Build the re-anchoring rule with the gate and run settings of ``safety``."""
+    return ReanchorRule(safety.gate_mahalanobis, safety.max_consecutive_outliers,
+                        safety.reanchor_residual, safety.max_image_speed)
 
 
 @dataclass
@@ -61,23 +91,39 @@ class Output:
     state: str
     sample: Optional[int] = None
     step: Optional[ControlStep] = None
+    transition: Optional[TransitionReference] = None
+    """Set on the tick that planned a transition (reference time, s; see ``start_time``)."""
 
 
 @dataclass
 class _Measurement:
     stamp: float
     position: tuple[float, float]
+    heading: Optional[float] = None
+
+
+#: Reasons counted as faults (inside the controller), not as dropped inputs.
+FAULTS = ('invalid_clock', 'non_finite_command', 'estimate_outside_view', 'start_outside_view')
+#: Recoveries, counted as events.
+EVENTS = ('rejoin', 're_anchor')
 
 
 @dataclass
 class Counters:
-    """Counts of everything dropped or refused, by reason, for the diagnostic topic."""
+    """Counts for the diagnostic topic: dropped inputs, faults and recovery events."""
 
     dropped: Counter = field(default_factory=Counter)
+    faults: Counter = field(default_factory=Counter)
+    events: Counter = field(default_factory=Counter)
 
     def count(self, reason: str) -> None:
-        """Count one more ``reason``."""
-        self.dropped[reason] += 1
+        """Count one more ``reason`` under dropped, faults or events."""
+        if reason in FAULTS:
+            self.faults[reason] += 1
+        elif reason in EVENTS:
+            self.events[reason] += 1
+        else:
+            self.dropped[reason] += 1
 
 
 #: Image coordinates beyond this (px) are no camera's: refused before any arithmetic.
@@ -91,11 +137,15 @@ class TrackingSupervisor:
 
     def __init__(self, camera: GroundPlaneCamera, config: ControllerConfig = ControllerConfig(),
                  limits: CommandLimits = CommandLimits(),
-                 safety: SafetyConfig = SafetyConfig()) -> None:
+                 safety: SafetyConfig = SafetyConfig(),
+                 rejoin: RejoinConfig = RejoinConfig()) -> None:
         self.camera = camera
         self.config = config
         self.limits = limits
         self.safety = safety
+        self.rejoin = rejoin
+        self._trigger = RejoinTrigger(rejoin)
+        self._screen = reanchor_rule(safety)
         self.counters = Counters()
         self.reference: Optional[Reference] = None
         self.start_time: Optional[float] = None
@@ -106,10 +156,19 @@ class TrackingSupervisor:
         self._command = (0.0, 0.0)
         self._last_sample: Optional[int] = None
         self._resume_after: Optional[float] = None
+        self._paused_at: Optional[float] = None
+        self._heading: Optional[float] = None
         self._ticks_blind = 0
-        self._consecutive_outliers = 0
         self._used_since_start = 0
         self.state = 'idle'
+
+    def reconfigure(self, config: ControllerConfig, limits: CommandLimits,
+                    safety: SafetyConfig, rejoin: RejoinConfig) -> None:
+        """Take new settings; tracking restarts with them from the next measurement."""
+        self.config, self.limits, self.safety, self.rejoin = config, limits, safety, rejoin
+        self._trigger = RejoinTrigger(rejoin)
+        self._screen = reanchor_rule(safety)
+        self._forget_controller()
 
     # Inputs -----------------------------------------------------------------------------
 
@@ -117,11 +176,17 @@ class TrackingSupervisor:
         """Track ``reference`` from clock time ``start_time`` (s); None stops tracking."""
         self.reference = reference
         self.start_time = start_time
-        self.controller = None
-        self._last_sample = None
+        self._paused_at = None
+        self._forget_controller()
 
-    def add_measurement(self, stamp: float, position: tuple[float, float], now: float) -> bool:
-        """Queue an image position (px) captured at clock time ``stamp``; False if dropped."""
+    def add_measurement(self, stamp: float, position: tuple[float, float], now: float,
+                        heading: Optional[float] = None) -> bool:
+        """
+        Queue an image position (px) captured at clock time ``stamp``; False if dropped.
+
+        ``heading`` is the marker's image heading (rad, ``atan2(dv, du)``) where the marker
+        measures it with a usable variance, else None.
+        """
         if not (math.isfinite(stamp) and all(math.isfinite(float(p)) for p in position)):
             self.counters.count('non_finite')
             return False
@@ -134,7 +199,10 @@ class TrackingSupervisor:
         if self._newest is not None and stamp <= self._newest.stamp:
             self.counters.count('duplicate' if stamp == self._newest.stamp else 'out_of_order')
             return False
-        measurement = _Measurement(float(stamp), (float(position[0]), float(position[1])))
+        if heading is not None and not math.isfinite(heading):
+            heading = None
+        measurement = _Measurement(float(stamp), (float(position[0]), float(position[1])),
+                                   heading)
         if self._implies_excess_speed(measurement):
             self.counters.count('too_fast')
             return False
@@ -158,20 +226,24 @@ class TrackingSupervisor:
             return self._stop('invalid_clock')
         if self.reference is None or self.start_time is None:
             return self._stop_or_idle('idle')
-        sample = round((now - self.start_time) / self.config.sample_time)
+        if self._paused_at is not None:
+            # Pause policy: the reference clock stands still until tracking resumes.
+            self.start_time = now - self._paused_at
+        sample = self._sample_at(now)
         if sample < 0:
             return self._stop_or_idle('waiting_for_start')
         if sample * self.config.sample_time > self.reference.duration:
-            self.controller = None
+            self._forget_controller()
             return self._stop_or_idle('finished')
         fresh = self._newest is not None and (
             now - self._newest.stamp <= self.safety.measurement_timeout)
         if not fresh:
-            return self._lose('measurement_timeout')
+            return self._lose('measurement_timeout', sample)
+        transition = None
         if self.controller is None:
             if self._resume_after is not None and self._newest.stamp <= self._resume_after:
                 return self._stop('marker_lost')
-            self._begin(sample)
+            transition = self._begin(sample)
             if self.controller is None:
                 return self._stop('start_outside_view')
         if self._feed(sample):
@@ -179,44 +251,89 @@ class TrackingSupervisor:
         else:
             self._ticks_blind += 1
         if self._ticks_blind > self.safety.coast_samples:
-            return self._lose('marker_lost')
-        return self._control(sample, 'coasting' if self._ticks_blind else 'tracking')
+            return self._lose('marker_lost', sample)
+        if transition is None:
+            transition = self._rejoin_if_far(sample, now)
+        output = self._control(sample, 'coasting' if self._ticks_blind else 'tracking')
+        output.transition = transition
+        return output
 
-    def _lose(self, state: str) -> Output:
-        """Stop tracking; resume only with a measurement newer than any seen so far."""
+    def _sample_at(self, now: float) -> int:
+        return round((now - self.start_time) / self.config.sample_time)
+
+    def _forget_controller(self) -> None:
+        if self.controller is not None:
+            self._heading = self.controller.compensator.heading
         self.controller = None
+        self._last_sample = None
+
+    def _lose(self, state: str, sample: int) -> Output:
+        """Stop tracking; resume only with a measurement newer than any seen so far."""
+        if self.controller is not None and self.rejoin.policy == 'pause':
+            self._paused_at = sample * self.config.sample_time
+        self._forget_controller()
         if self._newest is not None:
             self._resume_after = self._newest.stamp
         return self._stop(state)
 
-    def _begin(self, sample: int) -> None:
-        """Start the controller from the newest measurement (at rest before, or resuming)."""
-        self.controller = VisualServoController(self.camera, self.reference, self.config)
+    def _begin(self, sample: int) -> Optional[TransitionReference]:
+        """
+        Start the controller from the newest measurement (at rest before, or resuming).
+
+        Near the reference it starts as the paper's does; farther than ``rejoin.distance``
+        it starts from rest (or from the speed still commanded) and plans a transition.
+        The heading is the marker's, else the one the last controller ended with, else the
+        reference's.
+        """
         latest = self._newest
+        time = sample * self.config.sample_time
         try:
-            self.controller.start(latest.position, sample)
+            heading = self._heading if latest.heading is None else self.camera.floor_heading(
+                latest.position, latest.heading)
+            far = self._trigger.far(
+                math.dist(latest.position, self.reference.evaluate(time)[0].tolist()))
+            controller = VisualServoController(self.camera, self.reference, self.config,
+                                               self.limits)
+            controller.start(latest.position, sample, heading, self._command, at_rest=far)
         except (HomographyError, ValueError):
             self.counters.count('start_outside_view')
-            self.controller = None
-            return
+            return None
+        self.controller = controller
         self._pending.clear()
+        self._screen.clear()
         self._last_sample = None
         self._last_used = latest
         self._resume_after = None
         self._ticks_blind = 0
-        self._consecutive_outliers = 0
         self._used_since_start = 0
-        if self._command[0] != 0.0:
-            # Resuming while still moving: continue from the speed actually commanded.
-            self.controller.compensator.zeta = self._command[0]
+        self._paused_at = None
+        return self._plan(sample) if far else None
+
+    def _rejoin_if_far(self, sample: int, now: float) -> Optional[TransitionReference]:
+        try:
+            error = self.controller.tracking_error(sample)
+        except ValueError:
+            return None  # the step that follows meets the same fault, and handles it
+        return self._plan(sample) if self._trigger.due(now, error) else None
+
+    def _plan(self, sample: int) -> Optional[TransitionReference]:
+        self._trigger.mark(self.start_time + sample * self.config.sample_time)
+        try:
+            curve = self.controller.rejoin(sample, self.rejoin)
+        except (HomographyError, ValueError):
+            curve = None
+        if curve is None:
+            return None
+        self.counters.count('rejoin')
+        return self.controller.transition
 
     def _feed(self, sample: int) -> bool:
         """
         Correct the estimator with every measurement captured up to this sample's time.
 
-        Returns whether any was used. After ``max_consecutive_outliers`` gated measurements
-        in a row the next one is used regardless: a run of "outliers" means the estimate, not
-        the camera, is wrong, and refusing them all would lose the robot.
+        Returns whether any was used (a re-anchor counts as used). Each is screened against
+        the estimate first (:mod:`visual_tracking.core.reanchor`): one that disagrees is an
+        outlier, dropped once the gate is warm, and a consistent run of them re-anchors.
         """
         sample_time = self.config.sample_time
         horizon = self.start_time + sample * sample_time + 1e-9
@@ -226,30 +343,29 @@ class TrackingSupervisor:
         used = False
         for measurement in ready:
             time = measurement.stamp - self.start_time
-            trusted = (self._consecutive_outliers >= self.safety.max_consecutive_outliers
-                       or self._used_since_start < self.safety.gate_warmup)
-            if not trusted and not self._within_gate(time, measurement.position):
+            screening = self._screen.screen(estimator, time, measurement.position)
+            if screening is Screening.RE_ANCHORED:
+                self.counters.count('re_anchor')
+                self._use(measurement)
+                self._used_since_start = 0
+                used = True
+                continue
+            if (screening is Screening.DISAGREES
+                    and self._used_since_start >= self.safety.gate_warmup):
                 self.counters.count('outlier')
-                self._consecutive_outliers += 1
                 continue
             if estimator.correct_at(time, measurement.position):
-                self._last_used = measurement
-                self._consecutive_outliers = 0
-                self._used_since_start += 1
+                self._use(measurement)
                 used = True
             else:
                 self.counters.count('too_old')
         return used
 
-    def _within_gate(self, time: float, position: tuple[float, float]) -> bool:
-        """Innovation gate: squared Mahalanobis distance of the measurement (chi-square 2)."""
-        estimator = self.controller.estimator
-        if time < estimator.delayed_time:
-            return True  # the estimator refuses it as too old, and that is counted
-        predicted_u, predicted_v, _, _ = estimator.state_at(time)
-        variance = estimator.covariance_at(time)[0, 0] + estimator.measurement_variance
-        distance = math.hypot(position[0] - predicted_u, position[1] - predicted_v)
-        return distance * distance / variance <= self.safety.gate_mahalanobis
+    def _use(self, measurement: _Measurement) -> None:
+        self._last_used = measurement
+        self._used_since_start += 1
+        if measurement.heading is not None:
+            self.controller.observe_heading(measurement.position, measurement.heading)
 
     def _control(self, sample: int, state: str) -> Output:
         if self._last_sample is not None and sample <= self._last_sample:
@@ -257,33 +373,22 @@ class TrackingSupervisor:
             return Output(*self._command, state=state, sample=sample)
         try:
             decision = self.controller.step(sample)
+        except NonFiniteCommand:
+            self.counters.count('non_finite_command')
+            self._forget_controller()
+            return self._stop('non_finite_command')
         except (HomographyError, ValueError):
             self.counters.count('estimate_outside_view')
-            self.controller = None
+            self._forget_controller()
             return self._stop('estimate_outside_view')
-        wanted = (decision.linear_velocity, decision.angular_velocity)
-        if not all(math.isfinite(value) for value in wanted):
-            self.counters.count('non_finite_command')
-            self.controller = None
-            return self._stop('non_finite_command')
-        applied = self._limit(wanted)
-        compensator = self.controller.compensator
-        # Back-calculation anti-windup: zeta(k+1) continues from the speed the robot is really
-        # given (its step Ts*zetadot kept), then saturates at the speed limit.
-        zeta = applied[0] + (compensator.zeta - wanted[0])
-        compensator.zeta = min(max(zeta, -self.limits.max_linear_velocity),
-                               self.limits.max_linear_velocity)
-        self._command = applied
+        self._command = self.controller.command
         self._last_sample = sample
         self.state = state
-        return Output(applied[0], applied[1], state, sample, decision)
-
-    def _limit(self, wanted: tuple[float, float]) -> tuple[float, float]:
-        return self.limits.apply(self._command, wanted, self.config.sample_time)
+        return Output(*self._command, state, sample, decision)
 
     def _stop(self, state: str) -> Output:
         """Decelerate towards zero within the acceleration limits (then hold zero)."""
-        self._command = self._limit((0.0, 0.0))
+        self._command = self.limits.apply(self._command, (0.0, 0.0), self.config.sample_time)
         self._last_sample = None
         self.state = state
         return Output(*self._command, state=state)

@@ -8,8 +8,12 @@ Kalman filter, error MPC, compensator, and the safety rules of
 :mod:`visual_tracking.core.supervisor`) and publishes ``cmd_vel`` (geometry_msgs/Twist, or
 TwistStamped with ``publish_twist_stamped``), ``tracking_error`` (geometry_msgs/
 Vector3Stamped: reference minus estimate in px, ``z`` = its norm) and ``~/status``
-(diagnostic_msgs/DiagnosticArray at 1 Hz and on every change of state: the state and the
-counts of dropped measurements).
+(diagnostic_msgs/DiagnosticArray at 1 Hz and on every change of state: the state, the
+counts of dropped measurements, of faults and of recoveries: ``rejoin``, ``re_anchor``).
+When it plans a transition back to the reference (:mod:`visual_tracking.core.rejoin`) it
+publishes the curve on ``rejoin_path`` (nav_msgs/Path, px, latched) for Foxglove or RViz.
+A ``marker_pose`` whose yaw variance is at most ``max_heading_variance`` carries a measured
+heading, which the controller starts from and uses at low speed.
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ import math
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseWithCovarianceStamped, Twist, TwistStamped, Vector3Stamped
+from nav_msgs.msg import Path
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
@@ -28,9 +33,12 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visual_tracking.core.camera import GroundPlaneCamera
 from visual_tracking.core.controller import ControllerConfig
 from visual_tracking.core.mpc import ErrorMPC
+from visual_tracking.core.rejoin import REJOIN_POLICIES, RejoinConfig
 from visual_tracking.core.supervisor import (CommandLimits, Output, SafetyConfig,
                                              TrackingSupervisor)
-from visual_tracking.nodes.messages import reference_from_message, stamp_to_seconds
+from visual_tracking.nodes.messages import (heading_from_pose, path_message,
+                                            reference_from_message, seconds_to_stamp,
+                                            stamp_to_seconds)
 from visual_tracking.nodes.parameters import check_homography, declare, ParameterSpec
 from visual_tracking.nodes.runner import spin_node
 
@@ -67,8 +75,29 @@ CONTROLLER_PARAMETERS = [
                   'innovation gate applies', 0, 10000),
     ParameterSpec('max_future', 0.05, 'stamps further than this in the future are dropped (s)',
                   0.0, 10.0),
-    ParameterSpec('max_consecutive_outliers', 3, 'after this many gated measurements in a '
-                  'row the next one is used (the estimate, not the camera, is off)', 0, 1000),
+    ParameterSpec('max_consecutive_outliers', 3, 'this many measurements in a row outside '
+                  'the gate that lie on one constant-velocity line re-anchor the estimate on '
+                  'it (the estimate, not the camera, is off); 0: never', 0, 1000),
+    ParameterSpec('reanchor_residual', 8.0, 're-anchor only if that line misses none of them '
+                  'by more than this (px)', 0.1, 1e6),
+    ParameterSpec('heading_speed', 0.03, 'below this floor speed (m/s) the heading comes '
+                  'from the turn rate or a measured marker heading, not eq 12', 1e-3, 10.0),
+    ParameterSpec('max_heading_variance', 0.1, 'a marker_pose heading is used if its yaw '
+                  'variance is at most this (rad^2)', 0.0, 1e9),
+    ParameterSpec('rejoin_distance', 30.0, 'an estimate this far (px) from the reference '
+                  'plans a transition back to it (at a start or resume, and while tracking)',
+                  1e-3, 1e6),
+    ParameterSpec('rejoin_interval', 1.0, 'shortest time between two transition plans (s)',
+                  0.0, 1e3),
+    ParameterSpec('rejoin_policy', 'transition', 'after a loss of tracking: transition (join '
+                  'the running reference later) or pause (its clock stops while not '
+                  'tracking, and resumes where it was lost)',
+                  check=lambda value: None if value in REJOIN_POLICIES else
+                  f'rejoin_policy must be one of {REJOIN_POLICIES}, got {value!r}'),
+    ParameterSpec('rejoin_limit_fraction', 0.8, 'fraction of each command limit a transition '
+                  'may use (the rest is left to the feedback)', 0.01, 1.0),
+    ParameterSpec('rejoin_longest_join', 15.0, 'longest transition searched for (s)', 0.5,
+                  1e3),
     ParameterSpec('max_linear_velocity', 0.5, 'limit on |v| (m/s)', 1e-6, 100.0),
     ParameterSpec('max_angular_velocity', 4.0, 'limit on |omega| (rad/s)', 1e-6, 1000.0),
     ParameterSpec('max_linear_acceleration', 3.0, 'limit on |dv/dt| (m/s^2)', 1e-6, 1000.0),
@@ -89,13 +118,15 @@ class ControllerNode(Node):
         self.parameters = declare(self, CONTROLLER_PARAMETERS, self._apply)
         camera = GroundPlaneCamera(np.reshape(self.parameters['homography'], (3, 3)))
         self.supervisor = TrackingSupervisor(camera, self._controller_config(),
-                                             self._limits(), self._safety())
+                                             self._limits(), self._safety(), self._rejoin())
         self.add_on_set_parameters_callback(self._check_combination)
         stamped = self.parameters['publish_twist_stamped']
         self.command_publisher = self.create_publisher(
             TwistStamped if stamped else Twist, 'cmd_vel', 10)
         self.error_publisher = self.create_publisher(Vector3Stamped, 'tracking_error', 10)
         self.status_publisher = self.create_publisher(DiagnosticArray, '~/status', 10)
+        self.rejoin_publisher = self.create_publisher(Path, 'rejoin_path', LATCHED)
+        self._frame_id = 'camera'
         self.create_subscription(PoseWithCovarianceStamped, 'marker_pose', self._on_marker, 10)
         self.create_subscription(MultiDOFJointTrajectory, 'reference', self._on_reference,
                                  LATCHED)
@@ -114,7 +145,14 @@ class ControllerNode(Node):
             reference_model=tuple(values['A_r']), measurement_variance=values['kalman_N'],
             process_covariance=tuple(values['kalman_V']),
             initial_covariance=tuple(values['kalman_P0']),
-            max_delay_steps=values['max_delay_steps'])
+            max_delay_steps=values['max_delay_steps'], heading_speed=values['heading_speed'])
+
+    def _rejoin(self) -> RejoinConfig:
+        values = self.parameters
+        return RejoinConfig(distance=values['rejoin_distance'],
+                            interval=values['rejoin_interval'], policy=values['rejoin_policy'],
+                            limit_fraction=values['rejoin_limit_fraction'],
+                            longest_join=values['rejoin_longest_join'])
 
     def _limits(self) -> CommandLimits:
         return CommandLimits(**{field.name: self.parameters[field.name]
@@ -138,17 +176,15 @@ class ControllerNode(Node):
     def _apply(self, changed: dict) -> None:
         """Take accepted runtime changes; tracking restarts with the new tuning."""
         self.parameters.update(changed)
-        supervisor = self.supervisor
-        supervisor.config = self._controller_config()
-        supervisor.limits = self._limits()
-        supervisor.safety = self._safety()
-        supervisor.controller = None
+        self.supervisor.reconfigure(self._controller_config(), self._limits(), self._safety(),
+                                    self._rejoin())
         self.get_logger().info(f'parameters changed: {sorted(changed)}')
 
     def _on_marker(self, message: PoseWithCovarianceStamped) -> None:
         position = (message.pose.pose.position.x, message.pose.pose.position.y)
+        heading = heading_from_pose(message, self.parameters['max_heading_variance'])
         if not self.supervisor.add_measurement(stamp_to_seconds(message.header.stamp),
-                                               position, self._now()):
+                                               position, self._now(), heading):
             self.get_logger().debug(f'marker pose dropped: {position}')
 
     def _on_reference(self, message: MultiDOFJointTrajectory) -> None:
@@ -158,6 +194,7 @@ class ControllerNode(Node):
             self.get_logger().error(f'reference refused, keeping the current one: {error}')
             return
         start = stamp_to_seconds(message.header.stamp)
+        self._frame_id = message.header.frame_id or self._frame_id
         running = start > 0.0
         self.supervisor.set_reference(reference if running else None, start if running else None)
         self.get_logger().info(
@@ -172,6 +209,8 @@ class ControllerNode(Node):
         self.last_output = output
         if output is not None:
             self._publish_command(output)
+            if output.transition is not None:
+                self._publish_transition(output.transition)
         now = self._now()
         changed = self.supervisor.state != previous
         if changed or not 0.0 <= now - self._last_status < 1.0:
@@ -181,12 +220,22 @@ class ControllerNode(Node):
 
     def _log_transition(self, previous: str) -> None:
         state = self.supervisor.state
+        counters = self.supervisor.counters
         text = (f'{previous} -> {state} at t = {self._now():.2f} s; dropped so far: '
-                f'{dict(self.supervisor.counters.dropped)}')
+                f'{dict(counters.dropped)}, faults: {dict(counters.faults)}, '
+                f'recoveries: {dict(counters.events)}')
         if state in ('tracking', 'finished', 'idle', 'waiting_for_start'):
             self.get_logger().info(text)
         else:
             self.get_logger().warning(text)
+
+    def _publish_transition(self, transition) -> None:
+        """Publish the planned transition as a path, every 0.1 s, stamped when it starts."""
+        times = np.append(np.arange(transition.start, transition.join, 0.1), transition.join)
+        stamp = seconds_to_stamp(self.supervisor.start_time + transition.start)
+        self.rejoin_publisher.publish(path_message(transition, times, stamp, self._frame_id))
+        duration = transition.join - transition.start
+        self.get_logger().info(f'rejoining the reference: a {duration:.2f} s transition')
 
     def on_shutdown(self) -> None:
         """Command zero once, on Ctrl-C, if the robot was last told to move."""
@@ -222,9 +271,12 @@ class ControllerNode(Node):
         status.level = DiagnosticStatus.OK if state in (
             'tracking', 'idle', 'finished', 'waiting_for_start') else DiagnosticStatus.WARN
         status.message = state
+        counters = self.supervisor.counters
         status.values = [KeyValue(key='state', value=state)] + [
-            KeyValue(key=f'dropped_{reason}', value=str(count))
-            for reason, count in sorted(self.supervisor.counters.dropped.items())]
+            KeyValue(key=f'{kind}_{reason}', value=str(count))
+            for kind, counts in (('dropped', counters.dropped), ('fault', counters.faults),
+                                 ('event', counters.events))
+            for reason, count in sorted(counts.items())]
         if output is not None:
             status.values += [KeyValue(key='linear_velocity', value=f'{output.linear_velocity}'),
                               KeyValue(key='angular_velocity',

@@ -29,6 +29,14 @@ UNKNOWN_VARIANCE = 1e9
 IMAGE_JOINT = 'image'
 
 
+def heading_from_pose(message: PoseWithCovarianceStamped,
+                      max_variance: float) -> Optional[float]:
+    """Return the image heading (rad) of a ``marker_pose`` if its yaw variance is usable."""
+    if not message.pose.covariance[35] <= max_variance:
+        return None
+    return quaternion_yaw(message.pose.pose.orientation)
+
+
 def stamp_to_seconds(stamp: Time) -> float:
     """Convert a ``builtin_interfaces/Time`` to float seconds."""
     return stamp.sec + stamp.nanosec * 1e-9

@@ -14,6 +14,8 @@ from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from visual_tracking.nodes.unknown_parameters import check_node_parameters
+
 
 def spin_node(node_class: Callable[[], Node], args: Optional[list] = None) -> None:
     """
@@ -23,7 +25,8 @@ def spin_node(node_class: Callable[[], Node], args: Optional[list] = None) -> No
     between bounded waits: the context is still valid when the node stops, so it can still
     publish (the controller sends a zero command), and no exception is injected into a call
     into rclpy halfway. A configuration error (a parameter file value out of range, a bad
-    trajectory file) ends the process with its reason and exit code 2.
+    trajectory file, a parameter the node does not declare) ends the process with its reason
+    and exit code 2.
     """
     stop = threading.Event()
     name = getattr(node_class, '__name__', 'node')
@@ -38,6 +41,9 @@ def spin_node(node_class: Callable[[], Node], args: Optional[list] = None) -> No
     node = None
     try:
         node = node_class()
+        # rclpy drops parameters the node never declared: a misspelt key would become a
+        # default without a word, so refuse it here (rclpy.init read sys.argv when args is None).
+        check_node_parameters(node, sys.argv if args is None else args)
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         while rclpy.ok() and not stop.is_set():

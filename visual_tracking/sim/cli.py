@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 from pathlib import Path
 import sys
@@ -13,9 +14,12 @@ import numpy as np
 from visual_tracking.paths import config_file
 from visual_tracking.scenario import load_scenario, ScenarioError
 from visual_tracking.sim import experiments
-from visual_tracking.sim.simulator import simulate, SimulationError
+from visual_tracking.sim.simulator import simulate, SimulationError, SimulationResult
 
 _HEADER = ('SSE px', 'SAE px', 'SSdU_v m/s', 'SAdU_v m/s', 'SSdU_w 1/s', 'SAdU_w 1/s')
+#: Columns of ``vt-simulate --csv``: run index, s, px, px, px, px, m/s, rad/s.
+CSV_COLUMNS = ('run', 't', 'reference_u', 'reference_v', 'true_u', 'true_v',
+               'linear_velocity', 'angular_velocity')
 
 
 def _format_row(label: str, values: Sequence[float]) -> str:
@@ -35,13 +39,36 @@ def _progress(done: int, total: int) -> None:
     sys.stderr.flush()
 
 
+def write_runs_csv(runs: Sequence[SimulationResult], path: str | Path) -> None:
+    """
+    Write the time series of ``runs`` to ``path`` as CSV, one row per run and sample.
+
+    The columns are :data:`CSV_COLUMNS`: the run index (0..), the time t (s), the reference
+    and the true (noise-free) image position (px), and the commands applied to the robot
+    (m/s, rad/s). Floats are written in full precision (``repr``).
+    """
+    with open(path, 'w', newline='', encoding='utf-8') as stream:
+        writer = csv.writer(stream)
+        writer.writerow(CSV_COLUMNS)
+        for index, run in enumerate(runs):
+            for k in range(len(run.time)):
+                values = (run.time[k], run.reference[k, 0], run.reference[k, 1],
+                          run.true_image[k, 0], run.true_image[k, 1],
+                          run.linear_velocity[k], run.angular_velocity[k])
+                writer.writerow([str(index), *(repr(float(value)) for value in values)])
+
+
 def simulate_main(argv: Sequence[str] | None = None) -> int:
-    """``vt-simulate SCENARIO.yaml [--json OUT] [--plot OUT.png]``."""
+    """``vt-simulate SCENARIO.yaml [--json OUT] [--csv OUT] [--plot OUT.png]``."""
     parser = argparse.ArgumentParser(
         prog='vt-simulate', description='Run a scenario file `repeats` times and print the '
         "paper's metrics (eqs 64-65) per run and their mean.")
     parser.add_argument('scenario', help='scenario YAML (see config/paper_scenario.yaml)')
     parser.add_argument('--json', metavar='OUT', help='write the runs and the mean as JSON')
+    parser.add_argument('--csv', metavar='OUT', help=(
+        'write the time series as CSV, one row per run and sample; columns ' + ', '.join(
+            CSV_COLUMNS) + ': run index (0..), t (s), reference and true (noise-free) image '
+        'position (px), commands applied to the robot (m/s, rad/s)'))
     parser.add_argument('--plot', metavar='OUT.png', help='draw reference, robot and commands')
     args = parser.parse_args(argv)
     try:
@@ -60,6 +87,12 @@ def simulate_main(argv: Sequence[str] | None = None) -> int:
     if args.json:
         Path(args.json).write_text(json.dumps(
             {'runs': [run.metrics for run in runs], 'mean': mean}, indent=2))
+    if args.csv:
+        try:
+            write_runs_csv(runs, args.csv)
+        except OSError as error:
+            print(f'vt-simulate: {args.csv}: cannot write ({error.strerror})', file=sys.stderr)
+            return 2
     if args.plot:
         from visual_tracking.sim.plots import plot_runs
         plot_runs(runs, args.plot, Path(args.scenario).stem)

@@ -20,7 +20,7 @@ import numpy as np
 from visual_tracking.core.robot import integrate_unicycle
 from visual_tracking.core.supervisor import (CommandLimits, Output, SafetyConfig,
                                              TrackingSupervisor)
-from visual_tracking.sim.simulator import Experiment, true_image_point
+from visual_tracking.sim.simulator import Experiment, true_image_heading, true_image_point
 
 
 @dataclass(frozen=True)
@@ -76,7 +76,8 @@ def run_live(experiment: Experiment, rng: np.random.Generator, faults: Faults = 
     """
     ts = experiment.controller.sample_time
     camera = experiment.controller_camera or experiment.true_camera
-    supervisor = TrackingSupervisor(camera, experiment.controller, limits, safety)
+    supervisor = TrackingSupervisor(camera, experiment.controller, limits, safety,
+                                    experiment.rejoin)
     supervisor.set_reference(experiment.reference, start_time)
     deviation = math.sqrt(experiment.noise_variance)
     pose = np.array(experiment.initial_pose, dtype=float)
@@ -95,7 +96,7 @@ def run_live(experiment: Experiment, rng: np.random.Generator, faults: Faults = 
             pose = integrate_unicycle(pose, *command, next_frame - clock)
             clock = next_frame
             for delivery in _frames(experiment, pose, clock, latency, faults, deviation, rng):
-                heapq.heappush(deliveries, (delivery[0], sequence, delivery[1], delivery[2]))
+                heapq.heappush(deliveries, (delivery[0], sequence, *delivery[1:]))
                 sequence += 1
             if faults.loss_start <= clock and run.loss_time is None:
                 run.loss_time = clock
@@ -103,8 +104,8 @@ def run_live(experiment: Experiment, rng: np.random.Generator, faults: Faults = 
         pose = integrate_unicycle(pose, *command, tick - clock)
         clock = tick
         while deliveries and deliveries[0][0] <= tick + 1e-12:
-            _, _, stamp, position = heapq.heappop(deliveries)
-            supervisor.add_measurement(stamp, position, tick)
+            _, _, stamp, position, heading = heapq.heappop(deliveries)
+            supervisor.add_measurement(stamp, position, tick, heading)
         output = supervisor.tick(tick)
         command = ((0.0, 0.0) if output is None
                    else (output.linear_velocity, output.angular_velocity))
@@ -119,7 +120,7 @@ def run_live(experiment: Experiment, rng: np.random.Generator, faults: Faults = 
 
 def _frames(experiment: Experiment, pose: np.ndarray, capture: float, latency: float,
             faults: Faults, deviation: float, rng: np.random.Generator):
-    """List the deliveries ``(arrival, stamp, position)`` of one captured frame."""
+    """List the deliveries ``(arrival, stamp, position, heading)`` of one captured frame."""
     in_loss = faults.loss_start <= capture < faults.loss_start + faults.loss_duration
     if in_loss or rng.random() < faults.drop_probability:
         return []
@@ -130,11 +131,16 @@ def _frames(experiment: Experiment, pose: np.ndarray, capture: float, latency: f
         position += faults.outlier_size * np.array([math.cos(angle), math.sin(angle)])
     if rng.random() < faults.nan_probability:
         position[rng.integers(2)] = math.nan
+    heading = None
+    if experiment.heading_noise_variance is not None:
+        heading = (true_image_heading(experiment.true_camera, pose)
+                   + math.sqrt(experiment.heading_noise_variance) * rng.standard_normal())
     arrival = capture + latency + faults.latency_jitter * rng.uniform(-1.0, 1.0)
-    deliveries = [(arrival, capture, (float(position[0]), float(position[1])))]
+    seen = (float(position[0]), float(position[1]))
+    deliveries = [(arrival, capture, seen, heading)]
     if rng.random() < faults.reorder_probability:
         # An old frame shows up again, late: it must be dropped as out of order.
-        deliveries.append((arrival + 0.25, capture - 0.2, deliveries[0][2]))
+        deliveries.append((arrival + 0.25, capture - 0.2, seen, heading))
     if rng.random() < faults.duplicate_probability:
-        deliveries.append((arrival + 0.01, capture, deliveries[0][2]))
+        deliveries.append((arrival + 0.01, capture, seen, heading))
     return deliveries

@@ -1,0 +1,271 @@
+"""
+Refuse parameters a node never declares, which rclpy would otherwise drop without a word.
+
+rclpy hands a node every value given for it (parameter files, ``-p name:=value``) as
+"overrides", but only the ones the node declares are used: a misspelt key in a parameter file
+silently becomes the default. After a node is constructed (it declares all its parameters in
+``__init__``), :func:`check_node_parameters` compares the names given for it with the names it
+declared and
+
+* refuses, with ``ValueError``, every unknown name from a section of a parameter file that
+  names this node (``controller_node:``, ``/r1/controller_node:``) or from the command line
+  (``-p name:=value``), with the file, the section and the closest declared name;
+* only warns about unknown names from a wildcard section (``/**:``, ``/r1/*:``,
+  ``/**/controller_node:``): such a section is shared by several nodes, and a node need not
+  declare every entry.
+
+:func:`find_unknown_parameters` is the rule itself, free of rclpy so it is testable without
+DDS. Section keys are matched against the node's fully qualified name as rclpy does: a key
+without a leading slash is taken from the root namespace, ``*`` stands for one name token and
+``**`` for any number of them.
+"""
+
+from __future__ import annotations
+
+import difflib
+import re
+from typing import Iterable, Iterator, NamedTuple, Optional, Sequence, TYPE_CHECKING
+
+import yaml
+
+if TYPE_CHECKING:  # pragma: no cover - only for the annotation; this module stays ROS-light.
+    from rclpy.node import Node
+
+#: Parameters rclpy declares on every node by itself, whatever the node's own table says.
+ROS_OWN_PARAMETERS = frozenset({'use_sim_time', 'start_type_description_service'})
+
+#: The key under which a parameter file section holds a node's parameters.
+PARAMETERS_KEY = 'ros__parameters'
+
+#: ROS arguments (inside ``--ros-args``) that take the next argument as their value.
+_VALUE_FLAGS = frozenset({'-p', '--param', '--params-file', '-r', '--remap', '--log-level',
+                          '--log-config-file', '-e', '--enclave'})
+
+
+class Findings(NamedTuple):
+    """What :func:`find_unknown_parameters` found: lines that stop the node, lines to warn."""
+
+    errors: list[str]
+    warnings: list[str]
+
+
+class _Place(NamedTuple):
+    """Where an unknown name was given: a human description, and whether it is shared."""
+
+    where: str
+    shared: bool
+
+
+class RosArguments(NamedTuple):
+    """The parameter sources in an argument list: parameter files and ``-p`` rules."""
+
+    params_files: list[str]
+    parameter_rules: list[str]
+
+
+def parse_ros_arguments(arguments: Optional[Sequence[str]]) -> RosArguments:
+    """
+    Find ``--params-file FILE`` and ``-p RULE`` in the ROS sections of ``arguments``.
+
+    Like rcl, only what follows ``--ros-args`` counts, up to a ``--`` (several such sections
+    may appear); anything else belongs to the program. Other ROS flags with a value are
+    stepped over so that their value is never taken for a flag.
+    """
+    found = RosArguments([], [])
+    in_ros_section = False
+    items = list(arguments or ())
+    index = 0
+    while index < len(items):
+        item = items[index]
+        index += 1
+        if item == '--ros-args':
+            in_ros_section = True
+        elif not in_ros_section:
+            continue
+        elif item == '--':
+            in_ros_section = False
+        elif item in _VALUE_FLAGS and index < len(items):
+            value = items[index]
+            index += 1
+            if item == '--params-file':
+                found.params_files.append(value)
+            elif item in ('-p', '--param'):
+                found.parameter_rules.append(value)
+    return found
+
+
+def section_pattern(section: str) -> re.Pattern:
+    """
+    Compile a parameter file section key into the regular expression rclpy matches it with.
+
+    rclpy prefixes a missing leading ``/`` and turns ``/*`` into one ``/token`` and ``/**``
+    into any number of them; the rest of the key is literal.
+    """
+    tokens = section.lstrip('/').split('/')
+    parts = []
+    for token in tokens:
+        if token == '**':
+            parts.append(r'(/\w+)*')
+        elif token == '*':
+            parts.append(r'(/\w+)')
+        else:
+            parts.append('/' + re.escape(token))
+    # ASCII: ROS names are [A-Za-z0-9_], as \w is in the C++ std::regex rclpy uses.
+    return re.compile(''.join(parts), re.ASCII)
+
+
+def section_matches(section: str, node_name: str) -> bool:
+    """Whether the parameter file section ``section`` applies to the node ``node_name``."""
+    return section_pattern(section).fullmatch(node_name) is not None
+
+
+def is_shared_section(section: str) -> bool:
+    """Whether a section key holds a wildcard, so it may address more than one node."""
+    return '*' in section
+
+
+def _raw_key(node: yaml.Node) -> Optional[str]:
+    """Return a mapping key as written, or None for a key that is not a plain scalar."""
+    return node.value if isinstance(node, yaml.ScalarNode) else None
+
+
+def _flatten(node: yaml.Node, prefix: str) -> Iterator[str]:
+    """Parameter names of a ``ros__parameters`` mapping: nested mappings joined with dots."""
+    if not isinstance(node, yaml.MappingNode):
+        if prefix:
+            yield prefix
+        return
+    for key_node, value_node in node.value:
+        key = _raw_key(key_node)
+        if key is None:
+            continue
+        name = f'{prefix}.{key}' if prefix else key
+        yield from _flatten(value_node, name)
+
+
+def _sections(node: yaml.Node, prefix: str = '') -> Iterator[tuple[str, list[str]]]:
+    """
+    Yield ``(section key, parameter names)`` for every ``ros__parameters`` in a document.
+
+    rcl also accepts the namespace as enclosing mappings (``r1: controller_node:
+    ros__parameters:``): the levels are joined with ``/`` into one section key.
+    """
+    if not isinstance(node, yaml.MappingNode):
+        return
+    for key_node, value_node in node.value:
+        key = _raw_key(key_node)
+        if key is None:
+            continue
+        if key == PARAMETERS_KEY:
+            if prefix:
+                yield prefix, list(_flatten(value_node, ''))
+        else:
+            yield from _sections(value_node, f'{prefix}/{key}' if prefix else key)
+
+
+def read_params_file(path: str) -> list[tuple[str, list[str]]]:
+    """
+    Read the sections of a parameter file: ``[(section key, parameter names), ...]``.
+
+    The YAML is composed, not constructed, so that keys stay the text that was written
+    (YAML 1.1 would read a parameter called ``on`` or ``no`` as a boolean). A file that cannot
+    be read gives no sections: rcl has already parsed it, and whatever it gave the node is
+    then still reported, without a section.
+    """
+    try:
+        with open(path, encoding='utf-8') as stream:
+            document = yaml.compose(stream, Loader=yaml.SafeLoader)
+    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        return []
+    return list(_sections(document)) if document is not None else []
+
+
+def _rule_name(rule: str) -> tuple[Optional[str], str]:
+    """
+    Split a ``-p`` rule ``[node:]name:=value`` into its node prefix (or None) and name.
+
+    rcl allows one node name token before a colon; without it the rule is for every node.
+    """
+    target = rule.split(':=', 1)[0]
+    node, separator, name = target.partition(':')
+    return (node, name) if separator else (None, target)
+
+
+def suggestion(name: str, declared: Iterable[str]) -> str:
+    """Text proposing the declared name closest to ``name``, if any is close enough."""
+    matches = difflib.get_close_matches(name, sorted(set(declared)), n=1)
+    return f"did you mean '{matches[0]}'?" if matches else 'no declared parameter is close'
+
+
+def find_unknown_parameters(node_name: str, declared: Iterable[str],
+                            overrides: Iterable[str], params_files: Sequence[str],
+                            parameter_rules: Sequence[str] = ()) -> Findings:
+    """
+    Find the names given for a node that the node does not declare, and where they came from.
+
+    ``node_name`` is the fully qualified node name (``/controller_node``), ``declared`` the
+    parameters it declared, ``overrides`` the names rclpy collected for it, ``params_files``
+    the parameter files and ``parameter_rules`` the ``-p`` rules of its arguments, which
+    only serve to say where each unknown name was given. An unknown name given in a section
+    that names this node, on the command line, or in no place found (such as the node's
+    ``parameter_overrides``) is an error; one given only in wildcard sections is a warning.
+    Each line names the parameter, its place, and the closest declared name.
+    """
+    declared = set(declared)
+    unknown = [name for name in dict.fromkeys(overrides)
+               if name not in declared and name not in ROS_OWN_PARAMETERS]
+    if not unknown:
+        return Findings([], [])
+    places: dict[str, list[_Place]] = {name: [] for name in unknown}
+    for path in params_files:
+        for section, names in read_params_file(path):
+            if not section_matches(section, node_name):
+                continue
+            for name in names:
+                if name in places:
+                    places[name].append(_Place(f"in {path}, section '{section}:'",
+                                               is_shared_section(section)))
+    for rule in parameter_rules:
+        node, name = _rule_name(rule)
+        if name in places and (node is None or section_matches(node, node_name)):
+            places[name].append(_Place(f"on the command line ('-p {rule}')", False))
+    findings = Findings([], [])
+    for name in unknown:
+        hint = suggestion(name, declared)
+        own = [place for place in places[name] if not place.shared]
+        if own or not places[name]:
+            # Given some other way (parameter_overrides, an unreadable file): still unused.
+            elsewhere = _Place('given, not in any parameter file or -p rule found', False)
+            for place in own or [elsewhere]:
+                findings.errors.append(f"'{name}' {place.where}: {hint}")
+        else:
+            for place in places[name]:
+                findings.warnings.append(f"'{name}' {place.where}: {hint}")
+    return findings
+
+
+def check_node_parameters(node: Node, arguments: Optional[Sequence[str]],
+                          cli_args: Optional[Sequence[str]] = None) -> None:
+    """
+    Refuse the parameters given for ``node`` that it does not declare; warn on shared ones.
+
+    Call once the node is constructed. ``arguments`` are the process arguments rclpy was
+    initialised with (``sys.argv`` when it was given None) and ``cli_args`` the node's own, if
+    any: both only serve to locate the parameter files and ``-p`` rules. Raises
+    ``ValueError`` with one line per unknown name; warnings go to the node's logger.
+    """
+    # Private, but present since Foxy: every value rclpy gathered for this node by name.
+    overrides = getattr(node, '_parameter_overrides', {})
+    sources = [parse_ros_arguments(arguments), parse_ros_arguments(cli_args)]
+    node_name = node.get_fully_qualified_name()
+    findings = find_unknown_parameters(
+        node_name, node.get_parameters_by_prefix(''), overrides,
+        [path for source in sources for path in source.params_files],
+        [rule for source in sources for rule in source.parameter_rules])
+    for warning in findings.warnings:
+        node.get_logger().warning(
+            f'parameter not declared by {node_name}, ignored (shared section): {warning}')
+    if findings.errors:
+        lines = '\n  '.join(findings.errors)
+        raise ValueError(f'unknown parameter(s) for {node_name}, which would be ignored; '
+                         f'fix or remove them:\n  {lines}')
