@@ -43,8 +43,10 @@ pytestmark = pytest.mark.ros
 
 LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                      reliability=ReliabilityPolicy.RELIABLE)
-#: Reference time (s) at which the controller goes away, and the last seconds judged.
-STOP_AT = 8.0
+#: Reference time (s) at which the controller goes away, and the last seconds judged. A
+#: restarted controller process takes ~4 s to start on this machine (longer under load) and
+#: its transition several more, so it goes away early enough to have rejoined before those.
+STOP_AT = 5.0
 JUDGED = 5.0
 
 
