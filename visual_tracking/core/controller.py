@@ -215,13 +215,6 @@ class VisualServoController:
             self._samples = SampledReference(self.transition, self.config.sample_time, sample)
         return curve
 
-    def shift_reference(self, reference: Reference, sample: int) -> None:
-        """Track ``reference`` from ``sample`` on, keeping the estimate (a paused clock)."""
-        self._require_started()
-        self.reference = reference
-        self.transition = None
-        self._samples = SampledReference(reference, self.config.sample_time, sample)
-
     def _require_started(self) -> DynamicCompensator:
         if self.compensator is None or self._samples is None:
             raise RuntimeError('start() the controller before stepping it')
@@ -248,9 +241,9 @@ class VisualServoController:
         if not (math.isfinite(wanted.linear_velocity) and math.isfinite(wanted.angular_velocity)
                 and math.isfinite(wanted.zeta_rate)):
             raise NonFiniteCommand(f'non-finite command {wanted}')
-        speed, omega = self.limits.apply(
-            self.command, (wanted.linear_velocity, wanted.angular_velocity), ts)
         limits = self.limits
+        speed, omega = limits.apply(
+            self.command, (wanted.linear_velocity, wanted.angular_velocity), ts)
         reach = limits.max_linear_acceleration * ts
         slowest = 0.0 if self.config.forward_only else -limits.max_linear_velocity
         next_speed = min(max(speed + ts * wanted.zeta_rate, speed - reach, slowest),

@@ -86,8 +86,9 @@ class DelayedKalmanFilter:
         """
         if time < self._time - _TIME_TOLERANCE:
             return None
-        predicted_u, predicted_v, _, _ = self.state_at(time)
-        variance = self.covariance_at(time)[0, 0] + self.measurement_variance
+        (predicted_u, predicted_v, _, _), (p00, _, _) = self._propagate(
+            self._state, self._covariance, self._time, time)
+        variance = p00 + self.measurement_variance
         distance = math.hypot(position[0] - predicted_u, position[1] - predicted_v)
         return distance * distance / variance
 

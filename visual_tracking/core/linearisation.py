@@ -72,6 +72,7 @@ class DynamicCompensator:
         self._direction = 1.0 if initial_speed >= 0.0 else -1.0
         self._jacobian = (1.0, 0.0, 0.0, 1.0)
         self._alpha = (0.0, 0.0)
+        self._cos_sin = (1.0, 0.0)
 
     def command(self, image_position: np.ndarray, image_velocity: np.ndarray,
                 image_acceleration: np.ndarray) -> CompensatorOutput:
@@ -101,6 +102,7 @@ class DynamicCompensator:
         alpha_v = r10 * floor_dx + r11 * floor_dy
         self._jacobian = (f00, f01, f10, f11)
         self._alpha = (alpha_u, alpha_v)
+        self._cos_sin = (cos_phi, sin_phi)
         # T = F [[c, -zeta s], [s, zeta c]]; its inverse is [[c, s], [-s/zeta, c/zeta]] F^{-1}.
         residual_u = float(image_acceleration[0]) - alpha_u
         residual_v = float(image_acceleration[1]) - alpha_v
@@ -127,7 +129,7 @@ class DynamicCompensator:
         move the image point).
         """
         f00, f01, f10, f11 = self._jacobian
-        cos_phi, sin_phi = math.cos(self.heading), math.sin(self.heading)
+        cos_phi, sin_phi = self._cos_sin
         floor_ax = cos_phi * speed_rate - sin_phi * speed * omega
         floor_ay = sin_phi * speed_rate + cos_phi * speed * omega
         return (self._alpha[0] + f00 * floor_ax + f01 * floor_ay,

@@ -90,6 +90,11 @@ class RejoinTrigger:
         """Whether an error (px) is large enough for a transition."""
         return error > self.config.distance
 
+    def far_from(self, reference: Reference, time: float, position: tuple[float, float]) -> bool:
+        """Whether a robot seen at ``position`` (px) is far from ``reference`` at ``time``."""
+        wanted = reference.evaluate(np.array(time))[0]
+        return self.far(math.hypot(position[0] - wanted[0], position[1] - wanted[1]))
+
     def due(self, time: float, error: float) -> bool:
         """Whether to plan now (clock time, s) for ``error`` (px); a True is remembered."""
         if time - self._last < self.config.interval or not self.far(error):
@@ -168,9 +173,9 @@ def plan_transition(camera: GroundPlaneCamera, reference: Reference, time: float
         return None  # an unlimited robot realises any u: the error MPC needs no transition
     order = config.order
     joins = _join_times(camera, reference, time, state, limits, config)
-    if joins.size == 0:
-        return None
-    start_rates = _start_accelerations(camera, state, limits, config)
+    floor_velocity = camera.floor_velocity(np.asarray(state.position),
+                                           np.asarray(state.velocity))
+    start_rates = _start_accelerations(camera, state, floor_velocity, limits, config)
     # Candidates: every join time with every start acceleration, as (join, rate) pairs.
     spans = np.repeat(joins - time, len(start_rates))
     start_acceleration = np.tile(start_rates, (len(joins), 1))
@@ -185,8 +190,9 @@ def plan_transition(camera: GroundPlaneCamera, reference: Reference, time: float
     usage = _limit_usage(camera, points, spans, limits, samples)
     if not np.any(np.isfinite(usage)):
         return None
-    # A robot already moving faster (or turning harder) than the fraction may stay there.
-    allowance = max(config.limit_fraction, _present_usage(camera, state, limits))
+    # A robot already moving faster than the fraction of the speed limit may stay there.
+    allowance = max(config.limit_fraction,
+                    float(np.hypot(*floor_velocity)) / limits.max_linear_velocity)
     feasible = np.flatnonzero(usage <= allowance)
     if feasible.size == 0:
         # Best effort: the least demanding curve; the command limits still hold.
@@ -195,13 +201,6 @@ def plan_transition(camera: GroundPlaneCamera, reference: Reference, time: float
     earliest = feasible[spans[feasible] <= spans[feasible].min() + 1e-9]
     best = earliest[np.argmin(usage[earliest])]
     return BezierCurve(points[best], float(spans[best]))
-
-
-def _present_usage(camera: GroundPlaneCamera, state: ImageState,
-                   limits: CommandLimits) -> float:
-    """Fraction of the speed limit the robot uses now."""
-    floor_velocity = camera.floor_velocity(np.asarray(state.position), np.asarray(state.velocity))
-    return float(np.hypot(*floor_velocity)) / limits.max_linear_velocity
 
 
 def _join_times(camera: GroundPlaneCamera, reference: Reference, time: float,
@@ -216,7 +215,8 @@ def _join_times(camera: GroundPlaneCamera, reference: Reference, time: float,
 
 
 def _start_accelerations(camera: GroundPlaneCamera, state: ImageState,
-                         limits: CommandLimits, config: RejoinConfig) -> np.ndarray:
+                         floor_velocity: np.ndarray, limits: CommandLimits,
+                         config: RejoinConfig) -> np.ndarray:
     """
     Candidate start accelerations (px/s^2), shape ``(n, 2)``.
 
@@ -225,10 +225,7 @@ def _start_accelerations(camera: GroundPlaneCamera, state: ImageState,
     accelerations along the velocity (no turn at the start, which the turn-rate limits
     reach within a sample or two).
     """
-    position = np.asarray(state.position)
-    velocity = np.asarray(state.velocity)
-    jacobian = camera.jacobian(position)
-    floor_velocity = np.linalg.solve(jacobian, velocity)
+    jacobian = camera.jacobian(np.asarray(state.position))
     floor_speed = float(np.linalg.norm(floor_velocity))
     if floor_speed > 1e-6:
         direction = floor_velocity / floor_speed

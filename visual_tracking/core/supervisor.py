@@ -290,8 +290,7 @@ class TrackingSupervisor:
         try:
             heading = self._heading if latest.heading is None else self.camera.floor_heading(
                 latest.position, latest.heading)
-            far = self._trigger.far(
-                math.dist(latest.position, self.reference.evaluate(time)[0].tolist()))
+            far = self._trigger.far_from(self.reference, time, latest.position)
             controller = VisualServoController(self.camera, self.reference, self.config,
                                                self.limits)
             controller.start(latest.position, sample, heading, self._command, at_rest=far)
@@ -307,7 +306,10 @@ class TrackingSupervisor:
         self._ticks_blind = 0
         self._used_since_start = 0
         self._paused_at = None
-        return self._plan(sample) if far else None
+        if not far:
+            return None
+        self._trigger.mark(self.start_time + time)
+        return self._plan(sample)
 
     def _rejoin_if_far(self, sample: int, now: float) -> Optional[TransitionReference]:
         try:
@@ -317,7 +319,6 @@ class TrackingSupervisor:
         return self._plan(sample) if self._trigger.due(now, error) else None
 
     def _plan(self, sample: int) -> Optional[TransitionReference]:
-        self._trigger.mark(self.start_time + sample * self.config.sample_time)
         try:
             curve = self.controller.rejoin(sample, self.rejoin)
         except (HomographyError, ValueError):

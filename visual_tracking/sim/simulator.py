@@ -123,8 +123,7 @@ def simulate(experiment: Experiment, rng: np.random.Generator) -> SimulationResu
         if heading_noise is not None:
             headings.append(true_image_heading(experiment.true_camera, pose) + heading_noise[k])
         if k == 0:
-            start = experiment.reference.evaluate(np.array(0.0))[0]
-            far = trigger.far(float(np.hypot(*(np.array(measured[0]) - start))))
+            far = trigger.far_from(experiment.reference, 0.0, measured[0])
             heading = (camera.floor_heading(measured[0], headings[0]) if headings else None)
             controller.start(np.array(measured[0]), sample=0, heading=heading, at_rest=far)
             if far:
