@@ -10,9 +10,12 @@ duration: 25.0              # s; default: the trajectory's length
 
 camera:                     # the TRUE camera, floor (m) -> image (px)
   intrinsics: {fx: 600.0, fy: 600.0, cx: 320.0, cy: 240.0, skew: 0.0}   # px
-  pose:
+  pose:                     # a level camera: image rows parallel to the floor
     position: [0.0, -1.2, 2.2]   # m, camera centre above the floor (z up)
     look_at: [0.0, 1.0, 0.0]     # m, floor point on the optical axis
+    # roll: 0.0                  # degrees about the optical axis; positive lowers the image's
+    #   right side (the scene turns counter-clockwise on screen). Looking straight down,
+    #   roll 0 puts floor +x along image u (right) and floor +y up the image.
   # alternatively: homography: [[h11, h12, h13], [h21, h22, h23], [h31, h32, h33]]
   noise_variance: 2.0       # px^2, white Gaussian on u and v
   # heading_noise_variance: 0.01   # rad^2, optional: the camera also measures the marker
@@ -46,16 +49,27 @@ trajectory:
   # alternatively: control_points: one list of order+1 [u, v] points per segment, with an
   # optional continuity: 0|1|2 under which later segments may list only their free points.
 
-controller:                 # error MPC, eq 62
-  horizon: 5                # h, samples
-  Q: [1.0, 0.1]             # diagonal: position error (1/px^2), velocity error (s^2/px^2)
-  R: 0.001                  # on u_B (s^4/px^2)
-  A_r: [0.65, 0.65]         # diagonal of the reference error model (eq 31)
+controller:                 # error MPC (eq 62) and Kalman filter (eq 63); the same names as
+                            # controller_node's parameters. Every key is optional.
+  horizon: 5                          # h, samples
+  state_weight: [1.0, 0.1]            # Q diagonal: position (1/px^2), velocity (s^2/px^2)
+  input_weight: 0.001                 # R, on u_B (s^4/px^2)
+  reference_model: [0.65, 0.65]       # A_r diagonal (eq 31)
+  measurement_variance: 3.0           # N, px^2: the noise the filter assumes
+  process_covariance: [0.05, 0.5]     # V per sample: px^2, px^2/s^2
+  initial_covariance: [0.05, 0.5]     # P0: px^2, px^2/s^2
+  # max_delay_steps: 20               # oldest measurement used (samples)
+  # heading_speed: 0.03               # m/s: below it the heading is not taken from eq 12
+  # forward_only: true                # zeta >= 0
 
-kalman:                     # eq 63
-  N: 3.0                    # px^2, measurement noise the filter assumes
-  V: [0.05, 0.5]            # process noise per sample: px^2, px^2/s^2
-  P0: [0.05, 0.5]           # initial covariance: px^2, px^2/s^2
+# rejoin:                   # transitions back to the reference (core/rejoin.py); only for a
+#                           # robot with limits (robot.max_*). Defaults:
+#   distance: 30.0          # px: an error above this plans a transition
+#   interval: 1.0           # s between two plans
+#   policy: transition      # transition | pause
+#   limit_fraction: 0.8     # of each limit a transition may use
+#   longest_join: 15.0      # s
+#   order: 9                # of the transition curve
 
 repeats: 20                 # runs, with seeds seed, seed+1, ...
 seed: 0

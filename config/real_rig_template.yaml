@@ -1,6 +1,9 @@
 # ROS parameters for a real rig: copy, then fill in YOUR camera. Every value marked CHANGE
 # depends on the rig. Run `vt-calibrate` for the homography and `vt-colour` for the HSV
 # bounds. Units: m, rad, s on the floor; px in the image.
+# The homographies are REQUIRED and have no default: the zeros below are placeholders that
+# a node refuses where it needs a homography. `vt-calibrate ... --ros-params YOUR_COPY.yaml`
+# replaces all of them.
 
 camera_node:
   ros__parameters:
@@ -14,6 +17,8 @@ camera_node:
     rear_hsv_min: [100, 120, 60]          # two_colour only: the rear patch
     rear_hsv_max: [130, 255, 255]
     max_separation_px: 60.0               # two_colour: largest patch distance (px)
+    position_fraction: 0.5                # CHANGE (two_colour): robot point between the rear
+                                          # (0) and front (1) patch; 0.5 the midpoint
     min_area_px: 20.0                     # CHANGE: about a third of the marker's area (px)
     max_area_px: 20000.0
     min_fill_ratio: 0.5
@@ -26,14 +31,15 @@ camera_node:
     camera_matrix: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
     distortion: [0.0, 0.0, 0.0, 0.0, 0.0]
     marker_height: 0.0                    # CHANGE: marker height above the floor (m)
-    homography: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]   # CHANGE if marker_height > 0
+    # REQUIRED if marker_height > 0 (vt-calibrate); unused otherwise
+    homography: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
     camera_centre: [0.0, 0.0, 1.0]        # CHANGE if marker_height > 0: camera x, y, z (m)
 
 trajectory_node:
   ros__parameters:
     trajectory_file: /path/to/your_trajectory.yaml   # CHANGE: a file with a `trajectory:`
                                                      # section (see paper_scenario.yaml)
-    homography: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]   # CHANGE for world-frame files
+    homography: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]   # REQUIRED (vt-calibrate)
     autostart: false                      # start with: ros2 service call
                                           #   /trajectory_node/start std_srvs/srv/Trigger
     start_delay: 1.0
@@ -41,7 +47,7 @@ trajectory_node:
 controller_node:
   ros__parameters:
     sample_time: 0.1                      # s
-    homography: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]   # CHANGE (vt-calibrate)
+    homography: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]   # REQUIRED (vt-calibrate)
     horizon: 5
     Q: [1.0, 0.1]
     R: 0.001

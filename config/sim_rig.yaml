@@ -2,15 +2,18 @@
 # the four nodes. Load with `--ros-args --params-file config/sim_rig.yaml`.
 # Units: m, rad and s on the floor; px in the image. Homographies map floor (m) -> image (px),
 # row-major; this one is the scenario's camera (640x480, 2.2 m up, looking down ~45 deg).
+# Every node that declares `homography` must be given one (there is no default): here once,
+# for all of them, so the controller believes the simulated camera's TRUE homography (a
+# perfect calibration). A node's own section, being later in the file, would override it.
 
 /**:
   ros__parameters:
     use_sim_time: true
+    homography: [249.5670992, 94.11764706, 320.0, 0.0, -105.8823529, 416.4705882,
+                 0.0, 0.2941176471, 1.0]
 
 sim_robot_node:
   ros__parameters:
-    homography: [249.5670992, 94.11764706, 320.0, 0.0, -105.8823529, 416.4705882,
-                 0.0, 0.2941176471, 1.0]
     initial_pose: [-1.0, 0.12, 0.5]       # m, m, rad: displaced from the reference start
     image_width: 640
     image_height: 480
@@ -43,8 +46,6 @@ camera_node:
 trajectory_node:
   ros__parameters:
     trajectory_file: paper_scenario.yaml  # its `trajectory` section; shipped in config/
-    homography: [249.5670992, 94.11764706, 320.0, 0.0, -105.8823529, 416.4705882,
-                 0.0, 0.2941176471, 1.0]
     knot_spacing: 0.05                    # s
     # autostart (default true) starts the reference when loaded; vt-demo turns it off and
     # calls ~/start once every node is connected.
@@ -53,8 +54,6 @@ trajectory_node:
 controller_node:
   ros__parameters:
     sample_time: 0.1                      # s, Ts
-    homography: [249.5670992, 94.11764706, 320.0, 0.0, -105.8823529, 416.4705882,
-                 0.0, 0.2941176471, 1.0]
     horizon: 5                            # eq 62
     Q: [1.0, 0.1]
     R: 0.001

@@ -1,10 +1,19 @@
 """vt-calibrate on temporary files: exact synthetic points, degenerate sets, tags."""
 
+import shutil
+
 import numpy as np
 import pytest
+from ros_harness import isolate_dds, RosSession
 
-from visual_tracking.core.camera import homography_from_camera, intrinsic_matrix
-from visual_tracking.tools.calibrate import main
+from visual_tracking.core.camera import (estimate_homography, homography_from_camera,
+                                         intrinsic_matrix)
+from visual_tracking.nodes.camera_node import CAMERA_PARAMETERS, CameraNode
+from visual_tracking.nodes.controller_node import CONTROLLER_PARAMETERS, ControllerNode
+from visual_tracking.nodes.trajectory_node import TrajectoryNode
+from visual_tracking.nodes.unknown_parameters import check_node_parameters
+from visual_tracking.paths import config_file
+from visual_tracking.tools.calibrate import HOMOGRAPHY_NODES, main
 from visual_tracking.vision.render import ArucoMarker, SceneRenderer
 import yaml
 
@@ -23,11 +32,16 @@ def _same_up_to_scale(estimate):
     return np.allclose(estimate, TRUE_H / np.linalg.norm(TRUE_H), atol=1e-7)
 
 
-def test_csv_points_recover_h_and_keep_other_keys(tmp_path, capsys):
+def _points_csv(tmp_path):
     points = tmp_path / 'points.csv'
     rows = ['u,v,x,y'] + [','.join(repr(float(value)) for value in (*uv, *xy))
                           for uv, xy in zip(_image_points(FLOOR), FLOOR)]
     points.write_text('\n'.join(rows) + '\n')
+    return points
+
+
+def test_csv_points_recover_h_and_keep_other_keys(tmp_path, capsys):
+    points = _points_csv(tmp_path)
     rig = tmp_path / 'rig.yaml'
     rig.write_text(yaml.safe_dump({'camera': {'rate_hz': 30.0}, 'robot': {'wheel_m': 0.3}}))
     assert main(['--points', str(points), '--output', str(rig)]) == 0
@@ -96,3 +110,71 @@ def test_aruco_tags_at_known_floor_positions(tmp_path, capsys):
     np.testing.assert_allclose(mapped[:, :2] / mapped[:, 2:], _image_points(probe[:, :2]),
                                atol=1.0)
     assert 'RMS reprojection error' in capsys.readouterr().out
+
+
+def _homographies(parameters):
+    return {node: section['ros__parameters']['homography']
+            for node, section in parameters.items()}
+
+
+def test_ros_params_file_holds_the_row_major_homography_as_floats(tmp_path, capsys):
+    points, params = _points_csv(tmp_path), tmp_path / 'homography.yaml'
+    scenario = tmp_path / 'scenario.yaml'
+    assert main(['--points', str(points), '--ros-params', str(params),
+                 '--output', str(scenario)]) == 0
+    written = _homographies(yaml.safe_load(params.read_text()))
+    assert list(written) == list(HOMOGRAPHY_NODES)
+    estimate = estimate_homography(_image_points(FLOOR), FLOOR).homography
+    row_major = (estimate / estimate[2, 2]).ravel()
+    matrix = np.ravel(yaml.safe_load(scenario.read_text())['camera']['homography'])
+    for values in written.values():
+        # rclpy's typing is strict: a 1 (int) in a float array is refused.
+        assert len(values) == 9 and all(type(value) is float for value in values)
+        np.testing.assert_allclose(values, row_major, rtol=1e-12)
+        assert values == matrix.tolist()
+    # The printed snippet is the file's content, ready to paste.
+    output = capsys.readouterr().out
+    snippet = output.split('# ROS 2 parameters')[1].split('homography written')[0]
+    assert _homographies(yaml.safe_load(snippet.split('\n', 1)[1])) == written
+
+
+def test_ros_params_replace_only_the_homographies_of_an_existing_file(tmp_path, capsys):
+    rig = tmp_path / 'rig.yaml'
+    shutil.copy(config_file('real_rig_template.yaml'), rig)
+    before = yaml.safe_load(rig.read_text())
+    assert main(['--points', str(_points_csv(tmp_path)), '--ros-params', str(rig)]) == 0
+    after = yaml.safe_load(rig.read_text())
+    assert list(after) == list(before)
+    for node in before:
+        old, new = before[node]['ros__parameters'], after[node]['ros__parameters']
+        assert list(new) == list(old)
+        assert {k: v for k, v in new.items() if k != 'homography'} == {
+            k: v for k, v in old.items() if k != 'homography'}
+        assert _same_up_to_scale(np.reshape(new['homography'], (3, 3)))
+    rig.write_text('controller_node: [1, 2]\n')
+    assert main(['--points', str(_points_csv(tmp_path)), '--ros-params', str(rig)]) == 2
+    assert 'controller_node must map ros__parameters' in capsys.readouterr().err
+
+
+def test_homography_parameter_specs_match_the_nodes():
+    for specs in (CAMERA_PARAMETERS, CONTROLLER_PARAMETERS):
+        spec = {spec.name: spec for spec in specs}['homography']
+        assert spec.length == 9 and all(type(value) is float for value in spec.default)
+
+
+@pytest.mark.ros
+def test_nodes_started_with_the_file_take_its_homography(tmp_path):
+    params = tmp_path / 'homography.yaml'
+    assert main(['--points', str(_points_csv(tmp_path)), '--ros-params', str(params)]) == 0
+    written = _homographies(yaml.safe_load(params.read_text()))
+    isolate_dds(78)
+    session = RosSession()
+    try:
+        cli_args = ['--ros-args', '--params-file', str(params)]
+        for node_class in (ControllerNode, TrajectoryNode, CameraNode):
+            node = session.add(node_class(context=session.context, cli_args=cli_args))
+            check_node_parameters(node, [], cli_args)  # raises on an undeclared name
+            assert list(node.get_parameter('homography').value) == written[node.get_name()]
+        assert {node.get_name() for node in session.nodes} == set(HOMOGRAPHY_NODES)
+    finally:
+        session.close()

@@ -7,6 +7,9 @@ from scipy.spatial.transform import Rotation
 
 from visual_tracking.core import camera as camera_model
 from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
+from visual_tracking.paths import config_file
+from visual_tracking.scenario import parse_homography, ScenarioError, Section
+import yaml
 
 estimate_homography = camera_model.estimate_homography
 homography_from_camera = camera_model.homography_from_camera
@@ -16,13 +19,27 @@ intrinsic_matrix = camera_model.intrinsic_matrix
 FLOOR_LOW = (-1.0, 0.0)
 FLOOR_HIGH = (1.0, 2.5)
 
-#: (intrinsics, position, look_at) of cameras built independently with OpenCV below.
+#: (intrinsics, position, look_at, roll in degrees) of cameras built independently below.
 CAMERAS = [
-    ((600.0, 600.0, 320.0, 240.0, 0.0), (0.0, -1.2, 2.2), (0.0, 1.0, 0.0)),
-    ((550.0, 620.0, 300.0, 250.0, 3.0), (0.4, -1.0, 1.8), (-0.2, 1.3, 0.0)),
-    ((800.0, 800.0, 640.0, 360.0, 0.0), (-1.5, 0.5, 3.0), (0.3, 1.0, 0.0)),
-    ((600.0, 600.0, 320.0, 240.0, 0.0), (0.2, 0.1, 3.0), (0.0, 0.0, 0.0)),  # nearly overhead
+    ((600.0, 600.0, 320.0, 240.0, 0.0), (0.0, -1.2, 2.2), (0.0, 1.0, 0.0), 0.0),
+    ((550.0, 620.0, 300.0, 250.0, 3.0), (0.4, -1.0, 1.8), (-0.2, 1.3, 0.0), 0.0),
+    ((800.0, 800.0, 640.0, 360.0, 0.0), (-1.5, 0.5, 3.0), (0.3, 1.0, 0.0), 0.0),
+    ((600.0, 600.0, 320.0, 240.0, 0.0), (0.2, 0.1, 3.0), (0.0, 0.0, 0.0), 0.0),  # nearly overhead
+    # Came out rolled by ~55 deg when image up was floor +y whatever the view direction:
+    ((600.0, 600.0, 320.0, 240.0, 0.0), (1.7, -1.5, 2.2), (0.0, 0.2, 0.0), 0.0),
+    ((600.0, 600.0, 320.0, 240.0, 0.0), (1.7, -1.5, 2.2), (0.0, 0.2, 0.0), 12.5),
+    ((550.0, 620.0, 300.0, 250.0, 3.0), (0.4, -1.0, 1.8), (-0.2, 1.3, 0.0), -30.0),
 ]
+
+#: The paper scenario's homography as the convention before level cameras gave it: that
+#: camera looks along floor +y, where both conventions agree, so it must not change.
+PAPER_HOMOGRAPHY = [[249.5670992423109, 94.11764705882352, 320.0],
+                    [0.0, -105.88235294117646, 416.4705882352942],
+                    [0.0, 0.29411764705882354, 1.0]]
+
+#: Camera optical axes (x right, y down, z forward; REP 103) in a body frame x forward,
+#: y left, z up: the columns are right = -y, down = -z, forward = x.
+OPTICAL_IN_BODY = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
 
 
 def floor_points(rng, count):
@@ -37,22 +54,30 @@ def mirrored_camera():
         intrinsic_matrix(-600.0, 600.0, 320.0, 240.0), [0.0, -1.2, 2.2], [0.0, 1.0, 0.0]))
 
 
-def opencv_pose(position, look_at):
-    """
-    Return the world -> camera rotation and translation, built with scipy, not the core.
+def yaw_pitch(position, look_at):
+    """Return the yaw (from floor +x, anticlockwise) and pitch (down) of a view, in rad."""
+    dx, dy, dz = np.subtract(look_at, position)
+    return np.arctan2(dy, dx), np.arctan2(-dz, np.hypot(dx, dy))
 
-    The optical axis (camera z) points at ``look_at``; the camera's -y axis (image up) is
-    the part of the floor's +y direction orthogonal to the optical axis.
+
+def world_to_camera(yaw, pitch, roll):
     """
-    forward = np.subtract(look_at, position)
-    forward = forward / np.linalg.norm(forward)
-    up = np.array([0.0, 1.0, 0.0])
-    up_perpendicular = up - forward * (forward @ up)
-    up_perpendicular /= np.linalg.norm(up_perpendicular)
-    camera_to_world, _ = Rotation.align_vectors(
-        [forward, up_perpendicular], [[0.0, 0.0, 1.0], [0.0, -1.0, 0.0]], weights=[np.inf, 1.0])
-    rotation = camera_to_world.as_matrix().T
-    return rotation, -rotation @ np.asarray(position)
+    Return the world -> camera rotation ``R`` of a body turned by yaw, pitch, roll (rad).
+
+    Built with scipy, not the core: intrinsic z-y-x Euler angles of a body x forward, y left,
+    z up (an aircraft's: positive pitch noses down, positive roll lowers the right side),
+    carrying the optical axes of ``OPTICAL_IN_BODY``.
+    """
+    body_to_world = Rotation.from_euler('ZYX', [yaw, pitch, roll]).as_matrix()
+    return (body_to_world @ OPTICAL_IN_BODY).T
+
+
+def pinhole_pixels(s_matrix, rotation, position, floor):
+    """Return the pixels of floor points: ``x = K [R | -R c] X`` written out (eq 3)."""
+    projection = s_matrix @ np.column_stack([rotation, -rotation @ np.asarray(position)])
+    homogeneous = np.column_stack([floor, np.zeros(len(floor)), np.ones(len(floor))])
+    pixels = homogeneous @ projection.T
+    return pixels[:, :2] / pixels[:, 2:]
 
 
 def test_back_project_inverts_project(camera, rng):
@@ -64,20 +89,20 @@ def test_back_project_inverts_project(camera, rng):
     np.testing.assert_allclose(camera.project(camera.back_project(image)), image, atol=1e-9)
 
 
-@pytest.mark.parametrize('intrinsics, position, look_at', CAMERAS)
-def test_homography_matches_opencv_pinhole_projection(intrinsics, position, look_at, rng):
+@pytest.mark.parametrize('intrinsics, position, look_at, roll', CAMERAS)
+def test_homography_matches_yaw_pitch_roll_pinhole_projection(intrinsics, position, look_at,
+                                                              roll, rng):
     s_matrix = intrinsic_matrix(*intrinsics)
-    homography = homography_from_camera(s_matrix, list(position), list(look_at))
-    rotation, translation = opencv_pose(position, look_at)
+    homography = homography_from_camera(s_matrix, list(position), list(look_at), roll)
+    rotation = world_to_camera(*yaw_pitch(position, look_at), np.radians(roll))
+    translation = -rotation @ np.asarray(position)
     floor = floor_points(rng, 50)
-    floor_3d = np.column_stack([floor, np.zeros(len(floor))])
     projected = GroundPlaneCamera(homography).project(floor)
-    # Eq 3 written out: lambda p_p = S [R t] p_w for the 3D points z = 0.
-    camera_frame = floor_3d @ rotation.T + translation
-    pixels = camera_frame @ s_matrix.T
     # Double precision throughout: 1e-6 px is ~1e4 times the round-off on ~1e3 px.
-    np.testing.assert_allclose(projected, pixels[:, :2] / pixels[:, 2:], atol=1e-6)
+    np.testing.assert_allclose(projected, pinhole_pixels(s_matrix, rotation, position, floor),
+                               atol=1e-6)
     if intrinsics[4] == 0.0:  # OpenCV's camera model has no skew
+        floor_3d = np.column_stack([floor, np.zeros(len(floor))])
         expected, _ = cv2.projectPoints(floor_3d, cv2.Rodrigues(rotation)[0], translation,
                                         s_matrix, None)
         np.testing.assert_allclose(projected, expected[:, 0], atol=1e-6)
@@ -88,6 +113,82 @@ def test_homography_matches_opencv_pinhole_projection(intrinsics, position, look
     # The optical axis meets the floor at look_at, seen at the principal point.
     np.testing.assert_allclose(GroundPlaneCamera(homography).project(list(look_at[:2])),
                                intrinsics[2:4], atol=1e-9)
+
+
+@pytest.mark.parametrize('position, look_at', sorted({(c[1], c[2]) for c in CAMERAS}))
+def test_level_camera_sees_a_floor_line_across_its_view_as_an_image_row(position, look_at,
+                                                                        intrinsics):
+    # A floor line through look_at perpendicular to the horizontal view direction is
+    # horizontal: every point has the same depth and height in the level camera's frame.
+    yaw, _ = yaw_pitch(position, look_at)
+    right = np.array([np.sin(yaw), -np.cos(yaw)])  # the view direction turned by -90 deg
+    line = np.asarray(look_at[:2]) + np.linspace(-0.5, 0.5, 11)[:, None] * right
+    image = GroundPlaneCamera(homography_from_camera(intrinsics, position, look_at)).project(line)
+    np.testing.assert_allclose(image[:, 1], image[0, 1], atol=1e-9)
+    assert image[-1, 0] > image[0, 0] + 100.0  # and it runs to the right, across the image
+
+
+@pytest.mark.parametrize('roll', [7.0, -25.0, 90.0, 180.0])
+def test_roll_turns_the_image_by_minus_roll_about_the_principal_point(roll, intrinsics, rng):
+    position, look_at = [1.7, -1.5, 2.2], [0.0, 0.2, 0.0]
+    level = GroundPlaneCamera(homography_from_camera(intrinsics, position, look_at))
+    rolled = GroundPlaneCamera(homography_from_camera(intrinsics, position, look_at, roll))
+    floor = rng.uniform(-0.5, 0.5, size=(20, 2)) + look_at[:2]
+    centre = intrinsics[:2, 2]
+    # Positive roll lowers the camera's right side: the scene turns from +u towards -v.
+    angle = -np.radians(roll)
+    turn = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+    np.testing.assert_allclose(rolled.project(floor) - centre,
+                               (level.project(floor) - centre) @ turn.T, atol=1e-9)
+
+
+@pytest.mark.parametrize('roll', [0.0, 30.0, -90.0])
+def test_camera_looking_straight_down_takes_floor_x_as_image_u(roll, intrinsics, rng):
+    position, look_at = [0.4, -0.2, 2.0], [0.4, -0.2, 0.0]
+    homography = homography_from_camera(intrinsics, position, look_at, roll)
+    # The documented choice: the level camera looking along floor +y (yaw 90 deg) pitched
+    # down to the vertical, then rolled.
+    rotation = world_to_camera(np.pi / 2, np.pi / 2, np.radians(roll))
+    floor = rng.uniform(-0.5, 0.5, size=(20, 2)) + look_at[:2]
+    np.testing.assert_allclose(GroundPlaneCamera(homography).project(floor),
+                               pinhole_pixels(intrinsics, rotation, position, floor),
+                               atol=1e-9)
+    # And its limit: a camera looking a hair off the vertical towards floor +y.
+    tilted = homography_from_camera(intrinsics, position, [0.4, -0.2 + 1e-7, 0.0], roll)
+    np.testing.assert_allclose(tilted, homography, atol=1e-4)
+
+
+def test_straight_down_roll_zero_puts_floor_x_right_and_floor_y_up(intrinsics):
+    camera = GroundPlaneCamera(homography_from_camera(intrinsics, [0.0, 0.0, 2.0],
+                                                      [0.0, 0.0, 0.0]))
+    # f = 600 px at 2 m: 300 px per m.
+    np.testing.assert_allclose(camera.project([[0.0, 0.0], [0.1, 0.0], [0.0, 0.1]]),
+                               [[320.0, 240.0], [350.0, 240.0], [320.0, 210.0]], atol=1e-9)
+
+
+def test_paper_scenario_homography_is_unchanged_by_the_level_convention():
+    with open(config_file('paper_scenario.yaml'), encoding='utf-8') as stream:
+        camera_section = yaml.safe_load(stream)['camera']
+    camera_section.pop('noise_variance', None)
+    camera_section.pop('delay_steps', None)
+    homography = parse_homography(Section(camera_section, 'camera',
+                                          ('intrinsics', 'pose', 'homography')))
+    # Computed with the old ``up = floor +y`` construction: round-off only.
+    np.testing.assert_allclose(homography, PAPER_HOMOGRAPHY, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize('roll, message', [(12.5, None), ('level', 'camera.pose.roll'),
+                                           (float('nan'), 'camera.pose.roll')])
+def test_scenario_pose_roll_is_read_in_degrees(roll, message, intrinsics):
+    section = {'intrinsics': {'fx': 600.0, 'fy': 600.0, 'cx': 320.0, 'cy': 240.0},
+               'pose': {'position': [1.7, -1.5, 2.2], 'look_at': [0.0, 0.2, 0.0], 'roll': roll}}
+    camera = Section(section, 'camera', ('intrinsics', 'pose'))
+    if message is None:
+        np.testing.assert_allclose(parse_homography(camera), homography_from_camera(
+            intrinsics, [1.7, -1.5, 2.2], [0.0, 0.2, 0.0], roll), rtol=1e-12)
+    else:
+        with pytest.raises(ScenarioError, match=message):
+            parse_homography(camera)
 
 
 @pytest.mark.parametrize('fixture', ['camera', 'mirrored_camera'])
@@ -270,8 +371,13 @@ def test_jacobian_rejects_pixel_above_horizon(camera):
 @pytest.mark.parametrize('position, look_at', [
     ([0.0, 0.0, -1.0], [0.0, 1.0, 0.0]),  # below the floor
     ([0.0, 0.0, 2.0], [0.0, 0.0, 2.0]),  # looks at itself
-    ([0.0, 0.0, 2.0], [0.0, 2.0, 2.0]),  # optical axis along up
+    ([0.0, 0.0, 0.0], [0.0, 1.0, 0.0]),  # on the floor
 ])
 def test_homography_from_camera_rejects_impossible_poses(position, look_at, intrinsics):
     with pytest.raises(ValueError):
         homography_from_camera(intrinsics, position, look_at)
+
+
+def test_homography_from_camera_rejects_a_non_finite_roll(intrinsics):
+    with pytest.raises(ValueError, match='roll'):
+        homography_from_camera(intrinsics, [0.0, -1.2, 2.2], [0.0, 1.0, 0.0], float('nan'))

@@ -5,8 +5,9 @@ import numpy as np
 import pytest
 
 from visual_tracking.core.camera import homography_from_camera, intrinsic_matrix
+from visual_tracking.nodes.camera_node import CAMERA_PARAMETERS
 from visual_tracking.tools.colour import main, suggest_range
-from visual_tracking.vision.hsv import HsvRange
+from visual_tracking.vision.pipeline import MarkerPipeline, PipelineConfig
 from visual_tracking.vision.render import DiscMarker, SceneRenderer
 import yaml
 
@@ -23,18 +24,44 @@ def _photo(tmp_path, colour):
     return path, [str(value) for value in (u - 20, v - 20, 40, 40)], (u, v)
 
 
+def _camera_node_parameters(output):
+    """Parse the printed ``camera_node`` parameters; check them against its declarations."""
+    printed = yaml.safe_load(output)
+    assert list(printed) == ['camera_node'] and list(printed['camera_node']) == [
+        'ros__parameters']
+    parameters = printed['camera_node']['ros__parameters']
+    defaults = {spec.name: spec.default for spec in CAMERA_PARAMETERS}
+    for name, value in parameters.items():
+        # Same name, length and element type (int) as the declared parameter.
+        assert [type(element) for element in value] == [type(d) for d in defaults[name]]
+    return parameters
+
+
 @pytest.mark.parametrize('colour, wraps', [((40, 40, 210), True), ((200, 120, 30), False)])
 def test_thresholds_and_mask(tmp_path, capsys, colour, wraps):
     photo, roi, (u, v) = _photo(tmp_path, colour)
     mask_path = tmp_path / 'mask.png'
     assert main([str(photo), '--roi', *roi, '--mask', str(mask_path)]) == 0
-    printed = yaml.safe_load(capsys.readouterr().out)
-    hsv_range = HsvRange.from_mapping(printed['hsv'])
+    parameters = _camera_node_parameters(capsys.readouterr().out)
+    assert list(parameters) == ['hsv_min', 'hsv_max']
+    # The camera node's own reading of the triples gives the range the mask was made with.
+    hsv_range = MarkerPipeline(PipelineConfig(**parameters)).detector.parameters.hsv
     assert hsv_range.wraps == wraps
     mask = cv2.imread(str(mask_path), cv2.IMREAD_GRAYSCALE)
     assert mask[v, u] == 255
     # A 5 cm disc is ~370 px here; the floor (grey) stays out of the mask.
     assert 250 < np.count_nonzero(mask) < 600
+
+
+def test_rear_patch_names_the_rear_parameters(tmp_path, capsys):
+    photo, roi, _ = _photo(tmp_path, (200, 120, 30))
+    assert main([str(photo), '--roi', *roi, '--rear']) == 0
+    parameters = _camera_node_parameters(capsys.readouterr().out)
+    assert list(parameters) == ['rear_hsv_min', 'rear_hsv_max']
+    pipeline = MarkerPipeline(PipelineConfig(marker_type='two_colour', **parameters))
+    rear = pipeline.detector.rear.parameters.hsv
+    assert [rear.hue_min, rear.sat_min, rear.val_min] == parameters['rear_hsv_min']
+    assert [rear.hue_max, rear.sat_max, rear.val_max] == parameters['rear_hsv_max']
 
 
 def test_red_percentiles_wrap_through_zero():

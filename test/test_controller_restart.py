@@ -158,8 +158,8 @@ NODES = ('sim_robot_node', 'camera_node', 'trajectory_node', 'controller_node')
 
 def start_node(name: str, environment: dict, log_directory: Path, tag: str = ''):
     """Start one node as ``ros2 run`` would, stdout and stderr in separate log files."""
-    from visual_tracking.demo import _executable
-    arguments = _executable(name) + ['--ros-args', '--params-file', SIM_RIG]
+    from visual_tracking.demo.processes import node_command
+    arguments = node_command(name) + ['--ros-args', '--params-file', SIM_RIG]
     if name == 'trajectory_node':
         arguments += ['-p', 'autostart:=false']  # started by the probe once all are connected
     stdout = open(log_directory / f'{name}{tag}.out', 'w')

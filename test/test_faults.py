@@ -25,9 +25,9 @@ import pytest
 
 from visual_tracking.core.supervisor import CommandLimits, SafetyConfig, TrackingSupervisor
 from visual_tracking.paths import config_file
-from visual_tracking.scenario import load_scenario
 from visual_tracking.sim import live
 from visual_tracking.sim.live import Faults, run_live
+from visual_tracking.sim.scenario import load_scenario
 
 #: Relative float tolerance of the limit checks.
 TOLERANCE = 1e-9

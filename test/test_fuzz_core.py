@@ -20,7 +20,8 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectory
 from visual_tracking.core.supervisor import CommandLimits, SafetyConfig, TrackingSupervisor
 from visual_tracking.nodes.messages import IMAGE_JOINT, reference_from_message
 from visual_tracking.paths import config_file
-from visual_tracking.scenario import load_scenario, parse_scenario, ScenarioError
+from visual_tracking.scenario import ScenarioError
+from visual_tracking.sim.scenario import load_scenario, parse_scenario
 from visual_tracking.vision.image_conversion import (BYTES_PER_PIXEL, image_fields_to_bgr,
                                                      ImageFormatError)
 from visual_tracking.vision.pipeline import MarkerPipeline, PipelineConfig

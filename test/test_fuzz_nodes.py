@@ -34,7 +34,7 @@ from visual_tracking.nodes.parameters import ParameterSpec
 from visual_tracking.nodes.sim_robot_node import SIM_PARAMETERS, SimRobotNode
 from visual_tracking.nodes.trajectory_node import TrajectoryNode
 from visual_tracking.paths import config_file
-from visual_tracking.scenario import load_scenario
+from visual_tracking.sim.scenario import load_scenario
 from visual_tracking.vision.image_conversion import bgr_to_image_fields, BYTES_PER_PIXEL
 import yaml
 

@@ -42,11 +42,11 @@ def test_demo_runs_the_full_loop_in_separate_processes(tmp_path):
     ('controller_node:\n  ros__parameters:\n    homography: [1.0, 0.0]\n', 'homography'),
 ], ids=['malformed_yaml', 'out_of_range', 'wrong_type', 'wrong_length'])
 def test_a_bad_parameter_file_stops_the_node_with_the_reason(tmp_path, content, reason):
-    from visual_tracking.demo import _executable
+    from visual_tracking.demo.processes import node_command
     parameters = tmp_path / 'bad.yaml'
     parameters.write_text(content)
     environment = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='OFF', ROS_DOMAIN_ID='63')
-    result = subprocess.run(_executable('controller_node') + [
+    result = subprocess.run(node_command('controller_node') + [
         '--ros-args', '--params-file', str(parameters)], env=environment,
         capture_output=True, text=True, timeout=60)
     assert result.returncode == 2

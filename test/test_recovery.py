@@ -22,8 +22,8 @@ from visual_tracking.core.rejoin import (end_points, ImageState, plan_transition
                                          TransitionReference)
 from visual_tracking.core.robot import integrate_unicycle
 from visual_tracking.paths import config_file
-from visual_tracking.scenario import load_scenario
 from visual_tracking.sim.live import Faults, run_live
+from visual_tracking.sim.scenario import load_scenario
 from visual_tracking.sim.simulator import simulate, true_image_point
 
 SHIPPED = CommandLimits()

@@ -19,6 +19,9 @@ CONTROLLER = ['sample_time', 'horizon', 'kalman_N', 'max_linear_velocity', 'use_
 
 #: Where the console scripts are: next to this interpreter (pip install into the venv).
 BIN = Path(sys.executable).parent
+#: A homography for a node's section: the nodes that declare one refuse to start without it.
+HOMOGRAPHY = ('    homography: [249.5670992, 94.11764706, 320.0, 0.0, -105.8823529, 416.4705882,\n'
+              '                 0.0, 0.2941176471, 1.0]\n')
 
 
 def write(tmp_path, text, name='params.yaml'):
@@ -245,7 +248,7 @@ def node_environment(domain_id):
 @pytest.mark.ros
 @pytest.mark.parametrize('node, domain_id, content, unknown, section, suggested', [
     ('controller_node', 70,
-     'controller_node:\n  ros__parameters:\n    horizon: 5\n    sample_tme: 0.1\n',
+     'controller_node:\n  ros__parameters:\n    horizon: 5\n    sample_tme: 0.1\n' + HOMOGRAPHY,
      'sample_tme', 'controller_node:', 'sample_time'),
     ('camera_node', 71,
      '/camera_node:\n  ros__parameters:\n    source: topic\n    hsv_mn: [170, 120, 60]\n',
@@ -253,12 +256,11 @@ def node_environment(domain_id):
     ('trajectory_node', 72,
      '/**:\n  ros__parameters:\n    use_sim_time: false\n'
      'trajectory_node:\n  ros__parameters:\n    trajectory_file: paper_scenario.yaml\n'
-     '    homography: [249.5670992, 94.11764706, 320.0, 0.0, -105.8823529, 416.4705882,\n'
-     '                 0.0, 0.2941176471, 1.0]\n    knot_spaceing: 0.05\n',
+     + HOMOGRAPHY + '    knot_spaceing: 0.05\n',
      'knot_spaceing', 'trajectory_node:', 'knot_spacing'),
     ('sim_robot_node', 73,
      'sim_robot_node:\n  ros__parameters:\n    publish_image: false\n'
-     '    camera_latncy: 0.2\n',
+     '    camera_latncy: 0.2\n' + HOMOGRAPHY,
      'camera_latncy', 'sim_robot_node:', 'camera_latency'),
 ], ids=['controller_node', 'camera_node', 'trajectory_node', 'sim_robot_node'])
 def test_a_misspelt_key_stops_the_node_with_exit_code_2(tmp_path, node, domain_id, content,
@@ -277,7 +279,8 @@ def test_a_misspelt_key_stops_the_node_with_exit_code_2(tmp_path, node, domain_i
 
 @pytest.mark.ros
 def test_an_unknown_command_line_parameter_stops_the_node(tmp_path):
-    parameters = write(tmp_path, '/r1/controller_node:\n  ros__parameters:\n    horizon: 5\n')
+    parameters = write(tmp_path, '/r1/controller_node:\n  ros__parameters:\n    horizon: 5\n'
+                       + HOMOGRAPHY)
     result = subprocess.run(
         [str(BIN / 'controller_node'), '--ros-args', '-r', '__ns:=/r1', '--params-file',
          parameters, '-p', 'max_velocity:=1.0'],
@@ -292,7 +295,8 @@ def test_an_unknown_command_line_parameter_stops_the_node(tmp_path):
 def test_an_unknown_key_in_a_shared_section_only_warns(tmp_path):
     parameters = write(tmp_path, '/**:\n  ros__parameters:\n    use_sim_time: false\n'
                                  '    camera_rate: 20.0\n'
-                                 'controller_node:\n  ros__parameters:\n    horizon: 5\n')
+                                 'controller_node:\n  ros__parameters:\n    horizon: 5\n'
+                                 + HOMOGRAPHY)
     process = subprocess.Popen(
         [str(BIN / 'controller_node'), '--ros-args', '--params-file', parameters],
         env=node_environment(75), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)

@@ -142,8 +142,7 @@ def test_wrong_size_and_strided_images():
     (lambda: PatchGate(min_area_px=100, max_area_px=10), 'min_area_px'),
     (lambda: PatchGate(min_fill_ratio=1.5), 'min_fill_ratio'),
     (lambda: ColourPatchParameters(RED_RANGE, coarse_factor=0), 'coarse_factor'),
-    (lambda: ColourPatchParameters.from_mapping({'hsv': {'hue_min': 1, 'hue_max': 2},
-                                                 'colour': 1}), 'colour'),
+    (lambda: ColourPatchParameters(RED_RANGE, image_size=(640, 0)), 'image_size'),
     (lambda: _detector(open_px=-1), 'open_px'),
 ])
 def test_configuration_errors_name_the_parameter(build, name):
@@ -151,13 +150,9 @@ def test_configuration_errors_name_the_parameter(build, name):
         build()
 
 
-def test_from_mapping_builds_the_documented_example():
-    parameters = ColourPatchParameters.from_mapping({
-        'hsv': {'hue_min': 170, 'hue_max': 8, 'sat_min': 120, 'sat_max': 255, 'val_min': 60,
-                'val_max': 255},
-        'gate': {'min_area_px': 40.0, 'max_area_px': 5000.0}, 'image_size': [640, 480]})
-    assert parameters.hsv.wraps and parameters.gate.max_area_px == 5000.0
-    assert parameters.image_size == (640, 480)
+def test_image_size_is_kept_as_a_pair_of_integers():
+    assert ColourPatchParameters(RED_RANGE, GATE, image_size=[640.0, 480]).image_size == (
+        640, 480)
 
 
 def test_tracking_window_then_fallback_then_lost():

@@ -1,27 +1,34 @@
 """
-Scenario and trajectory files: YAML in, validated core objects out (no ROS).
+Trajectory and camera files: YAML in, validated core objects out (no ROS, no simulator).
 
 The format is a user interface: keys are documented in ``config/paper_scenario.yaml`` and in
 the README. Every error names the offending key, e.g. ``camera.noise_variance: must be a
 number >= 0, got 'abc'``. Unknown keys are errors, not ignored, so a typo never silently
-falls back to a default.
+falls back to a default. This module holds what a trajectory file needs (``trajectory_node``
+reads one with :func:`load_trajectory`); the whole scenario, which builds a simulator
+``Experiment``, is read by :mod:`visual_tracking.sim.scenario`.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 import math
 from pathlib import Path
-from typing import Any, Iterable, Mapping
+from typing import Any, Iterable, Mapping, TypeVar
 
 import numpy as np
 from visual_tracking.core.bezier import BezierSpline, ProjectedReference, Reference, Waypoint
 from visual_tracking.core.camera import (GroundPlaneCamera, homography_from_camera,
-                                         HomographyError, intrinsic_matrix)
-from visual_tracking.core.controller import ControllerConfig
-from visual_tracking.core.limits import CommandLimits
-from visual_tracking.sim.simulator import Experiment
+                                         HomographyError, intrinsic_matrix,
+                                         validate_homography)
+from visual_tracking.core.settings import settings_of, with_settings
 import yaml
+
+Config = TypeVar('Config')
+
+
+def setting_keys(config_class: type, exclude: Iterable[str] = ()) -> tuple[str, ...]:
+    """Keys of a section that holds the settings of ``config_class`` (its field names)."""
+    return tuple(item.name for item, _ in settings_of(config_class) if item.name not in exclude)
 
 
 class ScenarioError(ValueError):
@@ -84,6 +91,23 @@ class Section:
         """Return a finite numeric array of the given shape (``None`` entries are free)."""
         value = self.raw(key, default, required or default is None)
         return _array(value, self.key(key), shape)
+
+    def settings(self, defaults: Config) -> Config:
+        """
+        Return ``defaults`` with the settings this section gives (keys: the field names).
+
+        Each value is checked against its field's :class:`~visual_tracking.core.settings.
+        Setting` (type, length, bounds, choices), the same rules a node parameter obeys.
+        """
+        values = {}
+        for item, setting in settings_of(type(defaults)):
+            if item.name in self.mapping:
+                value = self.mapping[item.name]
+                reason = setting.reason_to_refuse(value, getattr(defaults, item.name))
+                if reason is not None:
+                    raise ScenarioError(f'{self.key(item.name)}: {reason}')
+                values[item.name] = value
+        return with_settings(defaults, values)
 
     def choice(self, key: str, options: tuple[str, ...], default: str) -> str:
         """One of ``options``."""
@@ -193,12 +217,14 @@ def _spline_from_waypoints(section: Section, durations: np.ndarray) -> BezierSpl
     return BezierSpline.from_waypoints(waypoints, durations.tolist(), order)
 
 
-CAMERA_KEYS = ('homography', 'intrinsics', 'pose', 'noise_variance', 'delay_steps',
-               'heading_noise_variance')
-
-
 def parse_homography(section: Section) -> np.ndarray:
-    """Floor (m) -> image (px) homography from ``homography`` or ``intrinsics`` + ``pose``."""
+    """
+    Floor (m) -> image (px) homography from ``homography`` or ``intrinsics`` + ``pose``.
+
+    ``pose`` has ``position`` and ``look_at`` (m) and an optional ``roll`` (degrees, default
+    0: a level camera), as :func:`~visual_tracking.core.camera.homography_from_camera`
+    defines them.
+    """
     if section.has('homography') == section.has('intrinsics'):
         raise ScenarioError(f'{section.path}: give exactly one of homography or '
                             'intrinsics + pose')
@@ -206,103 +232,18 @@ def parse_homography(section: Section) -> np.ndarray:
         if section.has('homography'):
             return GroundPlaneCamera(section.array('homography', (3, 3))).homography
         intrinsics = section.section('intrinsics', ('fx', 'fy', 'cx', 'cy', 'skew'), True)
-        pose = section.section('pose', ('position', 'look_at'), True)
+        pose = section.section('pose', ('position', 'look_at', 'roll'), True)
         matrix = intrinsic_matrix(intrinsics.number('fx', positive=True),
                                   intrinsics.number('fy', positive=True),
                                   intrinsics.number('cx'), intrinsics.number('cy'),
                                   intrinsics.number('skew', 0.0))
         return homography_from_camera(matrix, pose.array('position', (3,), required=True),
-                                      pose.array('look_at', (3,), required=True))
+                                      pose.array('look_at', (3,), required=True),
+                                      pose.number('roll', 0.0))
     except ScenarioError:
         raise
     except (HomographyError, ValueError) as error:
         raise ScenarioError(f'{section.path}: {error}') from None
-
-
-def parse_controller(root: Section, sample_time: float) -> ControllerConfig:
-    """Read the controller and Kalman tuning (``controller`` and ``kalman`` sections)."""
-    defaults = ControllerConfig()
-    controller = root.section('controller', ('horizon', 'Q', 'R', 'A_r', 'max_delay_steps'))
-    kalman = root.section('kalman', ('N', 'V', 'P0'))
-    q_weight = controller.array('Q', (2,), list(defaults.state_weight))
-    v_cov = kalman.array('V', (2,), list(defaults.process_covariance))
-    p0_cov = kalman.array('P0', (2,), list(defaults.initial_covariance))
-    for section, key, values in ((controller, 'Q', q_weight), (kalman, 'V', v_cov),
-                                 (kalman, 'P0', p0_cov)):
-        if np.any(values < 0):
-            raise ScenarioError(f'{section.key(key)}: entries must be >= 0, got {values.tolist()}')
-    return ControllerConfig(
-        sample_time=sample_time,
-        horizon=controller.integer('horizon', defaults.horizon, 1),
-        state_weight=tuple(q_weight),
-        input_weight=controller.number('R', defaults.input_weight, positive=True),
-        reference_model=tuple(controller.array('A_r', (2,), list(defaults.reference_model))),
-        measurement_variance=kalman.number('N', defaults.measurement_variance, positive=True),
-        process_covariance=tuple(v_cov),
-        initial_covariance=tuple(p0_cov),
-        max_delay_steps=controller.integer('max_delay_steps', defaults.max_delay_steps, 0))
-
-
-def parse_heading_noise_variance(section: Section) -> float | None:
-    """
-    Read the optional ``camera.heading_noise_variance`` (rad^2, >= 0).
-
-    When given, the camera also measures the marker heading (two-colour or ArUco marker)
-    with this noise variance; ``None`` when the key is absent (the camera measures the
-    position only).
-    """
-    if not section.has('heading_noise_variance'):
-        return None
-    return section.number('heading_noise_variance', minimum=0.0)
-
-
-@dataclass(frozen=True)
-class Scenario:
-    """A scenario file: one experiment and how often to repeat it."""
-
-    experiment: Experiment
-    repeats: int
-    seed: int
-
-
-SCENARIO_KEYS = ('sample_time', 'duration', 'camera', 'controller_homography', 'robot',
-                 'trajectory', 'controller', 'kalman', 'repeats', 'seed')
-ROBOT_KEYS = ('initial_pose', 'max_linear_velocity', 'max_angular_velocity',
-              'max_linear_acceleration', 'max_angular_acceleration')
-
-
-def parse_scenario(document: Any) -> Scenario:
-    """Validate a loaded scenario document (see ``config/paper_scenario.yaml``)."""
-    root = Section(document, '', SCENARIO_KEYS)
-    sample_time = root.number('sample_time', positive=True, required=True)
-    camera_section = root.section('camera', CAMERA_KEYS, required=True)
-    true_homography = parse_homography(camera_section)
-    controller_homography = true_homography
-    if root.has('controller_homography'):
-        try:
-            controller_homography = GroundPlaneCamera(
-                root.array('controller_homography', (3, 3))).homography
-        except HomographyError as error:
-            raise ScenarioError(f'controller_homography: {error}') from None
-    robot = root.section('robot', ROBOT_KEYS, required=True)
-    initial_pose = robot.array('initial_pose', (3,), required=True)
-    limits = CommandLimits(*(robot.number(key, math.inf, positive=True) if robot.has(key)
-                           else math.inf for key in ROBOT_KEYS[1:]))
-    reference = parse_trajectory(root.section('trajectory', TRAJECTORY_KEYS, required=True),
-                                 controller_homography)
-    duration = root.number('duration', reference.duration, positive=True)
-    experiment = Experiment(
-        reference=reference,
-        true_camera=GroundPlaneCamera(true_homography),
-        initial_pose=tuple(initial_pose),
-        controller=parse_controller(root, sample_time),
-        controller_camera=GroundPlaneCamera(controller_homography),
-        noise_variance=camera_section.number('noise_variance', 0.0, minimum=0.0),
-        delay_steps=camera_section.integer('delay_steps', 0, 0),
-        duration=duration,
-        limits=limits,
-        heading_noise_variance=parse_heading_noise_variance(camera_section))
-    return Scenario(experiment, root.integer('repeats', 1, 1), root.integer('seed', 0, 0))
 
 
 def load_yaml(path: str | Path) -> Any:
@@ -316,6 +257,22 @@ def load_yaml(path: str | Path) -> Any:
         raise ScenarioError(f'{path}: not valid YAML ({error})') from None
 
 
-def load_scenario(path: str | Path) -> Scenario:
-    """Load and validate a scenario file."""
-    return parse_scenario(load_yaml(path))
+def load_trajectory(path: str | Path, homography: np.ndarray | None = None) -> Reference:
+    """
+    Load the image-frame reference of a trajectory file.
+
+    The file is a scenario, whose ``trajectory`` section is read, or that section alone.
+    ``homography`` (3x3, floor m -> image px) is required by a ``frame: world`` trajectory
+    (eq 61); a singular or non-finite one is refused even when the trajectory is in px.
+    """
+    matrix = None
+    if homography is not None:
+        try:
+            matrix = validate_homography(homography)
+        except HomographyError as error:
+            raise ScenarioError(f'homography: {error}') from None
+    document = load_yaml(path)
+    if isinstance(document, Mapping) and 'trajectory' in document:
+        document = document['trajectory']
+    return parse_trajectory(Section(document, f'{Path(path).name}: trajectory', TRAJECTORY_KEYS),
+                            matrix)

@@ -21,6 +21,9 @@ from visual_tracking.core.validation import require_finite
 #: Condition number above which a homography is treated as singular.
 _MAX_CONDITION = 1e12
 
+#: Below this ``|f x e_z|`` (sine of the angle to the vertical) the optical axis is vertical.
+_VERTICAL_AXIS = 1e-9
+
 
 class HomographyError(ValueError):
     """A homography is singular, non-finite, or puts the floor behind the camera."""
@@ -198,20 +201,34 @@ class GroundPlaneCamera:
 
 
 def homography_from_camera(
-    intrinsics: np.ndarray, position: np.ndarray, look_at: np.ndarray,
-    up: np.ndarray = (0.0, 1.0, 0.0),
+    intrinsics: np.ndarray, position: np.ndarray, look_at: np.ndarray, roll: float = 0.0,
 ) -> np.ndarray:
     """
-    Floor -> image homography ``H = S [r1 r2 t]`` of a pinhole camera (eqs 3-4).
+    Floor -> image homography ``H = S [r1 r2 t]`` of a level pinhole camera (eqs 3-4).
 
-    ``intrinsics`` is ``S`` (3x3, px), ``position`` the camera centre and ``look_at`` the
-    floor point on its optical axis (both m, floor is ``z = 0``); ``up`` is the floor
-    direction that appears towards the top of the image. Raises ``ValueError`` for a camera
-    below the floor or looking along ``up``.
+    ``intrinsics`` is ``S`` (3x3, px), ``position`` the camera centre ``c`` and ``look_at`` a
+    point on its optical axis (both m; the floor is ``z = 0``, ``z`` up). The rows of the
+    world -> camera rotation ``R`` (``t = -R c``) are the camera axes in floor coordinates:
+
+    * forward ``f = (look_at - c) / |look_at - c|``, seen at the principal point;
+    * right ``r = f x e_z / |f x e_z|``, image ``+u``: parallel to the floor, so the camera is
+      level (a horizontal line across the view direction is an image row);
+    * down ``d = f x r``, image ``+v``.
+
+    ``roll`` (degrees) then turns the camera about ``f``, right-handed as an aircraft's roll:
+    ``r <- cos(roll) r + sin(roll) d``, ``d <- cos(roll) d - sin(roll) r``, so positive roll
+    lowers the image's right side and the scene turns by ``-roll`` about the principal point
+    (from ``+u`` towards ``-v``: counter-clockwise on screen) when pixels are square.
+
+    A vertical optical axis (straight down or up) has no level orientation: there roll 0
+    takes ``r`` along floor ``+x`` (image up is floor ``+y`` looking down), the limit of a
+    level camera looking along floor ``+y`` that pitches to the vertical. Raises
+    ``ValueError`` for a camera on or below the floor or a ``look_at`` equal to ``position``.
     """
     s_matrix = require_finite(np.asarray(intrinsics, dtype=float), 'intrinsics')
     centre = require_finite(np.asarray(position, dtype=float), 'position')
     target = require_finite(np.asarray(look_at, dtype=float), 'look_at')
+    angle = np.radians(float(require_finite(np.asarray(roll, dtype=float), 'roll')))
     if s_matrix.shape != (3, 3) or centre.shape != (3,) or target.shape != (3,):
         raise ValueError('intrinsics must be 3x3, position and look_at 3-vectors')
     if centre[2] <= 0.0:
@@ -220,13 +237,14 @@ def homography_from_camera(
     if np.linalg.norm(forward) == 0.0:
         raise ValueError('look_at must differ from the camera position')
     forward = forward / np.linalg.norm(forward)
-    up_vector = np.asarray(up, dtype=float)
-    # Image y grows downwards, so the camera's y axis points against the floor's "up".
-    right = np.cross(forward, up_vector)
-    if np.linalg.norm(right) < 1e-9:
-        raise ValueError('optical axis is parallel to the up direction')
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    if np.linalg.norm(right) < _VERTICAL_AXIS:
+        # Floor +x made orthogonal to the (nearly) vertical axis, so R stays a rotation.
+        right = np.array([1.0, 0.0, 0.0]) - forward * forward[0]
     right = right / np.linalg.norm(right)
     down = np.cross(forward, right)
+    right, down = (np.cos(angle) * right + np.sin(angle) * down,
+                   np.cos(angle) * down - np.sin(angle) * right)
     rotation = np.vstack([right, down, forward])
     translation = -rotation @ centre
     homography = s_matrix @ np.column_stack([rotation[:, 0], rotation[:, 1], translation])

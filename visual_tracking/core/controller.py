@@ -32,6 +32,7 @@ from visual_tracking.core.linearisation import DynamicCompensator
 from visual_tracking.core.mpc import ErrorMPC
 from visual_tracking.core.rejoin import (ImageState, plan_transition, RejoinConfig,
                                          TransitionReference)
+from visual_tracking.core.settings import setting
 
 
 @dataclass(frozen=True)
@@ -46,17 +47,26 @@ class ControllerConfig:
     transitions here all run forwards).
     """
 
-    sample_time: float = 0.1
-    horizon: int = 5
-    state_weight: tuple[float, float] = (1.0, 0.1)
-    input_weight: float = 0.001
-    reference_model: tuple[float, float] = (0.65, 0.65)
-    measurement_variance: float = 3.0
-    process_covariance: tuple[float, float] = (0.05, 0.5)
-    initial_covariance: tuple[float, float] = (0.05, 0.5)
-    max_delay_steps: int = 20
-    heading_speed: float = 0.03
-    forward_only: bool = True
+    sample_time: float = setting(0.1, 'control sample time Ts', 's', 1e-3, 10.0,
+                                 read_only=True)
+    horizon: int = setting(5, 'MPC prediction horizon h, eq 20', 'samples', 1, 200)
+    state_weight: tuple[float, float] = setting(
+        (1.0, 0.1), 'MPC state weights Q on position and velocity error, eq 62',
+        '1/px^2, s^2/px^2', 0.0, 1e9)
+    input_weight: float = setting(0.001, 'MPC input weight R, eq 62', 's^4/px^2', 1e-12, 1e9)
+    reference_model: tuple[float, float] = setting(
+        (0.65, 0.65), 'diagonal of the reference error model A_r, eq 31', '', -1.0, 1.0)
+    measurement_variance: float = setting(3.0, 'measurement noise variance N, eq 63', 'px^2',
+                                          1e-9, 1e9)
+    process_covariance: tuple[float, float] = setting(
+        (0.05, 0.5), 'process noise per sample V, eq 63', 'px^2, px^2/s^2', 0.0, 1e9)
+    initial_covariance: tuple[float, float] = setting(
+        (0.05, 0.5), 'initial covariance P0, eq 63', 'px^2, px^2/s^2', 0.0, 1e9)
+    max_delay_steps: int = setting(20, 'oldest measurement used', 'samples', 0, 1000)
+    heading_speed: float = setting(
+        0.03, 'below this floor speed the heading comes from the turn rate or a measured '
+        'marker heading, not eq 12', 'm/s', 1e-3, 10.0)
+    forward_only: bool = setting(True, 'keep zeta >= 0: the robot drives forwards only')
 
 
 @dataclass(frozen=True)
@@ -177,6 +187,26 @@ class VisualServoController:
     def correct(self, sample: int, measured_position: np.ndarray) -> bool:
         """Feed the image position (px) measured at ``sample``; False if it was too old."""
         return self.estimator.correct(sample, measured_position)
+
+    def correct_at(self, time: float, measured_position: tuple[float, float]) -> bool:
+        """Feed the image position (px) measured at ``time`` (s); False if it was too old."""
+        return self.estimator.correct_at(time, measured_position)
+
+    def squared_innovation(self, time: float,
+                           measured_position: tuple[float, float]) -> Optional[float]:
+        """Squared Mahalanobis distance of a measurement (see the estimator); None: too old."""
+        return self.estimator.squared_innovation(time, measured_position)
+
+    def reanchor(self, time: float, position: tuple[float, float],
+                 velocity: tuple[float, float],
+                 covariance: Optional[tuple[float, float, float]] = None) -> bool:
+        """Restart the estimate at ``time`` on a fitted line (see the estimator)."""
+        return self.estimator.reanchor(time, position, velocity, covariance)
+
+    @property
+    def heading(self) -> float:
+        """Return the floor heading the compensator works with, in rad."""
+        return self._require_started().heading
 
     def observe_heading(self, measured_position: np.ndarray, image_heading: float) -> None:
         """

@@ -5,6 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
+from visual_tracking.core.settings import setting
+
 
 @dataclass(frozen=True)
 class CommandLimits:
@@ -16,10 +18,11 @@ class CommandLimits:
     is complete one sample after the timeout.
     """
 
-    max_linear_velocity: float = 0.5
-    max_angular_velocity: float = 4.0
-    max_linear_acceleration: float = 3.0
-    max_angular_acceleration: float = 40.0
+    max_linear_velocity: float = setting(0.5, 'limit on |v|', 'm/s', 1e-6, 100.0)
+    max_angular_velocity: float = setting(4.0, 'limit on |omega|', 'rad/s', 1e-6, 1000.0)
+    max_linear_acceleration: float = setting(3.0, 'limit on |dv/dt|', 'm/s^2', 1e-6, 1000.0)
+    max_angular_acceleration: float = setting(40.0, 'limit on |domega/dt|', 'rad/s^2', 1e-6,
+                                              1e5)
 
     def __post_init__(self) -> None:
         for name, value in vars(self).items():

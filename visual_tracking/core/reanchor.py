@@ -16,9 +16,20 @@ from __future__ import annotations
 
 from enum import Enum
 import math
-from typing import Optional
+from typing import Optional, Protocol
 
-from visual_tracking.core.estimator import DelayedKalmanFilter
+
+class Estimate(Protocol):
+    """What the rule needs of an estimate (a DelayedKalmanFilter, or a controller)."""
+
+    def squared_innovation(self, time: float,
+                           position: tuple[float, float]) -> Optional[float]:
+        """Squared Mahalanobis distance of a measurement; None if too old."""
+
+    def reanchor(self, time: float, position: tuple[float, float],
+                 velocity: tuple[float, float],
+                 covariance: Optional[tuple[float, float, float]] = None) -> bool:
+        """Restart the estimate at ``time``; False if it cannot."""
 
 
 class Screening(Enum):
@@ -40,7 +51,7 @@ class ReanchorRule:
         self.max_speed = max_speed
         self._run: list[tuple[float, tuple[float, float]]] = []
 
-    def screen(self, estimator: DelayedKalmanFilter, time: float,
+    def screen(self, estimator: Estimate, time: float,
                position: tuple[float, float]) -> Screening:
         """
         Compare the measurement at ``time`` (s) with the estimate; re-anchor if due.

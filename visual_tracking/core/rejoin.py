@@ -39,6 +39,7 @@ import numpy as np
 from visual_tracking.core.bezier import bernstein_basis, BezierCurve, Reference
 from visual_tracking.core.camera import GroundPlaneCamera
 from visual_tracking.core.limits import CommandLimits
+from visual_tracking.core.settings import setting
 
 #: Policies after a loss of tracking: join the running reference later, or pause its clock.
 REJOIN_POLICIES = ('transition', 'pause')
@@ -57,12 +58,18 @@ class RejoinConfig:
     transition may use. ``longest_join`` (s) bounds the search; ``order`` is the curve's.
     """
 
-    distance: float = 30.0
-    interval: float = 1.0
-    policy: str = 'transition'
-    limit_fraction: float = 0.8
-    longest_join: float = 15.0
-    order: int = 9
+    distance: float = setting(30.0, 'an estimate this far from the reference plans a '
+                              'transition back to it (at a start or resume, and while '
+                              'tracking)', 'px', 1e-3, 1e6)
+    interval: float = setting(1.0, 'shortest time between two transition plans', 's', 0.0,
+                              1e3)
+    policy: str = setting('transition', 'after a loss of tracking: transition (join the '
+                          'running reference later) or pause (its clock stops while not '
+                          'tracking, and resumes where it was lost)', choices=REJOIN_POLICIES)
+    limit_fraction: float = setting(0.8, 'fraction of each command limit a transition may use '
+                                    '(the rest is left to the feedback)', '', 0.01, 1.0)
+    longest_join: float = setting(15.0, 'longest transition searched for', 's', 0.5, 1e3)
+    order: int = setting(9, 'order of the transition curve (>= 5: both ends set)', '', 5, 30)
 
     def __post_init__(self) -> None:
         if not (self.distance > 0.0 and self.interval >= 0.0 and self.longest_join > 0.0):

@@ -50,6 +50,7 @@ from __future__ import annotations
 
 from collections import Counter
 from dataclasses import dataclass, field
+from enum import Enum
 import math
 from typing import Optional
 
@@ -60,20 +61,31 @@ from visual_tracking.core.controller import (ControllerConfig, ControlStep, NonF
 from visual_tracking.core.limits import CommandLimits
 from visual_tracking.core.reanchor import ReanchorRule, Screening
 from visual_tracking.core.rejoin import RejoinConfig, RejoinTrigger, TransitionReference
+from visual_tracking.core.settings import setting
 
 
 @dataclass(frozen=True)
 class SafetyConfig:
     """Watchdog and gating settings (s, samples, chi-square units, px/s)."""
 
-    measurement_timeout: float = 0.5
-    coast_samples: int = 5
-    gate_mahalanobis: float = 13.8
-    max_image_speed: float = 2000.0
-    max_future: float = 0.05
-    max_consecutive_outliers: int = 3
-    gate_warmup: int = 10
-    reanchor_residual: float = 8.0
+    measurement_timeout: float = setting(0.5, 'stop if no fresh measurement for this long',
+                                         's', 1e-3, 60.0)
+    coast_samples: int = setting(5, 'samples coasted on the prediction without any usable '
+                                 'measurement before stopping', '', 0, 1000)
+    gate_mahalanobis: float = setting(13.8, 'innovation gate: squared Mahalanobis distance '
+                                      '(chi-square, 2 dof; 13.8 = 99.9 %)', '', 0.1, 1e9)
+    max_image_speed: float = setting(2000.0, 'gate: largest image speed a measurement may '
+                                     'imply', 'px/s', 1.0, 1e9)
+    max_future: float = setting(0.05, 'stamps further than this in the future are dropped',
+                                's', 0.0, 10.0)
+    max_consecutive_outliers: int = setting(
+        3, 'this many measurements in a row outside the gate that lie on one '
+        'constant-velocity line re-anchor the estimate on it (the estimate, not the camera, '
+        'is off); 0: never', '', 0, 1000)
+    gate_warmup: int = setting(10, 'measurements used after a (re)start before the innovation '
+                               'gate applies', '', 0, 10000)
+    reanchor_residual: float = setting(8.0, 're-anchor only if that line misses none of them '
+                                       'by more than this', 'px', 0.1, 1e6)
 
 
 def reanchor_rule(safety: SafetyConfig) -> ReanchorRule:
@@ -82,13 +94,38 @@ def reanchor_rule(safety: SafetyConfig) -> ReanchorRule:
                         safety.reanchor_residual, safety.max_image_speed)
 
 
+class State(str, Enum):
+    """What the supervisor is doing; a ``str`` so that it reads and logs as its name."""
+
+    IDLE = 'idle'
+    WAITING_FOR_START = 'waiting_for_start'
+    TRACKING = 'tracking'
+    COASTING = 'coasting'
+    FINISHED = 'finished'
+    MEASUREMENT_TIMEOUT = 'measurement_timeout'
+    MARKER_LOST = 'marker_lost'
+    START_OUTSIDE_VIEW = 'start_outside_view'
+    ESTIMATE_OUTSIDE_VIEW = 'estimate_outside_view'
+    NON_FINITE_COMMAND = 'non_finite_command'
+    INVALID_CLOCK = 'invalid_clock'
+    SHUTDOWN = 'shutdown'
+
+    @property
+    def nominal(self) -> bool:
+        """Whether this is a state of normal operation (diagnostics OK, logged as info)."""
+        return self in (State.IDLE, State.WAITING_FOR_START, State.TRACKING, State.FINISHED)
+
+    def __str__(self) -> str:
+        return self.value
+
+
 @dataclass
 class Output:
     """What the robot is told this tick, and why."""
 
     linear_velocity: float
     angular_velocity: float
-    state: str
+    state: State
     sample: Optional[int] = None
     step: Optional[ControlStep] = None
     transition: Optional[TransitionReference] = None
@@ -160,7 +197,7 @@ class TrackingSupervisor:
         self._heading: Optional[float] = None
         self._ticks_blind = 0
         self._used_since_start = 0
-        self.state = 'idle'
+        self.state = State.IDLE
 
     def reconfigure(self, config: ControllerConfig, limits: CommandLimits,
                     safety: SafetyConfig, rejoin: RejoinConfig) -> None:
@@ -223,38 +260,38 @@ class TrackingSupervisor:
         """Decide the command at clock time ``now``; None when nothing is commanded."""
         if not math.isfinite(now) or abs(now) > MAX_CLOCK_SECONDS:
             self.counters.count('invalid_clock')
-            return self._stop('invalid_clock')
+            return self._stop(State.INVALID_CLOCK)
         if self.reference is None or self.start_time is None:
-            return self._stop_or_idle('idle')
+            return self._stop_or_idle(State.IDLE)
         if self._paused_at is not None:
             # Pause policy: the reference clock stands still until tracking resumes.
             self.start_time = now - self._paused_at
         sample = self._sample_at(now)
         if sample < 0:
-            return self._stop_or_idle('waiting_for_start')
+            return self._stop_or_idle(State.WAITING_FOR_START)
         if sample * self.config.sample_time > self.reference.duration:
             self._forget_controller()
-            return self._stop_or_idle('finished')
+            return self._stop_or_idle(State.FINISHED)
         fresh = self._newest is not None and (
             now - self._newest.stamp <= self.safety.measurement_timeout)
         if not fresh:
-            return self._lose('measurement_timeout', sample)
+            return self._lose(State.MEASUREMENT_TIMEOUT, sample)
         transition = None
         if self.controller is None:
             if self._resume_after is not None and self._newest.stamp <= self._resume_after:
-                return self._stop('marker_lost')
+                return self._stop(State.MARKER_LOST)
             transition = self._begin(sample)
             if self.controller is None:
-                return self._stop('start_outside_view')
+                return self._stop(State.START_OUTSIDE_VIEW)
         if self._feed(sample):
             self._ticks_blind = 0
         else:
             self._ticks_blind += 1
         if self._ticks_blind > self.safety.coast_samples:
-            return self._lose('marker_lost', sample)
+            return self._lose(State.MARKER_LOST, sample)
         if transition is None:
             transition = self._rejoin_if_far(sample, now)
-        output = self._control(sample, 'coasting' if self._ticks_blind else 'tracking')
+        output = self._control(sample, State.COASTING if self._ticks_blind else State.TRACKING)
         output.transition = transition
         return output
 
@@ -263,11 +300,11 @@ class TrackingSupervisor:
 
     def _forget_controller(self) -> None:
         if self.controller is not None:
-            self._heading = self.controller.compensator.heading
+            self._heading = self.controller.heading
         self.controller = None
         self._last_sample = None
 
-    def _lose(self, state: str, sample: int) -> Output:
+    def _lose(self, state: State, sample: int) -> Output:
         """Stop tracking; resume only with a measurement newer than any seen so far."""
         if self.controller is not None and self.rejoin.policy == 'pause':
             self._paused_at = sample * self.config.sample_time
@@ -340,11 +377,11 @@ class TrackingSupervisor:
         horizon = self.start_time + sample * sample_time + 1e-9
         ready = [m for m in self._pending if m.stamp <= horizon]
         self._pending = [m for m in self._pending if m.stamp > horizon]
-        estimator = self.controller.estimator
+        controller = self.controller
         used = False
         for measurement in ready:
             time = measurement.stamp - self.start_time
-            screening = self._screen.screen(estimator, time, measurement.position)
+            screening = self._screen.screen(controller, time, measurement.position)
             if screening is Screening.RE_ANCHORED:
                 self.counters.count('re_anchor')
                 self._use(measurement)
@@ -355,7 +392,7 @@ class TrackingSupervisor:
                     and self._used_since_start >= self.safety.gate_warmup):
                 self.counters.count('outlier')
                 continue
-            if estimator.correct_at(time, measurement.position):
+            if controller.correct_at(time, measurement.position):
                 self._use(measurement)
                 used = True
             else:
@@ -368,7 +405,7 @@ class TrackingSupervisor:
         if measurement.heading is not None:
             self.controller.observe_heading(measurement.position, measurement.heading)
 
-    def _control(self, sample: int, state: str) -> Output:
+    def _control(self, sample: int, state: State) -> Output:
         if self._last_sample is not None and sample <= self._last_sample:
             # The timer fired twice within one sample: repeat the decision, do not re-step.
             return Output(*self._command, state=state, sample=sample)
@@ -377,24 +414,24 @@ class TrackingSupervisor:
         except NonFiniteCommand:
             self.counters.count('non_finite_command')
             self._forget_controller()
-            return self._stop('non_finite_command')
+            return self._stop(State.NON_FINITE_COMMAND)
         except (HomographyError, ValueError):
             self.counters.count('estimate_outside_view')
             self._forget_controller()
-            return self._stop('estimate_outside_view')
+            return self._stop(State.ESTIMATE_OUTSIDE_VIEW)
         self._command = self.controller.command
         self._last_sample = sample
         self.state = state
         return Output(*self._command, state, sample, decision)
 
-    def _stop(self, state: str) -> Output:
+    def _stop(self, state: State) -> Output:
         """Decelerate towards zero within the acceleration limits (then hold zero)."""
         self._command = self.limits.apply(self._command, (0.0, 0.0), self.config.sample_time)
         self._last_sample = None
         self.state = state
         return Output(*self._command, state=state)
 
-    def _stop_or_idle(self, state: str) -> Optional[Output]:
+    def _stop_or_idle(self, state: State) -> Optional[Output]:
         """Stop a moving robot; once at rest, command nothing (leave the robot to others)."""
         if self._command != (0.0, 0.0):
             return self._stop(state)

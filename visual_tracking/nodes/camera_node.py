@@ -26,7 +26,7 @@ from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Image
 
 from visual_tracking.nodes.messages import image_message, marker_pose_message
-from visual_tracking.nodes.parameters import declare, ParameterSpec
+from visual_tracking.nodes.parameters import declare, homography_spec, ParameterSpec
 from visual_tracking.nodes.runner import spin_node
 from visual_tracking.vision.image_conversion import image_fields_to_bgr, ImageFormatError
 from visual_tracking.vision.pipeline import MARKER_TYPES, MarkerPipeline, PipelineConfig
@@ -59,6 +59,10 @@ CAMERA_PARAMETERS = [
                   'patch (two_colour)', 0, 255, length=3),
     ParameterSpec('max_separation_px', _DEFAULTS.max_separation_px, 'largest distance of the '
                   'two patches (px)', 1.0, 1e5),
+    ParameterSpec('position_fraction', _DEFAULTS.position_fraction, "two_colour: the robot's "
+                  'point is rear + position_fraction * (front - rear) of the patch centroids: '
+                  '0.5 the midpoint (patches symmetric about it), 0 the rear, 1 the front '
+                  'patch; outside 0..1 beyond a patch', -1.0, 2.0),
     ParameterSpec('min_area_px', _DEFAULTS.min_area_px, 'smallest patch area (px)', 1.0, 1e8),
     ParameterSpec('max_area_px', _DEFAULTS.max_area_px, 'largest patch area (px)', 1.0, 1e8),
     ParameterSpec('min_fill_ratio', _DEFAULTS.min_fill_ratio, 'patch area over its bounding '
@@ -83,8 +87,8 @@ CAMERA_PARAMETERS = [
                   'k1 k2 p1 p2 k3'),
     ParameterSpec('marker_height', _DEFAULTS.marker_height, 'marker height above the floor (m);'
                   ' needs homography and camera_centre', 0.0, 10.0),
-    ParameterSpec('homography', list(_DEFAULTS.homography), 'floor (m) -> image (px) '
-                  'homography, row-major (for marker_height)', length=9),
+    homography_spec('(for marker_height: the floor point below the marker)',
+                    required='when marker_height > 0'),
     ParameterSpec('camera_centre', list(_DEFAULTS.camera_centre), 'camera centre above the '
                   'floor x, y, z (m) (for marker_height)', length=3),
 ]
@@ -192,4 +196,4 @@ class CameraNode(Node):
 
 def main(args=None) -> None:
     """Entry point of ``ros2 run visual_tracking camera_node``."""
-    spin_node(CameraNode, args)
+    spin_node(CameraNode, args, CAMERA_PARAMETERS)

@@ -39,7 +39,8 @@ from visual_tracking.core.supervisor import (CommandLimits, Output, SafetyConfig
 from visual_tracking.nodes.messages import (heading_from_pose, path_message,
                                             reference_from_message, seconds_to_stamp,
                                             stamp_to_seconds)
-from visual_tracking.nodes.parameters import check_homography, declare, ParameterSpec
+from visual_tracking.nodes.parameters import (check_homography, declare, homography_spec,
+                                              ParameterSpec)
 from visual_tracking.nodes.runner import spin_node
 
 LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
@@ -48,9 +49,7 @@ LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
 
 CONTROLLER_PARAMETERS = [
     ParameterSpec('sample_time', 0.1, 'control sample time Ts (s)', 1e-3, 10.0, read_only=True),
-    ParameterSpec('homography', [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-                  'floor (m) -> image (px) homography the controller believes, row-major',
-                  length=9, read_only=True, check=check_homography),
+    homography_spec('the controller believes', read_only=True, check=check_homography),
     ParameterSpec('horizon', 5, 'MPC prediction horizon h (samples), eq 20', 1, 200),
     ParameterSpec('Q', [1.0, 0.1], 'MPC state weights: position (1/px^2), velocity '
                   '(s^2/px^2), eq 62', 0.0, 1e9, length=2),
@@ -288,4 +287,4 @@ class ControllerNode(Node):
 
 def main(args=None) -> None:
     """Entry point of ``ros2 run visual_tracking controller_node``."""
-    spin_node(ControllerNode, args)
+    spin_node(ControllerNode, args, CONTROLLER_PARAMETERS)

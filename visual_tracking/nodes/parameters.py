@@ -4,13 +4,17 @@ Declaring and validating node parameters the ros2/demos way, from one table per 
 Each node lists :class:`ParameterSpec` entries; :func:`declare` turns them into declared
 parameters with a ``ParameterDescriptor`` (description, range, read-only) and registers a
 validation callback that rejects, with a reason, values that are non-finite, out of range,
-of the wrong length, or refused by the spec's own check.
+of the wrong length, or refused by the spec's own check. A required parameter has no
+default: the node refuses to start without it. :func:`describe_parameters` prints the same
+table for ``--help``.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+import json
 import math
+import textwrap
 from typing import Any, Callable, Optional, Sequence
 
 import numpy as np
@@ -29,6 +33,9 @@ class ParameterSpec:
 
     ``minimum``/``maximum`` bound a number, or every element of a number array;
     ``length`` fixes an array's length; ``check`` returns a reason to refuse a value, or None.
+    A ``required`` parameter is declared without a value (``default`` then only gives its
+    type): ``True`` makes the node refuse to start until one is given; a text such as
+    ``'when marker_height > 0'`` says when it is needed, which the node checks itself.
     """
 
     name: str
@@ -39,16 +46,37 @@ class ParameterSpec:
     read_only: bool = False
     length: Optional[int] = None
     check: Optional[Callable[[Any], Optional[str]]] = None
+    required: bool | str = False
+
+    def parameter_type(self) -> Parameter.Type:
+        """Return the ROS parameter type, which ``default`` fixes."""
+        return Parameter.Type.from_parameter_value(self.default)
+
+    def requirement(self) -> str:
+        """Return ``'required'``, ``'required when ...'``, or ``''`` (it has a default)."""
+        if self.required is True:
+            return 'required'
+        return f'required {self.required}' if self.required else ''
+
+    def range_text(self) -> str:
+        """Return the bounds as text (``'in [a, b]'``, ``'>= a'``, ``'<= b'``), or ``''``."""
+        def number(value: float) -> str:
+            return f'{value:g}' if isinstance(value, float) else str(value)
+        if self.minimum is not None and self.maximum is not None:
+            return f'in [{number(self.minimum)}, {number(self.maximum)}]'
+        if self.minimum is not None:
+            return f'>= {number(self.minimum)}'
+        return f'<= {number(self.maximum)}' if self.maximum is not None else ''
 
     def descriptor(self) -> ParameterDescriptor:
         """Build the descriptor shown by ``ros2 param describe``."""
         descriptor = ParameterDescriptor(description=self.description, read_only=self.read_only)
-        constraints = []
+        constraints = [self.requirement()] if self.required else []
         if self.length is not None:
             constraints.append(f'exactly {self.length} values')
         if isinstance(self.default, bool) or not isinstance(self.default, (int, float)):
             if self.minimum is not None or self.maximum is not None:
-                constraints.append(f'each value in [{self.minimum}, {self.maximum}]')
+                constraints.append(f'each value {self.range_text()}')
         elif isinstance(self.default, int):
             descriptor.integer_range = [IntegerRange(
                 from_value=int(self.minimum if self.minimum is not None else -2 ** 62),
@@ -62,7 +90,10 @@ class ParameterSpec:
         return descriptor
 
     def reason_to_refuse(self, value: Any) -> Optional[str]:
-        """Why ``value`` is not acceptable, or None."""
+        """Why ``value`` is not acceptable, or None; None is a value that was never given."""
+        if value is None:
+            required = self.required is True
+            return f'{self.name} is required: {self.description}' if required else None
         numbers = value if isinstance(value, (list, tuple)) or hasattr(value, 'tolist') else None
         if numbers is not None:
             numbers = list(numbers)
@@ -80,14 +111,55 @@ class ParameterSpec:
                     return f'{self.name} must be <= {self.maximum}, got {number}'
         return self.check(value) if self.check is not None else None
 
+    def help_text(self) -> str:
+        """Return the ``--help`` entry: name, type, default or requirement, range, read-only."""
+        kind = self.parameter_type().name.lower()
+        if self.length is not None:
+            kind += f'[{self.length}]'
+        facts = [kind, self.requirement() or f'default {json.dumps(self.default)}']
+        if self.range_text():
+            array = isinstance(self.default, (list, tuple))
+            facts.append(('each ' if array else '') + self.range_text())
+        if self.read_only:
+            facts.append('read-only')
+        return f'  {self.name}: {", ".join(facts)}\n' + textwrap.fill(
+            self.description, 95, initial_indent=' ' * 6, subsequent_indent=' ' * 6)
+
+
+def describe_parameters(specs: Sequence[ParameterSpec]) -> str:
+    """Return the ``--help`` table of ``specs``, in their order."""
+    return '\n'.join(spec.help_text() for spec in specs)
+
+
+#: How to obtain a homography: said wherever one is asked for or refused.
+HOMOGRAPHY_SOURCE = ('measure it with vt-calibrate (README: "Calibrating a real rig"); '
+                     "config/sim_rig.yaml holds the simulated rig's")
+
 
 def check_homography(values: Sequence[float]) -> Optional[str]:
     """Refuse a row-major 3x3 homography that is singular or not finite."""
     try:
         GroundPlaneCamera(np.reshape(values, (3, 3)))
     except (HomographyError, ValueError) as error:
-        return f'homography: {error}'
+        return f'homography: {error}; {HOMOGRAPHY_SOURCE}'
     return None
+
+
+def homography_spec(role: str, required: bool | str = True, **rules: Any) -> ParameterSpec:
+    """
+    Build the ``homography`` parameter: floor (m) -> image (px), 3x3 row-major, no default.
+
+    No default, because any would be wrong for a real camera (the identity means "1 px per
+    metre"): ``required`` is True or says when it is needed, never False. ``role`` says what
+    the node uses it for; ``rules`` are further :class:`ParameterSpec` fields (``read_only``,
+    ``check``).
+    """
+    if not required:
+        raise ValueError('a homography has no default: required must be True or a condition')
+    # Nine floats only fix the type (double array); a required spec never declares them.
+    return ParameterSpec('homography', [0.0] * 9, f'floor (m) -> image (px) homography {role}, '
+                         f'row-major; {HOMOGRAPHY_SOURCE}', length=9, required=required,
+                         **rules)
 
 
 def declare(node: Node, specs: Sequence[ParameterSpec],
@@ -95,19 +167,21 @@ def declare(node: Node, specs: Sequence[ParameterSpec],
     """
     Declare ``specs`` on ``node`` and return their current values by name.
 
-    Values loaded from a parameter file are checked like runtime changes: a bad one raises
-    ``ValueError`` naming the parameter, so a node never starts misconfigured. Later changes
-    go through the same checks (refused with a reason) and, once accepted, are handed to
-    ``apply`` as a ``{name: value}`` mapping.
+    Values loaded from a parameter file are checked like runtime changes, and a required
+    parameter must have been given: otherwise ``ValueError`` names every such parameter, one
+    per line, so a node never starts misconfigured. A parameter declared without a value
+    reads as None. Later changes go through the same checks (refused with a reason) and,
+    once accepted, are handed to ``apply`` as a ``{name: value}`` mapping.
     """
     by_name = {spec.name: spec for spec in specs}
     for spec in specs:
-        node.declare_parameter(spec.name, spec.default, spec.descriptor())
-    values = {spec.name: node.get_parameter(spec.name).value for spec in specs}
-    for spec in specs:
-        reason = spec.reason_to_refuse(values[spec.name])
-        if reason is not None:
-            raise ValueError(f'parameter {reason}')
+        node.declare_parameter(spec.name, spec.parameter_type() if spec.required
+                               else spec.default, spec.descriptor())
+    values = {spec.name: node.get_parameter_or(spec.name).value for spec in specs}
+    reasons = [reason for reason in (spec.reason_to_refuse(values[spec.name]) for spec in specs)
+               if reason is not None]
+    if reasons:
+        raise ValueError('\n'.join(f'parameter {reason}' for reason in reasons))
 
     def validate(parameters: list[Parameter]) -> SetParametersResult:
         for parameter in parameters:

@@ -1,11 +1,19 @@
-"""The ``main()`` of every node: spin until Ctrl-C, exit cleanly, report bad configuration."""
+"""
+The ``main()`` of every node: spin until Ctrl-C, exit cleanly, report bad configuration.
+
+``-h``/``--help`` among the program's own arguments (not after ``--ros-args``) prints the
+node's description and parameters and exits without starting ROS.
+"""
 
 from __future__ import annotations
 
+import inspect
+import os
 import signal
 import sys
+import textwrap
 import threading
-from typing import Callable, Optional
+from typing import Callable, Optional, Sequence
 
 import rclpy
 from rclpy.exceptions import ParameterException
@@ -13,11 +21,40 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
+from rclpy.utilities import remove_ros_args
 
+from visual_tracking.nodes.parameters import describe_parameters, ParameterSpec
 from visual_tracking.nodes.unknown_parameters import check_node_parameters
 
+HELP_FLAGS = ('-h', '--help')
+#: What rcl refuses in an argument list: malformed and unknown ROS arguments.
+_ARGUMENT_ERRORS = (rclpy_implementation.RCLError, rclpy_implementation.UnknownROSArgsError)
 
-def spin_node(node_class: Callable[[], Node], args: Optional[list] = None) -> None:
+
+def wants_help(arguments: Sequence[str]) -> bool:
+    """Return whether ``-h``/``--help`` is among the program's own (non-ROS) ``arguments``."""
+    try:
+        own = remove_ros_args(list(arguments))[1:]
+    except _ARGUMENT_ERRORS:
+        return False  # rclpy.init reports them
+    return any(argument in HELP_FLAGS for argument in own)
+
+
+def help_text(program: str, node_class: type,
+              specs: Optional[Sequence[ParameterSpec]]) -> str:
+    """Return the usage, the node module's docstring and the table of ``specs`` (if any)."""
+    lines = [f'usage: {program} [-h] [--ros-args [-p NAME:=VALUE] [--params-file FILE] ...]',
+             '', inspect.getdoc(sys.modules[node_class.__module__]) or '']
+    if specs is not None:
+        lines += ['', textwrap.fill('parameters, set with -p NAME:=VALUE after --ros-args or in '
+                                    "a parameter file's section for this node (every node "
+                                    'also has use_sim_time):', 95),
+                  describe_parameters(specs)]
+    return '\n'.join(lines)
+
+
+def spin_node(node_class: Callable[[], Node], args: Optional[list] = None,
+              specs: Optional[Sequence[ParameterSpec]] = None) -> None:
     """
     Create and spin one node; SIGINT or SIGTERM stop it after its ``on_shutdown`` (if any).
 
@@ -25,16 +62,25 @@ def spin_node(node_class: Callable[[], Node], args: Optional[list] = None) -> No
     between bounded waits: the context is still valid when the node stops, so it can still
     publish (the controller sends a zero command), and no exception is injected into a call
     into rclpy halfway. A configuration error (a parameter file value out of range, a bad
-    trajectory file, a parameter the node does not declare) ends the process with its reason
-    and exit code 2.
+    trajectory file, a parameter the node does not declare, a required one not given) ends
+    the process with its reason and exit code 2. ``args`` is an argv (program name first;
+    None: ``sys.argv``); with ``-h`` or ``--help`` in it, the node's help and ``specs`` (the
+    parameters it declares) are printed instead and ROS is never initialised.
     """
-    stop = threading.Event()
     name = getattr(node_class, '__name__', 'node')
+    arguments = sys.argv if args is None else args
+    if wants_help(arguments):
+        print(help_text(os.path.basename(arguments[0]) if arguments else name, node_class,
+                        specs))
+        return
+    stop = threading.Event()
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    except rclpy_implementation.RCLError as error:
+    except _ARGUMENT_ERRORS as error:
         # rcl parses --ros-args (and the parameter files) here: report, do not trace back.
-        print(f'{name}: cannot start: {error}', file=sys.stderr)
+        unknown = isinstance(error, rclpy_implementation.UnknownROSArgsError)
+        print(f'{name}: cannot start: {"unknown ROS arguments " if unknown else ""}{error}',
+              file=sys.stderr)
         raise SystemExit(2) from None
     previous = {number: signal.signal(number, lambda *_: stop.set())
                 for number in (signal.SIGINT, signal.SIGTERM)}
@@ -42,8 +88,8 @@ def spin_node(node_class: Callable[[], Node], args: Optional[list] = None) -> No
     try:
         node = node_class()
         # rclpy drops parameters the node never declared: a misspelt key would become a
-        # default without a word, so refuse it here (rclpy.init read sys.argv when args is None).
-        check_node_parameters(node, sys.argv if args is None else args)
+        # default without a word, so refuse it here.
+        check_node_parameters(node, arguments)
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         while rclpy.ok() and not stop.is_set():

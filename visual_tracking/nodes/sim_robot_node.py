@@ -33,14 +33,14 @@ from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
 from visual_tracking.core.robot import integrate_unicycle
 from visual_tracking.nodes.messages import (image_message, marker_pose_message,
                                             seconds_to_stamp, yaw_quaternion)
-from visual_tracking.nodes.parameters import check_homography, declare, ParameterSpec
+from visual_tracking.nodes.parameters import (check_homography, declare, homography_spec,
+                                              ParameterSpec)
 from visual_tracking.nodes.runner import spin_node
 from visual_tracking.vision.render import DiscMarker, SceneRenderer
 
 SIM_PARAMETERS = [
-    ParameterSpec('homography', [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-                  'TRUE floor (m) -> image (px) homography of the simulated camera, row-major',
-                  length=9, read_only=True, check=check_homography),
+    homography_spec('of the simulated camera (the TRUE one)', read_only=True,
+                    check=check_homography),
     ParameterSpec('initial_pose', [0.0, 0.0, 0.0], 'robot start pose x (m), y (m), phi (rad)',
                   length=3, read_only=True),
     ParameterSpec('image_width', 640, 'rendered image width (px)', 8, 8192, read_only=True),
@@ -232,4 +232,4 @@ class SimRobotNode(Node):
 
 def main(args=None) -> None:
     """Entry point of ``ros2 run visual_tracking sim_robot_node``."""
-    spin_node(SimRobotNode, args)
+    spin_node(SimRobotNode, args, SIM_PARAMETERS)

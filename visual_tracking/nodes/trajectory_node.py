@@ -18,19 +18,21 @@ from typing import Optional
 
 from nav_msgs.msg import Path as PathMessage
 import numpy as np
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
+from visual_tracking.core.bezier import Reference
 from visual_tracking.core.hermite import knot_times
 from visual_tracking.nodes.messages import path_message, reference_message, seconds_to_stamp
-from visual_tracking.nodes.parameters import declare, ParameterSpec
+from visual_tracking.nodes.parameters import (check_homography, declare, homography_spec,
+                                              ParameterSpec)
 from visual_tracking.nodes.runner import spin_node
 from visual_tracking.paths import config_file
-from visual_tracking.scenario import (load_yaml, parse_trajectory, ScenarioError, Section,
-                                      TRAJECTORY_KEYS)
+from visual_tracking.scenario import load_trajectory, ScenarioError
 
 LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                      reliability=ReliabilityPolicy.RELIABLE)
@@ -47,18 +49,23 @@ def resolve_trajectory_file(name: str) -> Path:
         raise ScenarioError(f'trajectory file {name!r} not found') from None
 
 
-def load_reference(name: str, homography: list[float]):
-    """Load the image-frame reference of a trajectory file (its ``trajectory`` section)."""
-    path = resolve_trajectory_file(name)
-    document = load_yaml(path)
-    if isinstance(document, dict) and 'trajectory' in document:
-        document = document['trajectory']
-    try:
-        matrix = GroundPlaneCamera(np.reshape(homography, (3, 3))).homography
-    except (HomographyError, ValueError) as error:
-        raise ScenarioError(f'homography: {error}') from None
-    return parse_trajectory(Section(document, f'{path.name}: trajectory', TRAJECTORY_KEYS),
-                            matrix)
+TRAJECTORY_PARAMETERS = [
+    ParameterSpec('trajectory_file', 'paper_scenario.yaml',
+                  'YAML with a `trajectory` section (scenario format); a bare name is looked up '
+                  'in the package config folder'),
+    homography_spec('used to see a world-frame trajectory in the image (eq 61)',
+                    required='when the trajectory is in the world frame', read_only=True,
+                    check=check_homography),
+    ParameterSpec('knot_spacing', 0.05, 'spacing (s) of the published reference samples; '
+                  'segment breaks are always knots', 1e-3, 10.0, read_only=True),
+    ParameterSpec('path_resolution', 0.1, 'spacing (s) of reference_path poses', 1e-3, 10.0,
+                  read_only=True),
+    ParameterSpec('frame_id', 'camera', 'frame of the image the reference is in',
+                  read_only=True),
+    ParameterSpec('autostart', True, 'start the reference as soon as it is loaded'),
+    ParameterSpec('start_delay', 1.0, 'time (s) from a start request to t = 0 of the '
+                  'reference, so subscribers see it before it runs', 0.0, 60.0),
+]
 
 
 class TrajectoryNode(Node):
@@ -66,30 +73,14 @@ class TrajectoryNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('trajectory_node', **kwargs)
-        self._candidates: dict[str, object] = {}
-        specs = [
-            ParameterSpec('trajectory_file', 'paper_scenario.yaml',
-                          'YAML with a `trajectory` section (scenario format); a bare name is '
-                          'looked up in the package config folder', check=self._check_file),
-            ParameterSpec('homography', [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-                          'floor (m) -> image (px) homography, row-major; used to see a '
-                          'world-frame trajectory in the image (eq 61)', length=9,
-                          read_only=True),
-            ParameterSpec('knot_spacing', 0.05, 'spacing (s) of the published reference '
-                          'samples; segment breaks are always knots', 1e-3, 10.0,
-                          read_only=True),
-            ParameterSpec('path_resolution', 0.1, 'spacing (s) of reference_path poses',
-                          1e-3, 10.0, read_only=True),
-            ParameterSpec('frame_id', 'camera', 'frame of the image the reference is in',
-                          read_only=True),
-            ParameterSpec('autostart', True, 'start the reference as soon as it is loaded'),
-            ParameterSpec('start_delay', 1.0, 'time (s) from a start request to t = 0 of the '
-                          'reference, so subscribers see it before it runs', 0.0, 60.0),
-        ]
-        self._homography = None
-        self.parameters = declare(self, specs, self._apply)
-        self._homography = self.parameters['homography']
-        self.reference = load_reference(self.parameters['trajectory_file'], self._homography)
+        self._candidates: dict[str, Reference] = {}
+        self.parameters = declare(self, TRAJECTORY_PARAMETERS, self._apply)
+        homography = self.parameters['homography']
+        self._homography = None if homography is None else np.reshape(homography, (3, 3))
+        self.reference = self._load(self.parameters['trajectory_file'])
+        # Registered after the first load: a file set at runtime is loaded (and refused with
+        # the reason) before it is accepted.
+        self.add_on_set_parameters_callback(self._check_file)
         self._start: Optional[float] = None
         self.reference_publisher = self.create_publisher(MultiDOFJointTrajectory, 'reference',
                                                          LATCHED)
@@ -101,14 +92,17 @@ class TrajectoryNode(Node):
         else:
             self.publish()
 
-    def _check_file(self, name: str) -> Optional[str]:
-        if self._homography is None:
-            return None  # declaration time: loaded right after, with its own error
-        try:
-            self._candidates[name] = load_reference(name, self._homography)
-        except ScenarioError as error:
-            return str(error)
-        return None
+    def _load(self, name: str) -> Reference:
+        return load_trajectory(resolve_trajectory_file(name), self._homography)
+
+    def _check_file(self, parameters: list[Parameter]) -> SetParametersResult:
+        for parameter in parameters:
+            if parameter.name == 'trajectory_file':
+                try:
+                    self._candidates[parameter.value] = self._load(parameter.value)
+                except ScenarioError as error:
+                    return SetParametersResult(successful=False, reason=str(error))
+        return SetParametersResult(successful=True)
 
     def _apply(self, changed: dict) -> None:
         self.parameters.update(changed)
@@ -160,4 +154,4 @@ class TrajectoryNode(Node):
 
 def main(args=None) -> None:
     """Entry point of ``ros2 run visual_tracking trajectory_node``."""
-    spin_node(TrajectoryNode, args)
+    spin_node(TrajectoryNode, args, TRAJECTORY_PARAMETERS)

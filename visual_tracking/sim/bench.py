@@ -22,7 +22,7 @@ from scipy.optimize import minimize
 from visual_tracking.core.controller import VisualServoController
 from visual_tracking.core.mpc import ErrorMPC
 from visual_tracking.paths import config_file
-from visual_tracking.scenario import load_scenario
+from visual_tracking.sim.scenario import load_scenario
 from visual_tracking.sim.simulator import Experiment, simulate
 
 

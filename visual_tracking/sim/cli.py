@@ -12,8 +12,9 @@ from typing import Sequence
 import numpy as np
 
 from visual_tracking.paths import config_file
-from visual_tracking.scenario import load_scenario, ScenarioError
+from visual_tracking.scenario import ScenarioError
 from visual_tracking.sim import experiments
+from visual_tracking.sim.scenario import load_scenario
 from visual_tracking.sim.simulator import simulate, SimulationError, SimulationResult
 
 _HEADER = ('SSE px', 'SAE px', 'SSdU_v m/s', 'SAdU_v m/s', 'SSdU_w 1/s', 'SAdU_w 1/s')
@@ -161,13 +162,16 @@ def _write_plots(table: str, variants, directory: Path) -> None:
     from visual_tracking.sim.plots import plot_runs
     directory.mkdir(parents=True, exist_ok=True)
     if table == 'table1':
+        # The image whose corners table1_variants perturbs (its default image_size).
+        width, height = 640.0, 480.0
         true_camera = variants[0].experiment.true_camera
-        corners = np.array([[0.0, 0.0], [640.0, 0.0], [640.0, 480.0], [0.0, 480.0]])
+        corners = np.array([[0.0, 0.0], [width, 0.0], [width, height], [0.0, height]])
         floor = true_camera.back_project(corners)
         quadrilaterals = [variant.experiment.controller_camera.project(floor)
                           for variant in variants]
         plot_runs([variant.runs[0] for variant in variants], directory / 'fig3_homography.png',
-                  'perturbed homographies', quadrilaterals=quadrilaterals)
+                  'perturbed homographies', image_size=(int(width), int(height)),
+                  quadrilaterals=quadrilaterals)
     elif table == 'table2':
         for variant in variants:
             if variant.label in (1, 5):

@@ -15,23 +15,45 @@ import numpy as np  # noqa: E402
 from visual_tracking.sim.simulator import SimulationResult  # noqa: E402
 
 
-def _image_axes(axes: plt.Axes, image_size: tuple[int, int]) -> None:
-    width, height = image_size
-    axes.set_xlim(0, width)
-    axes.set_ylim(height, 0)  # image v grows downwards
+#: Margin of image axes fitted to the data: this fraction of the data's larger span (and at
+#: least _MIN_MARGIN_PX, so a run that barely moves stays readable).
+_DATA_MARGIN = 0.05
+_MIN_MARGIN_PX = 10.0
+
+
+def _image_axes(axes: plt.Axes, image_size: tuple[int, int] | None) -> None:
+    """
+    Fit image axes (px, v downwards) to everything plotted on ``axes`` so far.
+
+    With ``image_size = (width, height)`` they show the whole image, widened only as far as
+    points outside it need; without it they show the data's bounding box plus a margin.
+    """
+    low, high = axes.dataLim.get_points()  # [u, v] corners; +-inf if nothing is plotted
+    if image_size is not None:
+        low, high = np.minimum(low, 0.0), np.maximum(high, image_size)
+    else:
+        margin = max(_DATA_MARGIN * np.max(high - low), _MIN_MARGIN_PX)
+        low, high = low - margin, high + margin
+    if np.all(np.isfinite([low, high])):
+        axes.set_xlim(low[0], high[0])
+        axes.set_ylim(high[1], low[1])  # image v grows downwards
+    else:
+        axes.invert_yaxis()
     axes.set_aspect('equal')
     axes.set_xlabel('u [px]')
     axes.set_ylabel('v [px]')
 
 
 def plot_runs(runs: Sequence[SimulationResult], path: str | Path, title: str,
-              image_size: tuple[int, int] = (640, 480),
+              image_size: tuple[int, int] | None = None,
               quadrilaterals: Sequence[np.ndarray] = ()) -> None:
     """
     Plot reference vs robot in the image, the extended inputs and ``(v, omega)``.
 
-    All ``runs`` are overlaid, as in the paper's figures. ``quadrilaterals`` (image corners
-    of the visible floor as each controller homography sees it) add the panel of Fig. 3b.
+    All ``runs`` are overlaid, as in the paper's figures. ``image_size = (width, height)``
+    (px) of the camera frames the image axes (and the quadrilateral panel) when known;
+    otherwise the image axes fit the data. ``quadrilaterals`` (image corners of the visible
+    floor as each controller homography sees it) add the panel of Fig. 3b.
     """
     panels = 4 if len(quadrilaterals) else 3
     figure, axes = plt.subplots(1, panels, figsize=(5 * panels, 4.2))
@@ -48,8 +70,10 @@ def plot_runs(runs: Sequence[SimulationResult], path: str | Path, title: str,
         for corners in quadrilaterals:
             closed = np.vstack([corners, corners[:1]])
             quad_axes.plot(*closed.T, linewidth=0.7)
-        width, height = image_size
-        quad_axes.plot([0, width, width, 0, 0], [0, 0, height, height, 0], 'k', linewidth=2)
+        if image_size is not None:
+            width, height = image_size
+            quad_axes.plot([0, width, width, 0, 0], [0, 0, height, height, 0], 'k',
+                           linewidth=2)
         quad_axes.set_title('visible floor per homography')
         quad_axes.invert_yaxis()
         quad_axes.set_aspect('equal')
@@ -69,8 +93,9 @@ def plot_runs(runs: Sequence[SimulationResult], path: str | Path, title: str,
     plt.close(figure)
 
 
-def plot_recorded_run(run, path: str | Path, image_size: tuple[int, int] = (640, 480)) -> None:
-    """Plot reference vs robot in the image and the commands of a recorded run."""
+def plot_recorded_run(run, path: str | Path, image_size: tuple[int, int] | None = None
+                      ) -> None:
+    """Plot reference vs robot in the image and the commands of a recorded run (see plot_runs)."""
     reference, truth, commands = run.at_samples()
     figure, (image_axes, command_axes) = plt.subplots(1, 2, figsize=(11, 4.2))
     image_axes.plot(*reference.T, 'k--', linewidth=1.5, label='reference')

@@ -131,7 +131,7 @@ def simulate(experiment: Experiment, rng: np.random.Generator) -> SimulationResu
                 controller.rejoin(0, experiment.rejoin)
         elif k - delay >= 1:
             measurement = measured[k - delay]
-            screening = screen.screen(controller.estimator, (k - delay) * ts, measurement)
+            screening = screen.screen(controller, (k - delay) * ts, measurement)
             if screening is not Screening.RE_ANCHORED:
                 controller.correct(k - delay, measurement)
             if headings:

@@ -1,5 +1,5 @@
 """
-vt-calibrate: floor -> image homography from point pairs or ArUco tags, into a rig YAML.
+vt-calibrate: floor -> image homography from point pairs or ArUco tags, into the rig's files.
 
 Point pairs: ``--points FILE``, a CSV with the header ``u,v,x,y`` (px, px, m, m) or a YAML
 list of ``{u, v, x, y}`` mappings (or ``[u, v, x, y]`` rows). ArUco: ``--aruco FILE`` maps
@@ -8,9 +8,18 @@ tag id -> floor ``[x, y]`` (m) of the tag centre, ``--image`` is the photo with 
     dictionary: DICT_4X4_50   # optional
     markers: {3: [0.0, 0.0], 7: [1.0, 0.0], 11: [1.0, 0.8], 19: [0.0, 0.8]}
 
-The result is written as ``camera: {homography: [[...], [...], [...]]}`` (floor m ->
-image px, scaled so that ``H[2][2] = 1``); an existing ``--output`` file keeps its other
-keys (YAML comments are not preserved).
+The homography (floor m -> image px, scaled so that ``H[2][2] = 1``) is printed as a ROS 2
+parameter snippet: the row-major 9-element ``homography`` of every node that declares one
+(:data:`HOMOGRAPHY_NODES`), as floats (rclpy refuses ``1`` for a float array)::
+
+    controller_node:
+      ros__parameters:
+        homography: [h11, h12, h13, h21, h22, h23, h31, h32, 1.0]
+
+``--ros-params OUT.yaml`` writes that snippet; load it after the rig's own file (``--ros-args
+--params-file rig.yaml --params-file OUT.yaml``: the later file wins). ``--output`` writes
+``camera: {homography: [[...], [...], [...]]}`` into a scenario file. An existing file keeps
+its other keys (YAML comments are not preserved).
 """
 
 from __future__ import annotations
@@ -27,6 +36,10 @@ import numpy as np
 from visual_tracking.core.camera import estimate_homography
 from visual_tracking.vision.aruco import ArucoMarkerDetector
 import yaml
+
+#: The nodes that declare a ``homography`` parameter for the real camera. sim_robot_node
+#: declares one too, but it is the simulated camera's TRUE homography, not a calibration.
+HOMOGRAPHY_NODES = ('controller_node', 'trajectory_node', 'camera_node')
 
 
 class CalibrationInputError(ValueError):
@@ -101,24 +114,66 @@ def aruco_point_pairs(markers_path: str, image_path: str) -> tuple:
     return np.array(image_points).reshape(-1, 2), np.array(floor_points).reshape(-1, 2)
 
 
-def write_homography(path: str, homography: np.ndarray) -> None:
-    """Set ``camera.homography`` in the YAML file at ``path``, keeping its other keys."""
-    content = {}
-    if os.path.exists(path):
-        try:
-            content = yaml.safe_load(_read_text(path)) or {}
-        except yaml.YAMLError as error:
-            raise CalibrationInputError(f'{path}: not valid YAML ({error})') from None
-        if not isinstance(content, dict) or not isinstance(content.get('camera', {}), dict):
-            raise CalibrationInputError(f'{path}: expected a mapping with a camera mapping')
-    scaled = homography / homography[2, 2] if homography[2, 2] > 0 else homography
-    content.setdefault('camera', {})['homography'] = [[float(value) for value in row]
-                                                      for row in scaled]
+def normalised(homography: np.ndarray) -> np.ndarray:
+    """Scale ``H`` to ``H[2][2] = 1`` unless that flips its sign (floor origin behind camera)."""
+    return homography / homography[2, 2] if homography[2, 2] > 0 else homography
+
+
+def ros_parameters(homography: np.ndarray) -> dict:
+    """Return ``{node: {'ros__parameters': {'homography': [9 floats, row-major]}}}``."""
+    row_major = [float(value) for value in normalised(homography).ravel()]
+    # A list per node: one shared list would be dumped as a YAML anchor and aliases.
+    return {node: {'ros__parameters': {'homography': list(row_major)}}
+            for node in HOMOGRAPHY_NODES}
+
+
+def _dump(content: dict) -> str:
+    # Flow style for lists only: ``homography: [...]`` as in the shipped rig files.
+    return yaml.safe_dump(content, sort_keys=False, default_flow_style=None)
+
+
+def _load_mapping(path: str) -> dict:
+    """Read the mapping in the YAML file at ``path``; ``{}`` if there is no such file."""
+    if not os.path.exists(path):
+        return {}
+    try:
+        content = yaml.safe_load(_read_text(path)) or {}
+    except yaml.YAMLError as error:
+        raise CalibrationInputError(f'{path}: not valid YAML ({error})') from None
+    if not isinstance(content, dict):
+        raise CalibrationInputError(f'{path}: expected a mapping')
+    return content
+
+
+def _write_text(path: str, text: str) -> None:
     try:
         with open(path, 'w', encoding='utf-8') as stream:
-            yaml.safe_dump(content, stream, sort_keys=False)
+            stream.write(text)
     except OSError as error:
         raise CalibrationInputError(f'cannot write {path}: {error.strerror}') from None
+
+
+def write_homography(path: str, homography: np.ndarray) -> None:
+    """Set ``camera.homography`` in the YAML file at ``path``, keeping its other keys."""
+    content = _load_mapping(path)
+    if not isinstance(content.get('camera', {}), dict):
+        raise CalibrationInputError(f'{path}: expected a mapping with a camera mapping')
+    content.setdefault('camera', {})['homography'] = [[float(value) for value in row]
+                                                      for row in normalised(homography)]
+    _write_text(path, yaml.safe_dump(content, sort_keys=False))
+
+
+def write_ros_parameters(path: str, homography: np.ndarray) -> None:
+    """Set each node's ``homography`` in the ROS 2 parameter file at ``path``, keeping the rest."""
+    content = _load_mapping(path)
+    for node, section in ros_parameters(homography).items():
+        node_section = content.setdefault(node, {})
+        parameters = node_section.setdefault('ros__parameters', {}) if isinstance(
+            node_section, dict) else None
+        if not isinstance(parameters, dict):
+            raise CalibrationInputError(f'{path}: {node} must map ros__parameters to a mapping')
+        parameters.update(section['ros__parameters'])
+    _write_text(path, _dump(content))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -128,7 +183,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     source.add_argument('--points', metavar='FILE', help='CSV or YAML of u,v,x,y pairs')
     source.add_argument('--aruco', metavar='FILE', help='YAML: tag id -> floor [x, y] (m)')
     parser.add_argument('--image', help='photo of the ArUco tags (with --aruco)')
-    parser.add_argument('--output', metavar='RIG_YAML', help='rig YAML to write H into')
+    parser.add_argument('--output', metavar='SCENARIO_YAML',
+                        help='scenario YAML to write camera.homography into')
+    parser.add_argument('--ros-params', metavar='OUT.yaml',
+                        help='ROS 2 parameter file to write the homography of each node into')
     args = parser.parse_args(argv)
     if args.aruco and not args.image:
         parser.error('--aruco needs --image')
@@ -145,13 +203,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     for (u, v), (x, y), error in zip(image_points, floor_points, estimate.reprojection_errors):
         print(f'{u:>10.2f}{v:>10.2f}{x:>9.3f}{y:>9.3f}{error:>10.3f}')
     print(f'RMS reprojection error: {estimate.rms_error:.4f} px over {len(image_points)} points')
-    if args.output:
-        try:
+    print('# ROS 2 parameters (floor m -> image px, row-major):')
+    print(_dump(ros_parameters(estimate.homography)), end='')
+    try:
+        if args.output:
             write_homography(args.output, estimate.homography)
-        except CalibrationInputError as error:
-            print(f'vt-calibrate: error: {error}', file=sys.stderr)
-            return 2
-        print(f'homography written to {args.output} (camera.homography)')
+            print(f'homography written to {args.output} (camera.homography)')
+        if args.ros_params:
+            write_ros_parameters(args.ros_params, estimate.homography)
+            print(f'homography written to {args.ros_params} ({", ".join(HOMOGRAPHY_NODES)})')
+    except CalibrationInputError as error:
+        print(f'vt-calibrate: error: {error}', file=sys.stderr)
+        return 2
     return 0
 
 

@@ -7,7 +7,13 @@ circular mean sits at 90 (OpenCV units, 0..179), percentiles are taken there and
 back, so a red marker gives ``hue_min > hue_max`` (wrap-around). The thresholds are the
 ``--percentile`` and ``100 - percentile`` values widened by ``--hue-margin`` and
 ``--sv-margin``. The mask of the whole image under these thresholds is written with
-``--mask``; the thresholds are printed as YAML for a marker ``hsv`` block.
+``--mask``. The thresholds are printed as camera_node parameters, ready to paste into a rig
+file (``[hue, sat, val]`` triples; ``--rear`` names the rear patch of a two-colour marker)::
+
+    camera_node:
+      ros__parameters:
+        hsv_min: [170, 120, 60]
+        hsv_max: [8, 255, 255]
 """
 
 from __future__ import annotations
@@ -60,6 +66,14 @@ def suggest_range(pixels: np.ndarray, percentile: float = 2.0, hue_margin: int =
     return HsvRange(hue_min, hue_max, *bounds)
 
 
+def camera_parameters(hsv_range: HsvRange, rear: bool = False) -> dict:
+    """Return ``{'camera_node': {'ros__parameters': {hsv_min, hsv_max}}}`` for ``hsv_range``."""
+    prefix = 'rear_' if rear else ''
+    return {'camera_node': {'ros__parameters': {
+        f'{prefix}hsv_min': [hsv_range.hue_min, hsv_range.sat_min, hsv_range.val_min],
+        f'{prefix}hsv_max': [hsv_range.hue_max, hsv_range.sat_max, hsv_range.val_max]}}}
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Print suggested thresholds; 0 on success, 2 on bad input."""
     parser = argparse.ArgumentParser(prog='vt-colour', description=__doc__.split('\n')[0])
@@ -71,6 +85,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help='tail (%%) cut from each side of every channel (default 2)')
     parser.add_argument('--hue-margin', type=int, default=4, help='hue margin (0..179 units)')
     parser.add_argument('--sv-margin', type=int, default=30, help='saturation/value margin')
+    parser.add_argument('--rear', action='store_true',
+                        help='the rear patch of a two_colour marker: print rear_hsv_min/max')
     args = parser.parse_args(argv)
     if not 0.0 <= args.percentile < 50.0:
         parser.error('--percentile must be in [0, 50)')
@@ -90,7 +106,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     mask = HsvThreshold(hsv_range)(hsv, np.empty(hsv.shape[:2], np.uint8))
     inside = int(np.count_nonzero(mask[y:y + height, x:x + width]))
     outside = int(np.count_nonzero(mask)) - inside
-    print(yaml.safe_dump({'hsv': hsv_range.as_dict()}, sort_keys=False,
+    print(yaml.safe_dump(camera_parameters(hsv_range, args.rear), sort_keys=False,
                          default_flow_style=None), end='')
     print(f'# mask: {inside} px inside the roi, {outside} px outside it')
     if args.mask and not cv2.imwrite(args.mask, mask):

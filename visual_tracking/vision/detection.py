@@ -16,23 +16,22 @@ A search restricted to a window (tracking mode, :mod:`visual_tracking.vision.tra
 skips step 1. Step 1 sees a marker of diameter ``d`` px in about ``(d / coarse_factor)^2``
 samples: keep ``coarse_factor`` at most a third of the marker's diameter.
 
-Example parameters (YAML; hue in OpenCV units 0..179, ``hue_min > hue_max`` wraps through
-red; areas in px at full resolution)::
+Configured with :class:`ColourPatchParameters` (hue in OpenCV units 0..179,
+``hue_min > hue_max`` wraps through red; areas in px at full resolution); the camera node
+builds it from its flat parameters through :mod:`visual_tracking.vision.pipeline`::
 
-    marker:
-      hsv: {hue_min: 170, hue_max: 8, sat_min: 120, sat_max: 255, val_min: 60, val_max: 255}
-      gate: {min_area_px: 40.0, max_area_px: 5000.0, min_fill_ratio: 0.5,
-             max_elongation: 2.5}
-      open_px: 3            # opening kernel (px), 0 disables
-      close_px: 0           # closing kernel (px), fills specular holes, 0 disables
-      coarse_factor: 4      # shrink factor of the full-frame search
-      max_candidates: 4     # coarse components refined at full resolution
-      image_size: [640, 480]  # optional: reject frames of another size
+    ColourPatchParameters(HsvRange(170, 8, 120, 255, 60, 255),
+                          PatchGate(min_area_px=40.0, max_area_px=5000.0),
+                          open_px=3,            # opening kernel (px), 0 disables
+                          close_px=0,           # closing kernel (px), fills specular holes
+                          coarse_factor=4,      # shrink factor of the full-frame search
+                          max_candidates=4,     # coarse components refined at full size
+                          image_size=(640, 480))  # optional: reject frames of another size
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import cv2
@@ -75,23 +74,6 @@ class ColourPatchParameters:
                 raise ValueError(f'image_size must be [width, height] > 0, got '
                                  f'{self.image_size!r}')
             object.__setattr__(self, 'image_size', size)
-
-    @classmethod
-    def from_mapping(cls, values: Mapping) -> ColourPatchParameters:
-        """Build from the YAML form of the module docstring; unknown keys raise ValueError."""
-        unknown = set(values) - set(cls.__dataclass_fields__)
-        if unknown:
-            raise ValueError(f'unknown marker parameter(s): {", ".join(sorted(unknown))}')
-        if 'hsv' not in values:
-            raise ValueError('marker parameters need an hsv block')
-        options = dict(values)
-        options['hsv'] = HsvRange.from_mapping(options['hsv'])
-        if 'gate' in options:
-            unknown = set(options['gate']) - set(PatchGate.__dataclass_fields__)
-            if unknown:
-                raise ValueError(f'unknown gate parameter(s): {", ".join(sorted(unknown))}')
-            options['gate'] = PatchGate(**options['gate'])
-        return cls(**options)
 
 
 class ColourPatchDetector:

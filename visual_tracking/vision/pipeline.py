@@ -9,7 +9,7 @@ ROS parameter file and from Python.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Optional, Sequence
 
 import cv2
 import numpy as np
@@ -34,9 +34,12 @@ class PipelineConfig:
 
     ``hsv_min``/``hsv_max`` bound the (front) patch colour, ``rear_hsv_*`` the rear patch of a
     two-colour marker; a hue minimum above the maximum wraps through red. Areas are in px.
+    A two-colour marker's point is ``rear + position_fraction * (front - rear)`` (patch
+    centroids, px): 0.5 is the midpoint, 0 the rear and 1 the front patch.
     ``camera_matrix`` (9, row-major) with ``distortion`` undistorts detected points when
     ``undistort`` is set; ``marker_height`` (m) with ``homography`` and ``camera_centre`` maps
-    the elevated marker to the floor point below it (the homography is for the floor).
+    the elevated marker to the floor point below it (the homography is for the floor, and
+    only needed then: None without one).
     """
 
     marker_type: str = 'colour_patch'
@@ -45,6 +48,7 @@ class PipelineConfig:
     rear_hsv_min: Sequence[int] = (100, 120, 60)
     rear_hsv_max: Sequence[int] = (130, 255, 255)
     max_separation_px: float = 60.0
+    position_fraction: float = 0.5
     min_area_px: float = 20.0
     max_area_px: float = 20000.0
     min_fill_ratio: float = 0.5
@@ -59,7 +63,7 @@ class PipelineConfig:
     camera_matrix: Sequence[float] = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
     distortion: Sequence[float] = (0.0, 0.0, 0.0, 0.0, 0.0)
     marker_height: float = 0.0
-    homography: Sequence[float] = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+    homography: Optional[Sequence[float]] = None
     camera_centre: Sequence[float] = (0.0, 0.0, 1.0)
 
 
@@ -92,10 +96,13 @@ def _check_correction(config: PipelineConfig) -> None:
             raise ValueError('marker_height must be below the camera: camera_centre z = '
                              f'{centre[2] if centre.size == 3 else "?"} m, marker_height = '
                              f'{config.marker_height} m')
+        if config.homography is None:
+            raise ValueError('marker_height > 0 needs the floor homography, to find the floor '
+                             'point below the marker: measure it with vt-calibrate')
         try:
             GroundPlaneCamera(np.reshape(config.homography, (3, 3)))
         except (HomographyError, ValueError) as error:
-            raise ValueError(f'homography: {error}') from None
+            raise ValueError(f'homography: {error}; measure it with vt-calibrate') from None
 
 
 class MarkerPipeline:
@@ -117,7 +124,8 @@ class MarkerPipeline:
         elif config.marker_type == 'two_colour':
             detector = TwoColourDetector(patch(config.hsv_min, config.hsv_max),
                                          patch(config.rear_hsv_min, config.rear_hsv_max),
-                                         config.max_separation_px)
+                                         config.max_separation_px,
+                                         position_fraction=config.position_fraction)
         else:
             detector = ArucoMarkerDetector(config.aruco_dictionary,
                                            None if config.aruco_id < 0 else config.aruco_id)

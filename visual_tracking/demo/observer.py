@@ -18,9 +18,9 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
+from visual_tracking.demo.recorded import RecordedRun
+from visual_tracking.demo.recording import McapRecorder
 from visual_tracking.nodes.messages import reference_from_message, stamp_to_seconds
-from visual_tracking.nodes.recording import McapRecorder
-from visual_tracking.sim.recorded import RecordedRun
 
 _LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                       reliability=ReliabilityPolicy.RELIABLE)
@@ -40,8 +40,12 @@ def _connected(node) -> bool:
 
 
 def observe(mcap_path: Path, processes: dict[str, subprocess.Popen], timeout: float,
-            sample_time: float = 0.1, settle: float = 1.5) -> RecordedRun | None:
-    """Record until the reference has run out (plus ``settle`` s); None if the loop failed."""
+            sample_time: float, settle: float = 1.5) -> RecordedRun | None:
+    """
+    Record until the reference has run out (plus ``settle`` s); None if the loop failed.
+
+    ``sample_time`` is the controller's Ts (s): the metrics are taken at ``t_k = start + k Ts``.
+    """
     context = Context()
     rclpy.init(context=context)
     node = rclpy.create_node('vt_demo_observer', context=context, parameter_overrides=[

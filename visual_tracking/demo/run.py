@@ -15,75 +15,34 @@ import argparse
 import json
 import os
 from pathlib import Path
-import shutil
 import signal
-import subprocess
 import sys
 from typing import Sequence
 
+from visual_tracking.core.controller import ControllerConfig
+from visual_tracking.demo.processes import NODES, start_nodes, stop_nodes
+from visual_tracking.demo.rig import node_parameter
 from visual_tracking.paths import config_file
 
-NODES = ('controller_node', 'camera_node', 'trajectory_node', 'sim_robot_node')
-RECORDED_TOPICS = ('cmd_vel', 'marker_pose', 'ground_truth', 'ground_truth_image',
-                   'tracking_error', 'reference', 'reference_path')
+
+def _sample_time(rig: Path) -> float:
+    """Return the controller's sample time Ts (s): the rig file's, else the default."""
+    return float(node_parameter(rig, '/controller_node', 'sample_time',
+                                ControllerConfig().sample_time))
 
 
-def _executable(name: str) -> list[str]:
-    """
-    Find how to start a node, as ``ros2 run`` would.
-
-    Next to this interpreter (pip install), in the package's lib folder (colcon install
-    space), or on PATH.
-    """
-    candidates = [Path(sys.executable).with_name(name)]
-    try:
-        from ament_index_python.packages import get_package_prefix
-        candidates.append(Path(get_package_prefix('visual_tracking')) / 'lib' / 'visual_tracking'
-                          / name)
-    except (ImportError, LookupError, OSError):
-        pass
-    for candidate in candidates:
-        if candidate.exists():
-            return [str(candidate)]
-    found = shutil.which(name)
-    if found is None:
-        raise FileNotFoundError(f'{name} is not installed (pip install . or colcon build)')
-    return [found]
-
-
-def _start_nodes(rig: Path, environment: dict, log_directory: Path,
-                 real_time_factor: float) -> dict[str, subprocess.Popen]:
-    processes = {}
-    for name in NODES:
-        arguments = _executable(name) + ['--ros-args', '--params-file', str(rig)]
-        if name == 'sim_robot_node':
-            arguments += ['-p', f'real_time_factor:={real_time_factor}']
-        if name == 'trajectory_node':
-            # The observer starts the reference once every node is connected.
-            arguments += ['-p', 'autostart:=false']
-        log = open(log_directory / f'{name}.log', 'w')
-        processes[name] = subprocess.Popen(arguments, env=environment, stdout=log,
-                                           stderr=subprocess.STDOUT)
-    return processes
-
-
-def _stop_nodes(processes: dict[str, subprocess.Popen]) -> dict[str, int]:
-    for process in processes.values():
-        if process.poll() is None:
-            process.send_signal(signal.SIGINT)
-    codes = {}
-    for name, process in processes.items():
-        try:
-            codes[name] = process.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            codes[name] = process.wait()
-    return codes
+def _image_size(rig: Path) -> tuple[int, int]:
+    """Return the simulated camera's image size (px): the rig file's, else the node's."""
+    from visual_tracking.nodes.sim_robot_node import SIM_PARAMETERS
+    defaults = {spec.name: spec.default for spec in SIM_PARAMETERS}
+    return tuple(int(node_parameter(rig, '/sim_robot_node', name, defaults[name]))
+                 for name in ('image_width', 'image_height'))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the demo; exit 0 when the loop ran the whole trajectory."""
-    parser = argparse.ArgumentParser(prog='vt-demo', description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog='vt-demo',
+                                     description=__doc__.strip().splitlines()[0])
     parser.add_argument('--rig', default=None, help='ROS parameter file (default: sim_rig.yaml)')
     parser.add_argument('--output', default='demo_output', help='folder for plot, MCAP, logs')
     parser.add_argument('--domain-id', type=int, default=None,
@@ -101,14 +60,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     # Raw frames between processes need a shared-memory segment larger than one frame.
     os.environ.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE',
                           str(config_file('fastdds_large_data.xml')))
-    from visual_tracking.demo_observer import observe  # rclpy reads the environment at import
+    # rclpy reads the environment at import.
+    from visual_tracking.demo.observer import observe
+    sample_time = _sample_time(rig)
     print(f'vt-demo: starting {", ".join(NODES)} on ROS_DOMAIN_ID={domain} '
           f'(logs in {output}/)')
-    processes = _start_nodes(rig, dict(os.environ), output, args.real_time_factor)
+    processes = start_nodes(rig, dict(os.environ), output, args.real_time_factor)
     try:
-        run = observe(output / 'run.mcap', processes, args.timeout)
+        run = observe(output / 'run.mcap', processes, args.timeout, sample_time)
     finally:
-        codes = _stop_nodes(processes)
+        codes = stop_nodes(processes)
     failed = {name: code for name, code in codes.items() if code not in (0, -signal.SIGINT)}
     if failed or run is None:
         print(f'vt-demo: the loop did not complete (exit codes {codes}); see {output}/*.log',
@@ -116,7 +77,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
     from visual_tracking.sim.plots import plot_recorded_run
     metrics = run.metrics()
-    plot_recorded_run(run, output / 'demo.png')
+    plot_recorded_run(run, output / 'demo.png', image_size=_image_size(rig))
     (output / 'metrics.json').write_text(json.dumps(metrics, indent=2))
     run.write_csv(output / 'samples.csv')
     print(f'vt-demo: tracked {run.duration:.1f} s of reference in '
@@ -127,7 +88,3 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f'vt-demo: wrote {output / "demo.png"}, {output / "run.mcap"} (Foxglove), '
           f'{output / "metrics.json"}, {output / "samples.csv"}')
     return 0
-
-
-if __name__ == '__main__':
-    sys.exit(main())

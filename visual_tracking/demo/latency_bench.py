@@ -28,7 +28,7 @@ from visual_tracking.paths import config_file
 
 def _frames(count: int, rate: float):
     """Yield ``(time_s, image)`` of the robot following the paper scenario's reference."""
-    from visual_tracking.scenario import load_scenario
+    from visual_tracking.sim.scenario import load_scenario
     from visual_tracking.vision.render import DiscMarker, SceneRenderer
     experiment = load_scenario(config_file('paper_scenario.yaml')).experiment
     camera = experiment.true_camera
@@ -44,7 +44,8 @@ def _frames(count: int, rate: float):
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Print latency figures; ``--json OUT`` writes them."""
-    parser = argparse.ArgumentParser(prog='vt-bench-latency', description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog='vt-bench-latency',
+                                     description=__doc__.strip().splitlines()[0])
     parser.add_argument('--frames', type=int, default=300)
     parser.add_argument('--rate', type=float, default=20.0, help='frames per second')
     parser.add_argument('--json', metavar='OUT')
@@ -86,7 +87,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     def clock_now() -> float:
         return source.get_clock().now().nanoseconds * 1e-9
 
-    from visual_tracking.scenario import load_scenario
+    from visual_tracking.sim.scenario import load_scenario
     reference = load_scenario(config_file('paper_scenario.yaml')).experiment.reference
     start = clock_now() + 0.5
     knots = np.arange(0.0, reference.duration + 1e-9, 0.05)

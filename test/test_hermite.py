@@ -1,0 +1,42 @@
+"""The quintic Hermite reference that carries a spline between nodes (core/hermite.py)."""
+
+import numpy as np
+import pytest
+
+from visual_tracking.core.bezier import BezierSpline
+from visual_tracking.core.hermite import HermiteReference, knot_times
+
+#: A C2 order-5 image spline of two segments with unequal durations (px, s); the second
+#: lists only its free points after the join.
+POINTS = [[[100.0, 400.0], [140.0, 390.0], [185.0, 370.0], [230.0, 360.0], [280.0, 350.0],
+           [320.0, 340.0]],
+          [[470.0, 250.0], [500.0, 180.0], [470.0, 110.0]]]
+
+
+def spline():
+    return BezierSpline.from_control_points(POINTS, [5.0, 3.0], continuity=2)
+
+
+def sampled(reference, spacing):
+    times = knot_times(reference.duration, spacing, reference.breaks)
+    position, velocity, acceleration = reference.evaluate(times)
+    return HermiteReference(times, position, velocity, acceleration)
+
+
+def test_an_order_5_spline_is_reproduced_exactly_with_knots_at_its_breaks():
+    reference = spline()
+    rebuilt = sampled(reference, spacing=1.7)
+    times = np.linspace(-0.5, reference.duration + 0.5, 2001)
+    for own, copy in zip(reference.evaluate(times), rebuilt.evaluate(times)):
+        assert copy == pytest.approx(own, abs=1e-9)
+
+
+def test_without_a_knot_at_a_break_it_is_only_an_approximation():
+    # The docstring's condition matters: a knot interval across a segment break holds two
+    # quintics, which one quintic cannot reproduce.
+    reference = spline()
+    times = np.array([0.0, 2.0, 6.0, 8.0])  # no knot at the break at 5 s
+    position, velocity, acceleration = reference.evaluate(times)
+    rebuilt = HermiteReference(times, position, velocity, acceleration)
+    probe = np.linspace(2.0, 8.0, 601)
+    assert np.max(np.abs(rebuilt.evaluate(probe)[0] - reference.evaluate(probe)[0])) > 1e-3

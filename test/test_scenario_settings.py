@@ -1,0 +1,69 @@
+"""Scenario keys come from the core's settings: one name, one default, one range."""
+
+import math
+
+import pytest
+from visual_tracking.core.controller import ControllerConfig
+from visual_tracking.core.limits import CommandLimits
+from visual_tracking.core.rejoin import RejoinConfig
+from visual_tracking.paths import config_file
+from visual_tracking.scenario import ScenarioError
+from visual_tracking.sim.scenario import parse_scenario
+import yaml
+
+
+def paper_document():
+    return yaml.safe_load(config_file('paper_scenario.yaml').read_text())
+
+
+def test_the_shipped_scenario_gives_the_papers_tuning():
+    experiment = parse_scenario(paper_document()).experiment
+    assert experiment.controller == ControllerConfig(sample_time=0.1)
+    assert experiment.rejoin == RejoinConfig()
+    assert all(math.isinf(value) for value in vars(experiment.limits).values())
+
+
+def test_every_setting_is_a_key_under_its_own_name():
+    document = paper_document()
+    document['controller'].update(horizon=7, state_weight=[2.0, 0.2], forward_only=False)
+    document['rejoin'] = {'distance': 12.5, 'policy': 'pause'}
+    document['robot']['max_linear_velocity'] = 0.7
+    experiment = parse_scenario(document).experiment
+    assert experiment.controller.horizon == 7
+    assert experiment.controller.state_weight == (2.0, 0.2)
+    assert experiment.controller.forward_only is False
+    assert (experiment.rejoin.distance, experiment.rejoin.policy) == (12.5, 'pause')
+    assert experiment.limits.max_linear_velocity == 0.7
+    assert math.isinf(experiment.limits.max_angular_velocity)
+
+
+@pytest.mark.parametrize('section, key, value, reason', [
+    ('controller', 'horizon', 0, 'controller.horizon: must be >= 1'),
+    ('controller', 'horizon', 2.5, 'controller.horizon: must be an integer'),
+    ('controller', 'state_weight', [1.0], 'controller.state_weight: must be a list of 2'),
+    ('controller', 'reference_model', [0.5, math.nan], 'controller.reference_model: must be '
+     'finite'),
+    ('rejoin', 'policy', 'wait', 'rejoin.policy: must be one of transition, pause'),
+    ('robot', 'max_linear_velocity', -1.0, 'robot.max_linear_velocity: must be >= 1e-06'),
+])
+def test_a_bad_value_is_refused_naming_its_key(section, key, value, reason):
+    document = paper_document()
+    document.setdefault(section, {})[key] = value
+    with pytest.raises(ScenarioError, match=reason.replace('(', r'\(')):
+        parse_scenario(document)
+
+
+@pytest.mark.parametrize('section, old, new', [
+    ('controller', 'Q', 'controller.state_weight'), ('kalman', 'N',
+                                                     'controller.measurement_variance')])
+def test_an_old_name_says_the_new_one(section, old, new):
+    document = paper_document()
+    document.setdefault(section, {})[old] = 1.0
+    with pytest.raises(ScenarioError, match=f'renamed to {new}'):
+        parse_scenario(document)
+
+
+def test_the_robot_limits_are_the_command_limits_fields():
+    document = paper_document()
+    document['robot'].update(dict.fromkeys(vars(CommandLimits()), 1.0))
+    assert parse_scenario(document).experiment.limits == CommandLimits(1.0, 1.0, 1.0, 1.0)

@@ -1,0 +1,163 @@
+"""
+The supervisor's rules, one test each, against the reference as ground truth.
+
+The measurements are the reference's own positions (a robot exactly on it) unless a test
+displaces them, so every deviation in the estimate is the rule under test.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from visual_tracking.core.controller import ControllerConfig
+from visual_tracking.core.limits import CommandLimits
+from visual_tracking.core.rejoin import RejoinConfig
+from visual_tracking.core.supervisor import SafetyConfig, State, TrackingSupervisor
+from visual_tracking.paths import config_file
+from visual_tracking.sim.scenario import load_scenario
+from visual_tracking.sim.simulator import true_image_heading
+
+TS = 0.1
+START = 1.0
+
+
+@pytest.fixture(scope='module')
+def paper():
+    return load_scenario(config_file('paper_scenario.yaml')).experiment
+
+
+def supervisor_for(paper, **safety):
+    supervisor = TrackingSupervisor(paper.true_camera, ControllerConfig(), CommandLimits(),
+                                    SafetyConfig(**safety))
+    supervisor.set_reference(paper.reference, START)
+    return supervisor
+
+
+def on_reference(paper, time):
+    return tuple(paper.reference.evaluate(np.array(time - START))[0].tolist())
+
+
+def run(supervisor, paper, ticks, displacement=lambda tick: (0.0, 0.0), first=0):
+    """Tick ``ticks`` samples, a measurement per tick (at the tick, displaced), outputs."""
+    outputs = []
+    for tick in range(first, first + ticks):
+        now = START + tick * TS
+        u, v = on_reference(paper, now)
+        du, dv = displacement(tick)
+        supervisor.add_measurement(now, (u + du, v + dv), now)
+        outputs.append(supervisor.tick(now))
+    return outputs
+
+
+def estimate_offset(supervisor, paper, tick):
+    position = supervisor.controller.estimator.present(tick)[0]
+    return math.dist(position, on_reference(paper, START + tick * TS))
+
+
+def test_the_gate_admits_everything_during_warm_up(paper):
+    supervisor = supervisor_for(paper, gate_warmup=10)
+    run(supervisor, paper, 5, displacement=lambda tick: (25.0, 0.0) if tick == 3 else (0, 0))
+    assert supervisor.counters.dropped['outlier'] == 0
+
+
+def test_after_warm_up_an_isolated_outlier_is_dropped(paper):
+    supervisor = supervisor_for(paper, gate_warmup=10)
+    run(supervisor, paper, 30, displacement=lambda tick: (40.0, 0.0) if tick == 20 else (0, 0))
+    assert supervisor.counters.dropped['outlier'] == 1
+    assert supervisor.counters.events['re_anchor'] == 0
+    assert estimate_offset(supervisor, paper, 29) < 1.0
+
+
+def test_a_consistent_run_of_outliers_re_anchors_the_estimate(paper):
+    # The marker jumps 40 px (the robot was bumped) and stays there: after
+    # max_consecutive_outliers gated measurements the estimate follows it.
+    supervisor = supervisor_for(paper, gate_warmup=10, max_consecutive_outliers=3)
+    run(supervisor, paper, 40, displacement=lambda tick: (40.0, 0.0) if tick >= 20 else (0, 0))
+    assert supervisor.counters.events['re_anchor'] == 1
+    assert supervisor.counters.dropped['outlier'] == 2
+    position = supervisor.controller.estimator.present(39)[0]
+    shifted = np.array(on_reference(paper, START + 3.9)) + (40.0, 0.0)
+    assert np.linalg.norm(position - shifted) < 3.0
+
+
+def test_without_a_run_length_nothing_re_anchors(paper):
+    supervisor = supervisor_for(paper, gate_warmup=10, max_consecutive_outliers=0)
+    run(supervisor, paper, 40, displacement=lambda tick: (40.0, 0.0) if tick >= 20 else (0, 0))
+    assert supervisor.counters.events['re_anchor'] == 0
+    assert supervisor.counters.dropped['outlier'] > 0
+
+
+def test_commands_and_zeta_stay_within_the_speed_limit(paper):
+    # A robot measured 150 px off asks for far more than the limits give.
+    limits = CommandLimits(0.2, 1.0, 1.0, 10.0)
+    supervisor = TrackingSupervisor(paper.true_camera, ControllerConfig(), limits,
+                                    SafetyConfig(), RejoinConfig(distance=1e6))
+    supervisor.set_reference(paper.reference, START)
+    outputs = run(supervisor, paper, 30, displacement=lambda tick: (150.0, 0.0))
+    speeds = [out.linear_velocity for out in outputs if out is not None]
+    assert max(map(abs, speeds)) <= 0.2 + 1e-12
+    zeta = supervisor.controller.compensator.zeta
+    assert 0.0 <= zeta <= 0.2 + 1e-12
+    # Back-calculation: zeta(k+1) is reachable from the speed applied at k.
+    assert abs(zeta - speeds[-1]) <= limits.max_linear_acceleration * TS + 1e-12
+
+
+def test_a_resume_while_moving_continues_from_the_commanded_speed(paper):
+    supervisor = supervisor_for(paper)
+    outputs = run(supervisor, paper, 20)
+    moving = outputs[-1].linear_velocity
+    assert moving > 0.1
+    # Tracking restarts (a parameter change does this) with the robot still moving.
+    supervisor.reconfigure(supervisor.config, supervisor.limits, supervisor.safety,
+                           supervisor.rejoin)
+    resumed = run(supervisor, paper, 1, first=20)[0]
+    assert abs(resumed.linear_velocity - moving) <= (
+        supervisor.limits.max_linear_acceleration * TS + 1e-9)
+
+
+def test_a_far_start_plans_a_transition_and_a_near_one_does_not(paper):
+    far = supervisor_for(paper)
+    first = run(far, paper, 1, displacement=lambda tick: (120.0, 40.0))[0]
+    assert first.transition is not None and far.counters.events['rejoin'] == 1
+    near = supervisor_for(paper)
+    assert run(near, paper, 1, displacement=lambda tick: (5.0, 0.0))[0].transition is None
+
+
+def test_the_pause_policy_holds_the_reference_while_not_tracking(paper):
+    supervisor = TrackingSupervisor(paper.true_camera, ControllerConfig(), CommandLimits(),
+                                    SafetyConfig(), RejoinConfig(policy='pause'))
+    supervisor.set_reference(paper.reference, START)
+    run(supervisor, paper, 30)
+    lost_at = START + 3.0
+    for tick in range(30, 60):  # 3 s without measurements
+        supervisor.tick(START + tick * TS)
+    assert supervisor.state is State.MEASUREMENT_TIMEOUT
+    # The reference clock stood still: it resumes where tracking was lost (+ the timeout).
+    now = START + 6.0
+    resumed_at = now - supervisor.start_time
+    assert lost_at - START <= resumed_at <= lost_at - START + 0.6
+
+
+def test_a_measured_heading_sets_the_start_heading(paper):
+    supervisor = supervisor_for(paper)
+    position = on_reference(paper, START)
+    pose = np.array([*paper.true_camera.back_project(np.array(position)), 2.0])
+    heading = true_image_heading(paper.true_camera, pose)
+    supervisor.add_measurement(START, position, START, heading)
+    supervisor.tick(START)
+    # The start's image velocity estimate runs along the measured heading, not the reference's.
+    camera = paper.true_camera
+    velocity = supervisor.controller.estimator.present(0)[1]
+    floor = camera.floor_velocity(np.array(position), velocity)
+    assert math.atan2(floor[1], floor[0]) == pytest.approx(2.0, abs=1e-9)
+
+
+def test_faults_drops_and_events_are_counted_apart(paper):
+    supervisor = supervisor_for(paper)
+    supervisor.tick(math.nan)
+    supervisor.add_measurement(math.nan, (1.0, 2.0), START)
+    assert supervisor.counters.faults['invalid_clock'] == 1
+    assert supervisor.counters.dropped['non_finite'] == 1
+    assert 'invalid_clock' not in supervisor.counters.dropped
+    assert not supervisor.counters.events

@@ -1,0 +1,103 @@
+"""
+Tunable settings declared once: default, unit, range and description on a dataclass field.
+
+The core's configuration dataclasses (:class:`~visual_tracking.core.controller.ControllerConfig`,
+:class:`~visual_tracking.core.supervisor.SafetyConfig`,
+:class:`~visual_tracking.core.limits.CommandLimits`,
+:class:`~visual_tracking.core.rejoin.RejoinConfig`) declare each field with :func:`setting`.
+The ROS parameters of the nodes and the keys of scenario files are generated from these
+fields, so a quantity has one name, one default and one range everywhere.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, Field, field, fields, replace
+import math
+from typing import Any, Mapping, Optional, TypeVar
+
+Config = TypeVar('Config')
+
+
+@dataclass(frozen=True)
+class Setting:
+    """What a field means: description, unit, bounds (every element of a tuple), choices."""
+
+    description: str
+    unit: str = ''
+    minimum: Optional[float] = None
+    maximum: Optional[float] = None
+    choices: Optional[tuple[str, ...]] = None
+    read_only: bool = False
+
+    def text(self) -> str:
+        """Return the description with its unit, as shown to users."""
+        return f'{self.description} ({self.unit})' if self.unit else self.description
+
+    def reason_to_refuse(self, value: Any, default: Any) -> Optional[str]:
+        """
+        Say why ``value`` cannot be this setting, or None.
+
+        The default fixes the type: a bool, an integer, a number, a string, or a tuple of
+        numbers of the default's length. Numbers must be finite and within the bounds.
+        """
+        if isinstance(default, tuple):
+            if not isinstance(value, (list, tuple)) or len(value) != len(default):
+                return f'must be a list of {len(default)} numbers, got {value!r}'
+            numbers = list(value)
+        elif isinstance(default, bool):
+            return None if isinstance(value, bool) else f'must be true or false, got {value!r}'
+        elif isinstance(default, str):
+            if not isinstance(value, str) or (self.choices and value not in self.choices):
+                options = ', '.join(self.choices or ())
+                return f'must be one of {options}, got {value!r}'
+            return None
+        elif isinstance(default, int):
+            if isinstance(value, bool) or not isinstance(value, int):
+                return f'must be an integer, got {value!r}'
+            numbers = [value]
+        else:
+            numbers = [value]
+        for number in numbers:
+            if isinstance(number, bool) or not isinstance(number, (int, float)):
+                return f'must be a number, got {number!r}'
+            if not math.isfinite(number):
+                return f'must be finite, got {number!r}'
+            if self.minimum is not None and number < self.minimum:
+                return f'must be >= {self.minimum}, got {number!r}'
+            if self.maximum is not None and number > self.maximum:
+                return f'must be <= {self.maximum}, got {number!r}'
+        return None
+
+
+def setting(default: Any, description: str, unit: str = '', minimum: Optional[float] = None,
+            maximum: Optional[float] = None, choices: Optional[tuple[str, ...]] = None,
+            read_only: bool = False) -> Any:
+    """Declare a dataclass field with its :class:`Setting` (``read_only``: fixed in a node)."""
+    return field(default=default, metadata={'setting': Setting(
+        description, unit, minimum, maximum, choices, read_only)})
+
+
+def settings_of(config_class: type) -> list[tuple[Field, Setting]]:
+    """List the fields of ``config_class`` declared with :func:`setting`, in order."""
+    return [(item, item.metadata['setting']) for item in fields(config_class)
+            if 'setting' in item.metadata]
+
+
+def with_settings(defaults: Config, values: Mapping[str, Any]) -> Config:
+    """
+    Return ``defaults`` with the settings in ``values`` (by field name) replaced.
+
+    Values are converted to the field's type (lists to tuples, integers to floats where the
+    field is a float); check them first with :meth:`Setting.reason_to_refuse`.
+    """
+    converted = {}
+    for item, _ in settings_of(type(defaults)):
+        if item.name not in values:
+            continue
+        value, default = values[item.name], getattr(defaults, item.name)
+        if isinstance(default, tuple):
+            value = tuple(float(number) for number in value)
+        elif isinstance(default, float):
+            value = float(value)
+        converted[item.name] = value
+    return replace(defaults, **converted)
