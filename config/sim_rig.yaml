@@ -55,25 +55,25 @@ controller_node:
   ros__parameters:
     sample_time: 0.1                      # s, Ts
     horizon: 5                            # eq 62
-    Q: [1.0, 0.1]
-    R: 0.001
-    A_r: [0.65, 0.65]
-    kalman_N: 3.0                         # eq 63
-    kalman_V: [0.05, 0.5]
-    kalman_P0: [0.05, 0.5]
+    state_weight: [1.0, 0.1]
+    input_weight: 0.001
+    reference_model: [0.65, 0.65]
+    measurement_variance: 3.0                         # eq 63
+    process_covariance: [0.05, 0.5]
+    initial_covariance: [0.05, 0.5]
     measurement_timeout: 0.5              # s
     coast_samples: 5
     max_linear_velocity: 0.5              # m/s
     max_angular_velocity: 4.0             # rad/s
     max_linear_acceleration: 3.0          # m/s^2: a watchdog stop from 0.3 m/s takes one sample
     max_angular_acceleration: 40.0        # rad/s^2
-    # Recovery (issue: recovery): a start, resume or drift farther than rejoin_distance px
+    # Recovery (issue: recovery): a start, resume or drift farther than rejoin.distance px
     # from the reference plans a Bezier transition back onto it; pause instead stops the
     # reference clock while the robot is not tracking.
-    rejoin_distance: 30.0                 # px
-    rejoin_interval: 1.0                  # s between two plans
-    rejoin_policy: transition             # transition | pause
-    rejoin_limit_fraction: 0.8            # of each command limit a transition may use
+    rejoin.distance: 30.0                 # px
+    rejoin.interval: 1.0                  # s between two plans
+    rejoin.policy: transition             # transition | pause
+    rejoin.limit_fraction: 0.8            # of each command limit a transition may use
     max_consecutive_outliers: 3           # a consistent run of this many re-anchors the estimate
     reanchor_residual: 8.0                # px: how straight that run must be
     max_heading_variance: 0.1             # rad^2: marker headings up to this are used

@@ -51,7 +51,7 @@ JUDGED = 5.0
 
 
 def rig_controller_parameters() -> dict:
-    """controller_node's section of config/sim_rig.yaml (limits, rejoin_distance)."""
+    """controller_node's section of config/sim_rig.yaml (limits, rejoin.distance)."""
     return load_yaml(SIM_RIG)['controller_node']['ros__parameters']
 
 
@@ -139,7 +139,7 @@ def test_restarted_controller_rejoins_in_process(session):
           f'last {JUDGED:.0f} s mean {error[last].mean():.2f} px, max {error[last].max():.2f} px; '
           f'rejoins {dict(second.supervisor.counters.events)}, {len(probe.rejoins)} paths')
     # The robot stood still for ~2.5 s while the reference ran on at ~40 px/s: far off it.
-    assert error[after][0] > rig_controller_parameters()['rejoin_distance']
+    assert error[after][0] > rig_controller_parameters()['rejoin.distance']
     assert second.supervisor.counters.events['rejoin'] >= 1
     assert probe.rejoins
     # One process on simulated time settles to ~0.4 px (test_nodes_in_process); 3 px mean
@@ -272,7 +272,7 @@ def test_restarted_controller_process_rejoins(tmp_path, monkeypatch):
           f'max {error[last].max():.2f} px; event_rejoin after the restart '
           f'{max(rejoins, default=0)}; {wall:.1f} s wall')
     # The restart really starts far off the reference.
-    assert error[after][0] > rig_controller_parameters()['rejoin_distance']
+    assert error[after][0] > rig_controller_parameters()['rejoin.distance']
     assert max(rejoins, default=0) >= 1, logs['controller_node_restarted.err']
     assert 'rejoining the reference' in logs['controller_node_restarted.err']
     assert any(arrival > restarted for arrival in probe.rejoins)

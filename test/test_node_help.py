@@ -18,12 +18,13 @@ from visual_tracking.nodes.camera_node import CAMERA_PARAMETERS
 from visual_tracking.nodes.controller_node import CONTROLLER_PARAMETERS
 from visual_tracking.nodes.runner import wants_help
 from visual_tracking.nodes.sim_robot_node import SIM_PARAMETERS
+from visual_tracking.nodes.trajectory_node import TRAJECTORY_PARAMETERS
 
 #: Where the console scripts are: next to this interpreter (pip install into the venv).
 BIN = Path(sys.executable).parent
 #: The node console scripts and the parameter specs their ``main`` passes to ``spin_node``.
 SPECS = {'camera_node': CAMERA_PARAMETERS, 'controller_node': CONTROLLER_PARAMETERS,
-         'sim_robot_node': SIM_PARAMETERS}
+         'sim_robot_node': SIM_PARAMETERS, 'trajectory_node': TRAJECTORY_PARAMETERS}
 #: rcl refuses this domain id at init (not an integer).
 NO_ROS = dict(os.environ, ROS_DOMAIN_ID='abc')
 
@@ -36,10 +37,10 @@ def run(node, *arguments, environment=NO_ROS):
 
 def listed_parameters(text):
     """Return the parameter names of a ``--help`` table, in order."""
-    return re.findall(r'^  (\w+): ', text, flags=re.MULTILINE)
+    return re.findall(r'^  ([\w.]+): ', text, flags=re.MULTILINE)
 
 
-@pytest.mark.parametrize('node', sorted(SPECS) + ['trajectory_node'])
+@pytest.mark.parametrize('node', sorted(SPECS))
 def test_the_bogus_domain_stops_a_node_in_rclpy_init(node):
     result = run(node)
     assert result.returncode == 2, result.stderr
@@ -60,18 +61,11 @@ def test_help_gives_type_default_range_read_only_and_requirement():
     text = run('controller_node', '--help').stdout
     assert '  sample_time: double, default 0.1, in [0.001, 10], read-only\n' in text
     assert '      control sample time Ts (s)\n' in text
-    assert '  Q: double_array[2], default [1.0, 0.1], each in [0, 1e+09]\n' in text
-    assert '  rejoin_policy: string, default "transition"\n' in text
+    assert '  state_weight: double_array[2], default [1.0, 0.1], each in [0, 1e+09]\n' in text
+    assert '  rejoin.policy: string, default "transition"\n' in text
     assert '  homography: double_array[9], required, read-only\n' in text
     camera = run('camera_node', '--help').stdout
     assert '  homography: double_array[9], required when marker_height > 0\n' in camera
-
-
-def test_trajectory_node_answers_help_without_starting_ros():
-    result = run('trajectory_node', '--help')
-    assert result.returncode == 0, result.stderr
-    assert result.stdout.startswith('usage: trajectory_node ')
-    assert 'trajectory_node: serves a Bernstein-Bezier reference' in result.stdout
 
 
 def test_help_before_ros_arguments_still_wins():

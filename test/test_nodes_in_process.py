@@ -77,7 +77,7 @@ def test_closed_loop_through_vision_tracks_the_reference(rig):
 def test_parameter_files_load_into_every_node(rig):
     _, simulator, camera, trajectory, controller, _ = rig
     assert controller.parameters['horizon'] == 5
-    assert list(controller.parameters['kalman_V']) == [0.05, 0.5]
+    assert list(controller.parameters['process_covariance']) == [0.05, 0.5]
     assert simulator.parameters['camera_latency'] == 0.2
     assert list(camera.parameters['hsv_min']) == [170, 120, 60]
     assert trajectory.parameters['start_delay'] == 2.0
@@ -90,8 +90,9 @@ def test_runtime_change_takes_effect_and_bad_values_are_refused(rig):
     result = controller.set_parameters([Parameter('horizon', value=3)])[0]
     assert result.successful
     assert controller.supervisor.config.horizon == 3 != gain_before
-    for name, value in (('horizon', 0), ('R', -1.0), ('Q', [1.0]), ('Q', [0.0, 0.0]),
-                        ('A_r', [0.5, math.nan]), ('sample_time', 0.2)):
+    for name, value in (('horizon', 0), ('input_weight', -1.0), ('state_weight', [1.0]),
+                        ('state_weight', [0.0, 0.0]),
+                        ('reference_model', [0.5, math.nan]), ('sample_time', 0.2)):
         result = controller.set_parameters([Parameter(name, value=value)])[0]
         assert not result.successful, (name, value)
         assert result.reason

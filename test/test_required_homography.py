@@ -63,10 +63,10 @@ def test_the_real_rig_template_placeholder_is_refused():
 
 
 def test_every_problem_is_reported_at_once():
-    result = start('controller_node', '--ros-args', '-p', 'rejoin_policy:=wander')
+    result = start('controller_node', '--ros-args', '-p', 'rejoin.policy:=wander')
     assert result.returncode == 2, result.stderr
     assert 'parameter homography is required' in result.stderr
-    assert 'rejoin_policy must be one of' in result.stderr
+    assert 'rejoin.policy must be one of' in result.stderr
 
 
 @pytest.fixture

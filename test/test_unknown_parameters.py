@@ -15,7 +15,8 @@ from visual_tracking.nodes.unknown_parameters import (check_node_parameters,
                                                       parse_ros_arguments, read_params_file,
                                                       section_matches)
 
-CONTROLLER = ['sample_time', 'horizon', 'kalman_N', 'max_linear_velocity', 'use_sim_time']
+CONTROLLER = ['sample_time', 'horizon', 'measurement_variance', 'max_linear_velocity',
+              'use_sim_time']
 
 #: Where the console scripts are: next to this interpreter (pip install into the venv).
 BIN = Path(sys.executable).parent

@@ -24,6 +24,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
+from visual_tracking.core.settings import Config, settings_of, with_settings
 
 
 @dataclass(frozen=True)
@@ -134,6 +135,37 @@ def describe_parameters(specs: Sequence[ParameterSpec]) -> str:
 #: How to obtain a homography: said wherever one is asked for or refused.
 HOMOGRAPHY_SOURCE = ('measure it with vt-calibrate (README: "Calibrating a real rig"); '
                      "config/sim_rig.yaml holds the simulated rig's")
+
+
+def settings_specs(config_class: type, prefix: str = '') -> list[ParameterSpec]:
+    """
+    Build the parameters of a core config dataclass from its settings (core/settings.py).
+
+    One parameter per field, named ``prefix + field name``, with the field's default (a
+    tuple becomes a fixed-length array), description, unit, range, choices and read-only.
+    """
+    specs = []
+    for item, setting in settings_of(config_class):
+        default = item.default
+        specs.append(ParameterSpec(
+            prefix + item.name, list(default) if isinstance(default, tuple) else default,
+            setting.text(), setting.minimum, setting.maximum, read_only=setting.read_only,
+            length=len(default) if isinstance(default, tuple) else None,
+            check=None if setting.choices is None else _one_of(prefix + item.name,
+                                                               setting.choices)))
+    return specs
+
+
+def _one_of(name: str, choices: tuple[str, ...]) -> Callable[[Any], Optional[str]]:
+    return lambda value: None if value in choices else (
+        f'{name} must be one of {", ".join(choices)}, got {value!r}')
+
+
+def settings_from(defaults: Config, values: dict, prefix: str = '') -> Config:
+    """Return ``defaults`` with the settings that ``values`` (parameters by name) give."""
+    names = {item.name for item, _ in settings_of(type(defaults))}
+    return with_settings(defaults, {name: values[prefix + name] for name in names
+                                    if prefix + name in values})
 
 
 def check_homography(values: Sequence[float]) -> Optional[str]:
