@@ -1,4 +1,9 @@
-"""Shared fixtures for the control-core tests: the paper-like tilted camera and reference."""
+"""
+Shared fixtures: the paper-like tilted camera and reference, and the ROS session.
+
+This file loads no ROS itself (test_ros_marker.py checks it): the tests not marked ``ros``
+run without rclpy.
+"""
 
 import numpy as np
 import pytest
@@ -59,3 +64,34 @@ def reference(reference_waypoints):
 def rng():
     """Return a seeded generator: every test run draws the same numbers."""
     return np.random.default_rng(20240611)
+
+
+def _session_of(node):
+    """Open the RosSession that ``node``'s closest ``ros`` mark asks for."""
+    # Imported here: the harness loads rclpy, which only the ros tests may.
+    from ros_harness import open_session
+    mark = node.get_closest_marker('ros')
+    if mark is None or 'domain_id' not in mark.kwargs:
+        pytest.fail(f'{node.nodeid} uses a ROS session: mark it ros(domain_id=N)',
+                    pytrace=False)
+    return open_session(**mark.kwargs)
+
+
+@pytest.fixture
+def ros_session(request):
+    """
+    Yield a RosSession for one test; its nodes are destroyed and the context shut down after.
+
+    The test's ``ros`` mark chooses the DDS isolation: ``@pytest.mark.ros(domain_id=61)`` keeps
+    discovery inside this process on domain 61; ``discovery='LOCALHOST'`` also finds node
+    processes started on this machine (they inherit the environment).
+    """
+    with _session_of(request.node) as session:
+        yield session
+
+
+@pytest.fixture(scope='module')
+def module_ros_session(request):
+    """Yield one RosSession for a whole module, isolated as the module's ``pytestmark`` says."""
+    with _session_of(request.node) as session:
+        yield session

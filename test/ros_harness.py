@@ -1,8 +1,11 @@
-"""Shared pieces of the tests that start DDS: contexts, node stepping, a simulated-time loop."""
+"""Shared pieces of the tests that start DDS: isolation, contexts, node stepping, sim time."""
 
-import os
+from contextlib import contextmanager
+import subprocess
 import time
+from typing import Iterator, Sequence
 
+import pytest
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
@@ -13,10 +16,14 @@ from visual_tracking.paths import config_file
 SIM_RIG = str(config_file('sim_rig.yaml'))
 
 
-def isolate_dds(domain_id: int) -> None:
-    """Keep DDS traffic of this test process to itself (set before rclpy.init)."""
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'
-    os.environ['ROS_DOMAIN_ID'] = str(domain_id)
+def discovery_variables(domain_id: int, discovery: str = 'OFF') -> dict:
+    """
+    Return the environment that confines DDS discovery (read by rclpy.init).
+
+    ``OFF`` keeps the nodes of one process to themselves (in-process tests); ``LOCALHOST``
+    lets processes on this machine find each other (node processes and a probe).
+    """
+    return {'ROS_AUTOMATIC_DISCOVERY_RANGE': discovery, 'ROS_DOMAIN_ID': str(domain_id)}
 
 
 def rig_arguments(*overrides: str) -> list:
@@ -32,7 +39,8 @@ class RosSession:
 
     def __init__(self) -> None:
         self.context = Context()
-        rclpy.init(context=self.context)
+        # No ROS arguments from the process's command line: it is pytest's.
+        rclpy.init(args=[], context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.nodes = []
 
@@ -42,12 +50,19 @@ class RosSession:
         self.nodes.append(node)
         return node
 
-    def spin_until(self, predicate, timeout: float = 10.0) -> bool:
-        """Spin until ``predicate()`` holds or ``timeout`` s (monotonic) pass."""
+    def spin_until(self, predicate, timeout: float = 10.0,
+                   processes: Sequence[subprocess.Popen] = ()) -> bool:
+        """
+        Spin until ``predicate()`` holds or ``timeout`` s (monotonic) pass.
+
+        False at once when one of ``processes`` (nodes run as processes) has ended.
+        """
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             if predicate():
                 return True
+            if any(process.poll() is not None for process in processes):
+                return False
             self.executor.spin_once(timeout_sec=0.01)
         return predicate()
 
@@ -64,3 +79,16 @@ class RosSession:
         for node in self.nodes:
             node.destroy_node()
         self.context.try_shutdown()
+
+
+@contextmanager
+def open_session(domain_id: int, discovery: str = 'OFF') -> Iterator[RosSession]:
+    """Open a RosSession on ``domain_id`` with ``discovery``; restore the environment after."""
+    with pytest.MonkeyPatch.context() as environment:
+        for name, value in discovery_variables(domain_id, discovery).items():
+            environment.setenv(name, value)
+        session = RosSession()
+        try:
+            yield session
+        finally:
+            session.close()

@@ -1,16 +1,17 @@
-"""vt-calibrate on temporary files: exact synthetic points, degenerate sets, tags."""
+"""
+vt-calibrate on temporary files: exact synthetic points, degenerate sets, tags.
+
+The tool needs no ROS; the two tests that check its output against the nodes import them
+(and so rclpy) inside, marked ``ros``.
+"""
 
 import shutil
 
 import numpy as np
 import pytest
-from ros_harness import isolate_dds, RosSession
 
 from visual_tracking.core.camera import (estimate_homography, homography_from_camera,
                                          intrinsic_matrix)
-from visual_tracking.nodes.camera_node import CAMERA_PARAMETERS, CameraNode
-from visual_tracking.nodes.controller_node import CONTROLLER_PARAMETERS, ControllerNode
-from visual_tracking.nodes.trajectory_node import TrajectoryNode
 from visual_tracking.nodes.unknown_parameters import check_node_parameters
 from visual_tracking.paths import config_file
 from visual_tracking.tools.calibrate import HOMOGRAPHY_NODES, main
@@ -156,25 +157,26 @@ def test_ros_params_replace_only_the_homographies_of_an_existing_file(tmp_path, 
     assert 'controller_node must map ros__parameters' in capsys.readouterr().err
 
 
+@pytest.mark.ros
 def test_homography_parameter_specs_match_the_nodes():
+    from visual_tracking.nodes.camera_node import CAMERA_PARAMETERS
+    from visual_tracking.nodes.controller_node import CONTROLLER_PARAMETERS
     for specs in (CAMERA_PARAMETERS, CONTROLLER_PARAMETERS):
         spec = {spec.name: spec for spec in specs}['homography']
         assert spec.length == 9 and all(type(value) is float for value in spec.default)
 
 
-@pytest.mark.ros
-def test_nodes_started_with_the_file_take_its_homography(tmp_path):
+@pytest.mark.ros(domain_id=78)
+def test_nodes_started_with_the_file_take_its_homography(tmp_path, ros_session):
+    from visual_tracking.nodes.camera_node import CameraNode
+    from visual_tracking.nodes.controller_node import ControllerNode
+    from visual_tracking.nodes.trajectory_node import TrajectoryNode
     params = tmp_path / 'homography.yaml'
     assert main(['--points', str(_points_csv(tmp_path)), '--ros-params', str(params)]) == 0
     written = _homographies(yaml.safe_load(params.read_text()))
-    isolate_dds(78)
-    session = RosSession()
-    try:
-        cli_args = ['--ros-args', '--params-file', str(params)]
-        for node_class in (ControllerNode, TrajectoryNode, CameraNode):
-            node = session.add(node_class(context=session.context, cli_args=cli_args))
-            check_node_parameters(node, [], cli_args)  # raises on an undeclared name
-            assert list(node.get_parameter('homography').value) == written[node.get_name()]
-        assert {node.get_name() for node in session.nodes} == set(HOMOGRAPHY_NODES)
-    finally:
-        session.close()
+    cli_args = ['--ros-args', '--params-file', str(params)]
+    for node_class in (ControllerNode, TrajectoryNode, CameraNode):
+        node = ros_session.add(node_class(context=ros_session.context, cli_args=cli_args))
+        check_node_parameters(node, [], cli_args)  # raises on an undeclared name
+        assert list(node.get_parameter('homography').value) == written[node.get_name()]
+    assert {node.get_name() for node in ros_session.nodes} == set(HOMOGRAPHY_NODES)

@@ -1,11 +1,15 @@
-"""vt-colour on rendered photos: the suggested thresholds select the marker only."""
+"""
+vt-colour on rendered photos: the suggested thresholds select the marker only.
+
+The tool needs no ROS; the tests that check its printout against camera_node's declarations
+import the node (and so rclpy) and are marked ``ros``.
+"""
 
 import cv2
 import numpy as np
 import pytest
 
 from visual_tracking.core.camera import homography_from_camera, intrinsic_matrix
-from visual_tracking.nodes.camera_node import CAMERA_PARAMETERS
 from visual_tracking.tools.colour import main, suggest_range
 from visual_tracking.vision.pipeline import MarkerPipeline, PipelineConfig
 from visual_tracking.vision.render import DiscMarker, SceneRenderer
@@ -26,6 +30,7 @@ def _photo(tmp_path, colour):
 
 def _camera_node_parameters(output):
     """Parse the printed ``camera_node`` parameters; check them against its declarations."""
+    from visual_tracking.nodes.camera_node import CAMERA_PARAMETERS
     printed = yaml.safe_load(output)
     assert list(printed) == ['camera_node'] and list(printed['camera_node']) == [
         'ros__parameters']
@@ -37,6 +42,7 @@ def _camera_node_parameters(output):
     return parameters
 
 
+@pytest.mark.ros
 @pytest.mark.parametrize('colour, wraps', [((40, 40, 210), True), ((200, 120, 30), False)])
 def test_thresholds_and_mask(tmp_path, capsys, colour, wraps):
     photo, roi, (u, v) = _photo(tmp_path, colour)
@@ -53,6 +59,7 @@ def test_thresholds_and_mask(tmp_path, capsys, colour, wraps):
     assert 250 < np.count_nonzero(mask) < 600
 
 
+@pytest.mark.ros
 def test_rear_patch_names_the_rear_parameters(tmp_path, capsys):
     photo, roi, _ = _photo(tmp_path, (200, 120, 30))
     assert main([str(photo), '--roi', *roi, '--rear']) == 0

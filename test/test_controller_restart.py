@@ -24,10 +24,8 @@ from nav_msgs.msg import Path as PathMessage
 import numpy as np
 import pytest
 import rclpy
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from ros_harness import isolate_dds, rig_arguments, RosSession, SIM_RIG
+from ros_harness import rig_arguments, SIM_RIG
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
@@ -102,16 +100,9 @@ def check_commands(commands):
     assert angular <= rig['max_angular_velocity'] + 1e-9
 
 
-@pytest.fixture
-def session():
-    isolate_dds(64)
-    session = RosSession()
-    yield session
-    session.close()
-
-
-def test_restarted_controller_rejoins_in_process(session):
-    context = session.context
+@pytest.mark.ros(domain_id=64)
+def test_restarted_controller_rejoins_in_process(ros_session):
+    session, context = ros_session, ros_session.context
     simulator = session.add(SimRobotNode(context=context,
                                          cli_args=rig_arguments('real_time_factor:=0.0')))
     session.add(CameraNode(context=context, cli_args=rig_arguments()))
@@ -152,7 +143,6 @@ def test_restarted_controller_rejoins_in_process(session):
 
 # Separate processes ------------------------------------------------------------------------
 
-DOMAIN = 65
 NODES = ('sim_robot_node', 'camera_node', 'trajectory_node', 'controller_node')
 
 
@@ -184,17 +174,6 @@ def stop_all(processes):
             process.wait()
 
 
-def spin_until(executor, predicate, deadline: float, processes=()) -> bool:
-    """Spin until ``predicate()`` holds; False at the (monotonic) deadline or a dead node."""
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        if any(process.poll() is not None for process in processes):
-            return False
-        executor.spin_once(timeout_sec=0.05)
-    return predicate()
-
-
 def connected(probe) -> bool:
     """Every node is up and matched: camera fed, controller commanding the robot."""
     return (probe.count_publishers('ground_truth_image') >= 1
@@ -206,57 +185,48 @@ def connected(probe) -> bool:
             and probe.count_publishers('reference') >= 1)
 
 
-def test_restarted_controller_process_rejoins(tmp_path, monkeypatch):
-    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    monkeypatch.setenv('ROS_DOMAIN_ID', str(DOMAIN))
+@pytest.mark.ros(domain_id=65, discovery='LOCALHOST')
+def test_restarted_controller_process_rejoins(tmp_path, ros_session):
+    session = ros_session
     environment = dict(os.environ, FASTRTPS_DEFAULT_PROFILES_FILE=str(
         config_file('fastdds_large_data.xml')))
     began = time.monotonic()
-    context = Context()
-    rclpy.init(context=context)
-    executor = SingleThreadedExecutor(context=context)
     processes = []
-    probe = None
     try:
         nodes = {name: start_node(name, environment, tmp_path) for name in NODES}
         processes += nodes.values()
-        probe = make_probe(context)
-        executor.add_node(probe)
+        probe = session.add(make_probe(session.context))
         begin = probe.create_client(Trigger, '/trajectory_node/start')
-        assert spin_until(executor, lambda: connected(probe) and begin.service_is_ready(),
-                          began + 30.0, processes), 'the nodes did not connect'
-        spin_until(executor, lambda: False, time.monotonic() + 0.5)  # let matching settle
+        assert session.spin_until(lambda: connected(probe) and begin.service_is_ready(),
+                                  began + 30.0 - time.monotonic(), processes), \
+            'the nodes did not connect'
+        session.spin_until(lambda: False, 0.5)  # let matching settle
         future = begin.call_async(Trigger.Request())
-        assert spin_until(executor, future.done, time.monotonic() + 10.0)
+        assert session.spin_until(future.done)
         assert future.result().success
-        assert spin_until(executor, lambda: probe.reference is not None,
-                          time.monotonic() + 10.0)
+        assert session.spin_until(lambda: probe.reference is not None)
 
         def reference_time():
             return probe.truth[-1][0] - probe.reference[1] if probe.truth else -1e9
 
         # Real-time factor 1: the 25 s reference takes ~25 s of wall time.
-        assert spin_until(executor, lambda: reference_time() >= STOP_AT,
-                          time.monotonic() + 30.0, processes), 'the reference did not run'
+        assert session.spin_until(lambda: reference_time() >= STOP_AT, 30.0, processes), \
+            'the reference did not run'
         nodes['controller_node'].send_signal(signal.SIGKILL)
         nodes['controller_node'].wait(timeout=10)
         killed = time.monotonic()
         killed_at = reference_time()
-        spin_until(executor, lambda: False, killed + 2.5, processes[:-1])
+        session.spin_until(lambda: False, killed + 2.5 - time.monotonic(), processes[:-1])
         restarted = time.monotonic()
         restarted_at = reference_time()
         second = start_node('controller_node', environment, tmp_path, '_restarted')
         processes.append(second)
         reference, start = probe.reference
-        assert spin_until(executor, lambda: reference_time() >= reference.duration + 1.0,
-                          time.monotonic() + 45.0, processes[:3] + [second]), \
+        assert session.spin_until(lambda: reference_time() >= reference.duration + 1.0,
+                                  45.0, processes[:3] + [second]), \
             'the run did not reach the end of the reference'
     finally:
         stop_all(processes)
-        executor.shutdown()
-        if probe is not None:
-            probe.destroy_node()
-        context.try_shutdown()
     wall = time.monotonic() - began
 
     times, error = errors_to_reference(probe.truth, reference, start)

@@ -2,23 +2,20 @@
 Property-based fuzzing of the ROS-free input handlers (issue 6).
 
 Each handler gets at least 1000 generated inputs; none may raise anything but its documented
-error, and the supervisor may never output an unsafe command.
+error, and the supervisor may never output an unsafe command. The handlers of ROS messages
+(``reference_from_message`` too) are fuzzed in test_fuzz_nodes.py.
 """
 
 import array
 import copy
 import math
 
-from builtin_interfaces.msg import Duration
-from geometry_msgs.msg import Transform, Twist
 from hypothesis import event, given, HealthCheck, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 import numpy as np
 import pytest
-from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 from visual_tracking.core.supervisor import CommandLimits, SafetyConfig, TrackingSupervisor
-from visual_tracking.nodes.messages import IMAGE_JOINT, reference_from_message
 from visual_tracking.paths import config_file
 from visual_tracking.scenario import ScenarioError
 from visual_tracking.sim.scenario import load_scenario, parse_scenario
@@ -349,62 +346,3 @@ def test_parse_scenario_with_a_huge_segment_duration_raises_scenario_error():
     document['trajectory']['segment_durations'][0] = 1e300
     with pytest.raises(ScenarioError):
         parse_scenario(document)
-
-
-# reference_from_message ---------------------------------------------------------------------
-
-def _twist(values):
-    twist = Twist()
-    twist.linear.x, twist.linear.y = values
-    return twist
-
-
-point_floats = st.one_of(st.floats(-1e3, 1e3), any_float)
-points = st.builds(
-    lambda sec, nanosec, transforms, velocities, accelerations: MultiDOFJointTrajectoryPoint(
-        time_from_start=Duration(sec=sec, nanosec=nanosec),
-        transforms=[Transform() for _ in transforms],
-        velocities=[_twist(v) for v in velocities],
-        accelerations=[_twist(a) for a in accelerations]),
-    st.one_of(st.integers(0, 30), st.integers(-2 ** 31, 2 ** 31 - 1)),
-    st.one_of(st.integers(0, 999_999_999), st.integers(0, 2 ** 32 - 1)),
-    st.lists(st.none(), min_size=0, max_size=2).map(lambda xs: xs or [None]),
-    st.lists(st.tuples(point_floats, point_floats), min_size=0, max_size=2),
-    st.lists(st.tuples(point_floats, point_floats), min_size=0, max_size=2))
-
-
-@st.composite
-def trajectories(draw):
-    """Build trajectories, mostly well formed in structure, with arbitrary values."""
-    message = MultiDOFJointTrajectory()
-    message.joint_names = draw(st.one_of(st.just([IMAGE_JOINT]), st.just([IMAGE_JOINT]),
-                                         st.lists(st.text(max_size=6), max_size=3)))
-    message.points = draw(st.lists(points, max_size=12))
-    for point in message.points:
-        for transform in point.transforms:
-            transform.translation.x = draw(point_floats)
-            transform.translation.y = draw(point_floats)
-    if draw(st.booleans()):
-        # A structurally valid one with increasing times, to exercise the interpolation.
-        for index, point in enumerate(message.points):
-            point.time_from_start = Duration(sec=index, nanosec=0)
-            point.velocities = point.velocities[:1] or [_twist((0.0, 0.0))]
-            point.accelerations = point.accelerations[:1] or [_twist((0.0, 0.0))]
-            point.transforms = point.transforms[:1]
-    return message
-
-
-@FUZZ
-@given(message=trajectories())
-def test_reference_from_message_raises_only_value_error(message):
-    """Malformed trajectories raise ValueError; accepted ones evaluate to finite values."""
-    try:
-        reference = reference_from_message(message)
-    except ValueError as error:
-        assert str(error)
-        event('refused')
-        return
-    event('accepted')
-    times = np.linspace(reference.start - 1.0, reference.duration + 1.0, 7)
-    position, velocity, acceleration = reference.evaluate(times)
-    assert position.shape == (7, 2)

@@ -1,6 +1,8 @@
 """
 Property-based fuzzing of the nodes' message and parameter handlers (issue 6).
 
+The conversion of reference messages that the controller relies on is fuzzed here too.
+
 One rclpy context for the module (no discovery beyond the process, a domain of its own);
 each node is created once and its handlers are called directly, so no DDS round trip is
 needed and the thousands of generated inputs run in seconds. The controller runs on
@@ -14,22 +16,21 @@ import tempfile
 from builtin_interfaces.msg import Duration, Time
 import cv2
 from geometry_msgs.msg import PoseWithCovarianceStamped, Transform, Twist, TwistStamped
-from hypothesis import given, HealthCheck, settings
+from hypothesis import event, given, HealthCheck, settings
 from hypothesis import strategies as st
 import numpy as np
 import pytest
-import rclpy
-from rclpy.context import Context
 import rclpy.logging
 from rclpy.parameter import Parameter
 from rclpy.time import Time as RclpyTime
+from ros_harness import rig_arguments
 from sensor_msgs.msg import Image
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 from visual_tracking.core.hermite import knot_times
 from visual_tracking.nodes.camera_node import CAMERA_PARAMETERS, CameraNode
 from visual_tracking.nodes.controller_node import CONTROLLER_PARAMETERS, ControllerNode
-from visual_tracking.nodes.messages import (IMAGE_JOINT, reference_message, seconds_to_stamp,
-                                            stamp_to_seconds)
+from visual_tracking.nodes.messages import (IMAGE_JOINT, reference_from_message, reference_message,
+                                            seconds_to_stamp, stamp_to_seconds)
 from visual_tracking.nodes.parameters import ParameterSpec
 from visual_tracking.nodes.sim_robot_node import SIM_PARAMETERS, SimRobotNode
 from visual_tracking.nodes.trajectory_node import TrajectoryNode
@@ -38,12 +39,12 @@ from visual_tracking.sim.scenario import load_scenario
 from visual_tracking.vision.image_conversion import bgr_to_image_fields, BYTES_PER_PIXEL
 import yaml
 
-pytestmark = pytest.mark.ros
+pytestmark = pytest.mark.ros(domain_id=100 + os.getpid() % 100)  # a domain of this run's own
 
 FUZZ = settings(max_examples=1000, deadline=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
                                        HealthCheck.function_scoped_fixture])
-RIG = ['--ros-args', '--params-file', str(config_file('sim_rig.yaml'))]
+RIG = rig_arguments()
 REFERENCE = load_scenario(config_file('paper_scenario.yaml')).experiment.reference
 TOLERANCE = 1e-9
 
@@ -53,21 +54,9 @@ position_float = st.one_of(st.floats(), st.sampled_from([math.nan, math.inf, -ma
 
 
 @pytest.fixture(scope='module')
-def context():
-    """Return an initialised rclpy context, private to this process and test run."""
-    saved = {key: os.environ.get(key) for key in ('ROS_AUTOMATIC_DISCOVERY_RANGE',
-                                                  'ROS_DOMAIN_ID')}
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'
-    os.environ['ROS_DOMAIN_ID'] = str(100 + os.getpid() % 100)
-    ctx = Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    ctx.try_shutdown()
-    for key, value in saved.items():
-        if value is None:
-            os.environ.pop(key, None)
-        else:
-            os.environ[key] = value
+def context(module_ros_session):
+    """Return the module's rclpy context, private to this process and test run."""
+    return module_ros_session.context
 
 
 def quiet(node):
@@ -179,7 +168,7 @@ def tick_and_check(node, clock, recorder, state, now: float):
     """Tick at ``now``; the robot's command (last published) must be finite and limited."""
     clock.set_time(now)
     before = len(recorder.messages)
-    node._on_tick()
+    node._on_timer()
     new = recorder.messages[before:]
     assert len(new) <= 1
     previous = state['command']
@@ -205,7 +194,7 @@ def tick_and_check(node, clock, recorder, state, now: float):
     return command
 
 
-# ControllerNode._on_marker / _on_tick --------------------------------------------------------
+# ControllerNode._on_marker / _on_timer --------------------------------------------------------
 
 stamp_fields = st.tuples(st.integers(0, 2 ** 31 - 1), st.integers(0, 2 ** 32 - 1))
 marker_ops = st.tuples(
@@ -314,6 +303,58 @@ def test_controller_on_reference_never_raises(controller, message, ticks):
     node._on_reference(valid_reference(now))
     node._on_marker(marker_message(seconds_to_stamp(now), *_reference_point(now, now)))
     tick_and_check(node, clock, recorder, state, now + 0.1)
+
+
+# reference_from_message ---------------------------------------------------------------------
+
+message_points = st.builds(
+    lambda sec, nanosec, transforms, velocities, accelerations: MultiDOFJointTrajectoryPoint(
+        time_from_start=Duration(sec=sec, nanosec=nanosec),
+        transforms=[Transform() for _ in transforms],
+        velocities=[_twist(v) for v in velocities],
+        accelerations=[_twist(a) for a in accelerations]),
+    st.one_of(st.integers(0, 30), st.integers(-2 ** 31, 2 ** 31 - 1)),
+    st.one_of(st.integers(0, 999_999_999), st.integers(0, 2 ** 32 - 1)),
+    st.lists(st.none(), min_size=0, max_size=2).map(lambda xs: xs or [None]),
+    st.lists(st.tuples(point_floats, point_floats), min_size=0, max_size=2),
+    st.lists(st.tuples(point_floats, point_floats), min_size=0, max_size=2))
+
+
+@st.composite
+def converted_trajectories(draw):
+    """Build trajectories, mostly well formed in structure, with arbitrary values."""
+    message = MultiDOFJointTrajectory()
+    message.joint_names = draw(st.one_of(st.just([IMAGE_JOINT]), st.just([IMAGE_JOINT]),
+                                         st.lists(st.text(max_size=6), max_size=3)))
+    message.points = draw(st.lists(message_points, max_size=12))
+    for point in message.points:
+        for transform in point.transforms:
+            transform.translation.x = draw(point_floats)
+            transform.translation.y = draw(point_floats)
+    if draw(st.booleans()):
+        # A structurally valid one with increasing times, to exercise the interpolation.
+        for index, point in enumerate(message.points):
+            point.time_from_start = Duration(sec=index, nanosec=0)
+            point.velocities = point.velocities[:1] or [_twist((0.0, 0.0))]
+            point.accelerations = point.accelerations[:1] or [_twist((0.0, 0.0))]
+            point.transforms = point.transforms[:1]
+    return message
+
+
+@FUZZ
+@given(message=converted_trajectories())
+def test_reference_from_message_raises_only_value_error(message):
+    """Malformed trajectories raise ValueError; accepted ones evaluate to finite values."""
+    try:
+        reference = reference_from_message(message)
+    except ValueError as error:
+        assert str(error)
+        event('refused')
+        return
+    event('accepted')
+    times = np.linspace(reference.start - 1.0, reference.duration + 1.0, 7)
+    position, velocity, acceleration = reference.evaluate(times)
+    assert position.shape == (7, 2)
 
 
 # CameraNode._on_image ---------------------------------------------------------------------
@@ -545,7 +586,7 @@ def test_controller_parameters_fuzz(controller_params, change):
     node._on_marker(marker_message(seconds_to_stamp(now - 0.05),
                                    *_reference_point(start, now - 0.05)))
     clock.set_time(now)
-    node._on_tick()
+    node._on_timer()
     output = node.last_output
     limits = node.supervisor.limits
     # Big MPC horizons and delay buffers are valid but slow: one tick with them is enough.

@@ -12,13 +12,16 @@ import subprocess
 import sys
 
 import pytest
-from ros_harness import rig_arguments
+from ros_harness import discovery_variables, rig_arguments
 
 from visual_tracking.nodes.camera_node import CAMERA_PARAMETERS
 from visual_tracking.nodes.controller_node import CONTROLLER_PARAMETERS
 from visual_tracking.nodes.runner import wants_help
 from visual_tracking.nodes.sim_robot_node import SIM_PARAMETERS
 from visual_tracking.nodes.trajectory_node import TRAJECTORY_PARAMETERS
+
+#: Not starting DDS is what --help is checked for; the specs and the nodes still load rclpy.
+pytestmark = pytest.mark.ros
 
 #: Where the console scripts are: next to this interpreter (pip install into the venv).
 BIN = Path(sys.executable).parent
@@ -83,18 +86,16 @@ def test_help_is_read_only_outside_ros_arguments():
     assert not wants_help(['camera_node', '--ros-args', '-p'])  # malformed: rcl reports it
 
 
-@pytest.mark.ros
 def test_ros_arguments_still_reach_rcl():
     """An unknown ``-p`` reaches the node: it stops naming it (see unknown_parameters)."""
-    environment = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='OFF', ROS_DOMAIN_ID='80')
+    environment = dict(os.environ, **discovery_variables(80))
     result = run('controller_node', *rig_arguments('x:=1'), environment=environment)
     assert result.returncode == 2, result.stderr
     assert "'x' on the command line ('-p x:=1')" in result.stderr
 
 
-@pytest.mark.ros
 def test_help_after_ros_arguments_is_refused_by_rcl():
-    environment = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='OFF', ROS_DOMAIN_ID='80')
+    environment = dict(os.environ, **discovery_variables(80))
     result = run('controller_node', '--ros-args', '--help', environment=environment)
     assert result.returncode == 2
     assert "cannot start: unknown ROS arguments ['--help']" in result.stderr

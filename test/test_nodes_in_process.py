@@ -11,7 +11,7 @@ from geometry_msgs.msg import PointStamped, Twist
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
-from ros_harness import isolate_dds, rig_arguments, RosSession
+from ros_harness import rig_arguments
 from std_srvs.srv import Trigger
 
 from visual_tracking.nodes.camera_node import CameraNode
@@ -20,21 +20,19 @@ from visual_tracking.nodes.messages import stamp_to_seconds
 from visual_tracking.nodes.sim_robot_node import SimRobotNode
 from visual_tracking.nodes.trajectory_node import TrajectoryNode
 
-pytestmark = pytest.mark.ros
+pytestmark = pytest.mark.ros(domain_id=61)
 
 
 @pytest.fixture
-def rig():
-    isolate_dds(61)
-    session = RosSession()
+def rig(ros_session):
+    session = ros_session
     simulator = session.add(SimRobotNode(
         context=session.context, cli_args=rig_arguments('real_time_factor:=0.0')))
     camera = session.add(CameraNode(context=session.context, cli_args=rig_arguments()))
     trajectory = session.add(TrajectoryNode(context=session.context, cli_args=rig_arguments()))
     controller = session.add(ControllerNode(context=session.context, cli_args=rig_arguments()))
     probe = session.add(session_probe(session))
-    yield session, simulator, camera, trajectory, controller, probe
-    session.close()
+    return session, simulator, camera, trajectory, controller, probe
 
 
 def session_probe(session):

@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 from visual_tracking.core.camera import GroundPlaneCamera, homography_from_camera, intrinsic_matrix
-from visual_tracking.nodes.camera_node import CAMERA_PARAMETERS, CameraNode
 from visual_tracking.vision.pipeline import MarkerPipeline, PipelineConfig
 from visual_tracking.vision.render import SceneRenderer, TwoColourMarker
 
@@ -52,7 +51,9 @@ def test_position_fraction_moves_the_point_along_the_rear_to_front_vector(fracti
                                atol=1e-9)
 
 
+@pytest.mark.ros
 def test_the_camera_node_passes_position_fraction_to_the_pipeline():
+    from visual_tracking.nodes.camera_node import CAMERA_PARAMETERS, CameraNode
     values = {spec.name: spec.default for spec in CAMERA_PARAMETERS}
     values.update(marker_type='two_colour', position_fraction=0.8, homography=None)
     pipeline = MarkerPipeline(CameraNode._pipeline_config(values))

@@ -12,7 +12,7 @@ import sys
 
 import pytest
 from rclpy.parameter import Parameter
-from ros_harness import isolate_dds, rig_arguments, RosSession
+from ros_harness import discovery_variables, rig_arguments
 
 from visual_tracking.nodes.camera_node import CameraNode
 from visual_tracking.nodes.controller_node import ControllerNode
@@ -20,19 +20,17 @@ from visual_tracking.nodes.sim_robot_node import SimRobotNode
 from visual_tracking.paths import config_file
 import yaml
 
-pytestmark = pytest.mark.ros
-
 #: Where the console scripts are: next to this interpreter (pip install into the venv).
 BIN = Path(sys.executable).parent
 DOMAIN = 81
+pytestmark = pytest.mark.ros(domain_id=DOMAIN)
 RIG_HOMOGRAPHY = yaml.safe_load(config_file('sim_rig.yaml').read_text())['/**'][
     'ros__parameters']['homography']
 
 
 def start(node, *arguments):
     """Run a node's console script on a private domain until it ends (60 s at most)."""
-    environment = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='OFF',
-                       ROS_DOMAIN_ID=str(DOMAIN))
+    environment = dict(os.environ, **discovery_variables(DOMAIN))
     return subprocess.run([str(BIN / node), *arguments], env=environment, capture_output=True,
                           text=True, timeout=60)
 
@@ -69,22 +67,14 @@ def test_every_problem_is_reported_at_once():
     assert 'rejoin.policy must be one of' in result.stderr
 
 
-@pytest.fixture
-def session():
-    isolate_dds(DOMAIN)
-    session = RosSession()
-    yield session
-    session.close()
-
-
 @pytest.mark.parametrize('node_class', [ControllerNode, SimRobotNode, CameraNode])
-def test_with_the_rig_file_each_node_starts_with_its_homography(session, node_class):
-    node = session.add(node_class(context=session.context, cli_args=rig_arguments()))
+def test_with_the_rig_file_each_node_starts_with_its_homography(ros_session, node_class):
+    node = ros_session.add(node_class(context=ros_session.context, cli_args=rig_arguments()))
     assert list(node.get_parameter('homography').value) == RIG_HOMOGRAPHY
 
 
-def test_camera_without_homography_starts_and_refuses_marker_height_until_given(session):
-    camera = session.add(CameraNode(context=session.context))
+def test_camera_without_homography_starts_and_refuses_marker_height_until_given(ros_session):
+    camera = ros_session.add(CameraNode(context=ros_session.context))
     assert camera.parameters['homography'] is None
     result = camera.set_parameters([Parameter('marker_height', value=0.05)])[0]
     assert not result.successful

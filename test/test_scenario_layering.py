@@ -29,8 +29,10 @@ def imported_modules(module: str) -> list[str]:
     return json.loads(result.stdout.strip().splitlines()[-1])
 
 
-@pytest.mark.parametrize('module', ['visual_tracking.scenario',
-                                    'visual_tracking.nodes.trajectory_node'])
+@pytest.mark.parametrize('module', [
+    'visual_tracking.scenario',
+    pytest.param('visual_tracking.nodes.trajectory_node', marks=pytest.mark.ros),  # loads rclpy
+])
 def test_trajectory_readers_import_neither_simulator_nor_controller(module):
     loaded = imported_modules(module)
     assert module in loaded

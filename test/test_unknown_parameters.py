@@ -209,33 +209,24 @@ def test_check_node_parameters_raises_on_errors_and_logs_shared_ones(tmp_path):
     assert len(quiet.logger.warnings) == 1
 
 
-@pytest.mark.ros
-def test_the_section_rules_agree_with_rclpy(tmp_path, monkeypatch):
+@pytest.mark.ros(domain_id=76)
+def test_the_section_rules_agree_with_rclpy(tmp_path, ros_session):
     """Each section holds one parameter: rclpy gives the node exactly those we match."""
-    import rclpy
-    from rclpy.context import Context
     from rclpy.node import Node
-    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'OFF')
-    monkeypatch.setenv('ROS_DOMAIN_ID', '76')
     sections = ['controller_node', '/controller_node', '/r1/controller_node', '/**', '/r1/*',
                 '/*', '/**/controller_node', '/*/controller_node', '/r1/**', 'r1/controller_node']
     path = write(tmp_path, ''.join(f'{section}:\n  ros__parameters:\n    p{index}: 1\n'
                                    for index, section in enumerate(sections)))
-    context = Context()
-    rclpy.init(context=context, args=[])
-    try:
-        for namespace in ('', '/r1', '/r1/a'):
-            node = Node('controller_node', namespace=namespace, context=context,
-                        cli_args=['--ros-args', '--params-file', path])
-            try:
-                name = node.get_fully_qualified_name()
-                expected = {f'p{index}' for index, section in enumerate(sections)
-                            if section_matches(section, name)}
-                assert set(node._parameter_overrides) == expected, name
-            finally:
-                node.destroy_node()
-    finally:
-        context.try_shutdown()
+    for namespace in ('', '/r1', '/r1/a'):
+        node = Node('controller_node', namespace=namespace, context=ros_session.context,
+                    cli_args=['--ros-args', '--params-file', path])
+        try:
+            name = node.get_fully_qualified_name()
+            expected = {f'p{index}' for index, section in enumerate(sections)
+                        if section_matches(section, name)}
+            assert set(node._parameter_overrides) == expected, name
+        finally:
+            node.destroy_node()
 
 
 # --- the four nodes, started as `ros2 run` would -------------------------------------------

@@ -12,6 +12,7 @@ Conventions
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -23,6 +24,21 @@ _MAX_CONDITION = 1e12
 
 #: Below this ``|f x e_z|`` (sine of the angle to the vertical) the optical axis is vertical.
 _VERTICAL_AXIS = 1e-9
+
+
+class JacobianEntries(NamedTuple):
+    """``F`` (px/m) and ``dF/dt`` (px/(m s)) row-major, and the floor velocity (m/s)."""
+
+    f00: float
+    f01: float
+    f10: float
+    f11: float
+    rate00: float
+    rate01: float
+    rate10: float
+    rate11: float
+    floor_dx: float
+    floor_dy: float
 
 
 class HomographyError(ValueError):
@@ -144,7 +160,7 @@ class GroundPlaneCamera:
         return (np.array(entries[:4]).reshape(2, 2), np.array(entries[4:8]).reshape(2, 2))
 
     def jacobian_entries(self, image_point: np.ndarray,
-                         image_velocity: np.ndarray) -> tuple[float, ...]:
+                         image_velocity: np.ndarray) -> JacobianEntries:
         """
         Row-major entries of ``F`` and ``dF/dt``, then ``F^{-1} pdot``, for the control step.
 
@@ -165,12 +181,12 @@ class GroundPlaneCamera:
         floor_dx = (f11 * du - f01 * dv) / determinant
         floor_dy = (f00 * dv - f10 * du) / determinant
         depth_rate = h20 * floor_dx + h21 * floor_dy
-        return (f00, f01, f10, f11,
-                (-du * h20 - f00 * depth_rate) * inverse_depth,
-                (-du * h21 - f01 * depth_rate) * inverse_depth,
-                (-dv * h20 - f10 * depth_rate) * inverse_depth,
-                (-dv * h21 - f11 * depth_rate) * inverse_depth,
-                floor_dx, floor_dy)
+        return JacobianEntries(f00, f01, f10, f11,
+                               (-du * h20 - f00 * depth_rate) * inverse_depth,
+                               (-du * h21 - f01 * depth_rate) * inverse_depth,
+                               (-dv * h20 - f10 * depth_rate) * inverse_depth,
+                               (-dv * h21 - f11 * depth_rate) * inverse_depth,
+                               floor_dx, floor_dy)
 
     def floor_velocity(self, image_point: np.ndarray, image_velocity: np.ndarray) -> np.ndarray:
         """Floor velocity ``[xdot, ydot]`` in m/s of an image motion: ``F^{-1} pdot`` (eq 7)."""

@@ -87,8 +87,9 @@ def with_settings(defaults: Config, values: Mapping[str, Any]) -> Config:
     """
     Return ``defaults`` with the settings in ``values`` (by field name) replaced.
 
-    Values are converted to the field's type (lists to tuples, integers to floats where the
-    field is a float); check them first with :meth:`Setting.reason_to_refuse`.
+    Values are converted to the field's type (lists to tuples of the default's element
+    types, integers to floats where the field is a float); check them first with
+    :meth:`Setting.reason_to_refuse`.
     """
     converted = {}
     for item, _ in settings_of(type(defaults)):
@@ -96,7 +97,8 @@ def with_settings(defaults: Config, values: Mapping[str, Any]) -> Config:
             continue
         value, default = values[item.name], getattr(defaults, item.name)
         if isinstance(default, tuple):
-            value = tuple(float(number) for number in value)
+            kind = type(default[0]) if default else float
+            value = tuple(kind(number) for number in value)
         elif isinstance(default, float):
             value = float(value)
         converted[item.name] = value

@@ -7,7 +7,10 @@ starts at a clock time, and the controller ticks on its own timer. It owns every
 keeps the robot safe (no ROS here, so the rules are tested without DDS):
 
 * **Timing.** A measurement is used at its capture time (its delay comes from its stamp, so a
-  delay that varies frame to frame is compensated). Stamps not newer than the newest one
+  delay that varies frame to frame is compensated). The controller's sample grid starts
+  with the reference; ``aligned``, it is shifted at each (re)start to the tick that starts
+  it, so that ticks that come with the camera's frames (not a timer) fall on the grid and
+  each command is predicted to the instant it is applied. Stamps not newer than the newest one
   (out of order, duplicated) and stamps from the future are dropped and counted.
 * **Outliers.** A measurement whose innovation has a squared Mahalanobis distance above
   ``gate_mahalanobis`` (chi-square, 2 dof), or that implies an image speed above
@@ -53,6 +56,8 @@ from dataclasses import dataclass, field
 from enum import Enum
 import math
 from typing import Optional
+
+import numpy as np
 
 from visual_tracking.core.bezier import Reference
 from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
@@ -129,7 +134,7 @@ class Output:
     sample: Optional[int] = None
     step: Optional[ControlStep] = None
     transition: Optional[TransitionReference] = None
-    """Set on the tick that planned a transition (reference time, s; see ``start_time``)."""
+    """Set on the tick that planned a transition (controller time, s; see ``grid_origin``)."""
 
 
 @dataclass
@@ -169,14 +174,29 @@ MAX_PIXEL_COORDINATE = 1e6
 MAX_CLOCK_SECONDS = 1e14
 
 
+class ShiftedReference:
+    """``reference`` read ``offset`` s ahead: ``evaluate(t) = reference.evaluate(t + offset)``."""
+
+    def __init__(self, reference: Reference, offset: float) -> None:
+        self.reference = reference
+        self.offset = offset
+        self.duration = reference.duration - offset
+
+    def evaluate(self, time: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Position, velocity and acceleration at ``time + offset`` of the reference."""
+        return self.reference.evaluate(np.asarray(time, dtype=float) + self.offset)
+
+
 class TrackingSupervisor:
     """Runs the visual servo loop on clock time with the safety rules of the module doc."""
 
     def __init__(self, camera: GroundPlaneCamera, config: ControllerConfig = ControllerConfig(),
                  limits: CommandLimits = CommandLimits(),
                  safety: SafetyConfig = SafetyConfig(),
-                 rejoin: RejoinConfig = RejoinConfig()) -> None:
+                 rejoin: RejoinConfig = RejoinConfig(), aligned: bool = False) -> None:
         self.camera = camera
+        self.aligned = aligned
+        self._offset = 0.0
         self.config = config
         self.limits = limits
         self.safety = safety
@@ -266,37 +286,41 @@ class TrackingSupervisor:
         if self._paused_at is not None:
             # Pause policy: the reference clock stands still until tracking resumes.
             self.start_time = now - self._paused_at
-        sample = self._sample_at(now)
-        if sample < 0:
+        reference_time = now - self.start_time
+        reference_sample = round(reference_time / self.config.sample_time)
+        if reference_sample < 0:
             return self._stop_or_idle(State.WAITING_FOR_START)
-        if sample * self.config.sample_time > self.reference.duration:
+        if reference_sample * self.config.sample_time > self.reference.duration:
             self._forget_controller()
             return self._stop_or_idle(State.FINISHED)
         fresh = self._newest is not None and (
             now - self._newest.stamp <= self.safety.measurement_timeout)
         if not fresh:
-            return self._lose(State.MEASUREMENT_TIMEOUT, sample)
+            return self._lose(State.MEASUREMENT_TIMEOUT, now)
         transition = None
         if self.controller is None:
             if self._resume_after is not None and self._newest.stamp <= self._resume_after:
                 return self._stop(State.MARKER_LOST)
-            transition = self._begin(sample)
+            transition = self._begin(now)
             if self.controller is None:
                 return self._stop(State.START_OUTSIDE_VIEW)
-        if self._feed(sample):
+        sample = round((now - self.grid_origin) / self.config.sample_time)
+        if self._feed(sample, now):
             self._ticks_blind = 0
         else:
             self._ticks_blind += 1
         if self._ticks_blind > self.safety.coast_samples:
-            return self._lose(State.MARKER_LOST, sample)
+            return self._lose(State.MARKER_LOST, now)
         if transition is None:
             transition = self._rejoin_if_far(sample, now)
         output = self._control(sample, State.COASTING if self._ticks_blind else State.TRACKING)
         output.transition = transition
         return output
 
-    def _sample_at(self, now: float) -> int:
-        return round((now - self.start_time) / self.config.sample_time)
+    @property
+    def grid_origin(self) -> float:
+        """Clock time (s) of sample 0 of the controller's grid (its reference time 0)."""
+        return self.start_time + self._offset
 
     def _forget_controller(self) -> None:
         if self.controller is not None:
@@ -304,16 +328,16 @@ class TrackingSupervisor:
         self.controller = None
         self._last_sample = None
 
-    def _lose(self, state: State, sample: int) -> Output:
+    def _lose(self, state: State, now: float) -> Output:
         """Stop tracking; resume only with a measurement newer than any seen so far."""
         if self.controller is not None and self.rejoin.policy == 'pause':
-            self._paused_at = sample * self.config.sample_time
+            self._paused_at = now - self.start_time
         self._forget_controller()
         if self._newest is not None:
             self._resume_after = self._newest.stamp
         return self._stop(state)
 
-    def _begin(self, sample: int) -> Optional[TransitionReference]:
+    def _begin(self, now: float) -> Optional[TransitionReference]:
         """
         Start the controller from the newest measurement (at rest before, or resuming).
 
@@ -323,13 +347,20 @@ class TrackingSupervisor:
         reference's.
         """
         latest = self._newest
-        time = sample * self.config.sample_time
+        sample_time = self.config.sample_time
+        reference_time = now - self.start_time
+        sample = round(reference_time / sample_time)
+        self._offset = 0.0
+        reference = self.reference
+        if self.aligned:
+            sample = math.floor(reference_time / sample_time)
+            self._offset = reference_time - sample * sample_time
+            reference = ShiftedReference(self.reference, self._offset)
         try:
             heading = self._heading if latest.heading is None else self.camera.floor_heading(
                 latest.position, latest.heading)
-            far = self._trigger.far_from(self.reference, time, latest.position)
-            controller = VisualServoController(self.camera, self.reference, self.config,
-                                               self.limits)
+            far = self._trigger.far_from(self.reference, reference_time, latest.position)
+            controller = VisualServoController(self.camera, reference, self.config, self.limits)
             controller.start(latest.position, sample, heading, self._command, at_rest=far)
         except (HomographyError, ValueError):
             self.counters.count('start_outside_view')
@@ -345,7 +376,7 @@ class TrackingSupervisor:
         self._paused_at = None
         if not far:
             return None
-        self._trigger.mark(self.start_time + time)
+        self._trigger.mark(now)
         return self._plan(sample)
 
     def _rejoin_if_far(self, sample: int, now: float) -> Optional[TransitionReference]:
@@ -365,22 +396,26 @@ class TrackingSupervisor:
         self.counters.count('rejoin')
         return self.controller.transition
 
-    def _feed(self, sample: int) -> bool:
+    def _feed(self, sample: int, now: float) -> bool:
         """
         Correct the estimator with every measurement captured up to this sample's time.
 
         Returns whether any was used (a re-anchor counts as used). Each is screened against
         the estimate first (:mod:`visual_tracking.core.reanchor`): one that disagrees is an
         outlier, dropped once the gate is warm, and a consistent run of them re-anchors.
+        ``aligned``, the tick comes with a frame whose arrival jitters about its grid instant:
+        every measurement captured by ``now`` is used, one captured after the grid instant
+        (by at most that jitter) as if at it.
         """
-        sample_time = self.config.sample_time
-        horizon = self.start_time + sample * sample_time + 1e-9
+        origin = self.grid_origin
+        grid_time = sample * self.config.sample_time
+        horizon = (now if self.aligned else origin + grid_time) + 1e-9
         ready = [m for m in self._pending if m.stamp <= horizon]
         self._pending = [m for m in self._pending if m.stamp > horizon]
         controller = self.controller
         used = False
         for measurement in ready:
-            time = measurement.stamp - self.start_time
+            time = min(measurement.stamp - origin, grid_time)
             screening = self._screen.screen(controller, time, measurement.position)
             if screening is Screening.RE_ANCHORED:
                 self.counters.count('re_anchor')

@@ -1,14 +1,18 @@
 """
 ``vt-bench-latency``: time from an image's capture stamp to the ``cmd_vel`` it leads to.
 
-Real nodes in one process, talking over DDS: a source publishes 640x480 frames of the
-robot moving along the reference (rendered as the simulated rig renders them), stamped
-when they are made; ``camera_node`` detects the marker and publishes ``marker_pose``;
-``controller_node`` runs its control step as soon as a measurement arrives (the timer
-normally adds up to one sample time of waiting, reported separately); a probe receives
-``cmd_vel``. Per frame: stamp -> ``cmd_vel`` received, median and 99th percentile. Every
-other frame skips the raw image on DDS and is handed to ``camera_node`` as a frame it
-captured itself, which is what it does with a local camera (``source:=0``).
+The shipped nodes in one process, talking over DDS, configured only through their
+parameters: a source publishes 640x480 frames of the robot moving along the reference
+(rendered as the simulated rig renders them) at ``--rate``, stamped when they are made, and
+the reference on ``reference`` (latched) as trajectory_node does; ``camera_node`` detects the
+marker and publishes ``marker_pose``; ``controller_node`` runs with ``sample_time`` = the frame
+period, once with ``control_trigger: measurement`` (a step on each marker_pose) and once with
+``control_trigger: timer`` (a step every sample: the wait for the timer is part of the
+figure). A probe receives ``cmd_vel``. Per mode: capture stamp -> the first ``cmd_vel``
+received after the controller took the frame, median and 95th percentile, and the
+controller's own image age at command. Every other frame skips the raw image on DDS and is
+handed to ``camera_node.process_frame``, which is what the node does with a frame it captured
+itself (``source:=0``).
 """
 
 from __future__ import annotations
@@ -42,41 +46,32 @@ def _frames(count: int, rate: float):
         yield time_s, renderer.render([floor[0], floor[1], heading], DiscMarker()).image
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Print latency figures; ``--json OUT`` writes them."""
-    parser = argparse.ArgumentParser(prog='vt-bench-latency',
-                                     description=__doc__.strip().splitlines()[0])
-    parser.add_argument('--frames', type=int, default=300)
-    parser.add_argument('--rate', type=float, default=20.0, help='frames per second')
-    parser.add_argument('--json', metavar='OUT')
-    args = parser.parse_args(argv)
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'
-    os.environ.setdefault('ROS_DOMAIN_ID', '97')
+def _run(trigger: str, frames: int, rate: float) -> dict:
+    """Run the nodes with ``control_trigger: trigger``; latencies (s) by path, image ages."""
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
     from sensor_msgs.msg import Image
+    from trajectory_msgs.msg import MultiDOFJointTrajectory
 
     from visual_tracking.nodes.camera_node import CameraNode
-    from visual_tracking.nodes.controller_node import ControllerNode
+    from visual_tracking.nodes.controller_node import ControllerNode, LATCHED
     from visual_tracking.nodes.messages import (image_message, reference_message,
                                                 seconds_to_stamp)
+    from visual_tracking.sim.scenario import load_scenario
 
-    class ImmediateController(ControllerNode):
-        """The controller node with its control step run on each measurement."""
-
-        def _on_marker(self, message) -> None:
-            super()._on_marker(message)
-            self._on_tick()
-
-    rig = ['--ros-args', '--params-file', str(config_file('sim_rig.yaml')),
-           '-p', 'use_sim_time:=false']
+    rig = ['--ros-args', '--params-file', str(config_file('sim_rig.yaml'))]
+    # Overrides, not -p: the rig file's own values for a node win over -p.
+    wall_clock = [Parameter('use_sim_time', value=False)]
     context = Context()
     rclpy.init(context=context)
-    camera = CameraNode(context=context, cli_args=rig)
-    controller = ImmediateController(context=context, cli_args=rig)
+    camera = CameraNode(context=context, cli_args=rig, parameter_overrides=wall_clock)
+    controller = ControllerNode(context=context, cli_args=rig, parameter_overrides=wall_clock + [
+        Parameter('sample_time', value=1.0 / rate), Parameter('control_trigger', value=trigger)])
     source = rclpy.create_node('latency_source', context=context)
     images = source.create_publisher(Image, 'image_raw', 5)
+    references = source.create_publisher(MultiDOFJointTrajectory, 'reference', LATCHED)
     received: list[float] = []
     source.create_subscription(Twist, 'cmd_vel', lambda _: received.append(time.perf_counter()),
                                10)
@@ -87,53 +82,75 @@ def main(argv: Sequence[str] | None = None) -> int:
     def clock_now() -> float:
         return source.get_clock().now().nanoseconds * 1e-9
 
-    from visual_tracking.sim.scenario import load_scenario
     reference = load_scenario(config_file('paper_scenario.yaml')).experiment.reference
     start = clock_now() + 0.5
     knots = np.arange(0.0, reference.duration + 1e-9, 0.05)
-    controller._on_reference(reference_message(reference, knots, seconds_to_stamp(start),
-                                               'camera'))
-    over_dds, local_camera, in_process = [], [], []
-    pipeline = camera.pipeline
-    for index, (offset, image) in enumerate(_frames(args.frames, args.rate)):
+    references.publish(reference_message(reference, knots, seconds_to_stamp(start), 'camera'))
+    latencies: dict[str, list[float]] = {'image_raw_over_dds': [], 'local_camera': []}
+    detection: list[float] = []
+    for index, (offset, image) in enumerate(_frames(frames, rate)):
         while clock_now() < start + offset:
             executor.spin_once(timeout_sec=0.001)
-        before = len(received)
         stamp_wall, stamp = time.perf_counter(), seconds_to_stamp(clock_now())
+        taken = controller.timing.commands
         if index % 2 == 0:
             images.publish(image_message(image, stamp, 'camera'))
-            latencies = over_dds
+            path = 'image_raw_over_dds'
         else:
-            # What camera_node does with a frame it captured itself (source:=0).
-            camera._process(image, stamp)
-            latencies = local_camera
+            camera.process_frame(image, stamp)
+            path = 'local_camera'
+        # The frame is taken when the controller commands from it (its image age is then at
+        # most the time since the stamp); that command is the next cmd_vel the probe receives,
+        # as the probe's callback runs in a later spin of the same executor.
         deadline = stamp_wall + 0.5
-        while len(received) == before and time.perf_counter() < deadline:
-            executor.spin_once(timeout_sec=0.005)
-        if len(received) > before and index >= 10:
-            latencies.append(received[before] - stamp_wall)
+        before = None
+        while time.perf_counter() < deadline:
+            executor.spin_once(timeout_sec=0.001)
+            timing = controller.timing
+            if before is None and timing.commands > taken and (
+                    timing.latest_age <= time.perf_counter() - stamp_wall + 1e-3):
+                before = len(received)
+            if before is not None and len(received) > before:
+                if index >= 10:
+                    latencies[path].append(received[before] - stamp_wall)
+                break
         begin = time.perf_counter()
-        pipeline.process(image)
-        in_process.append(time.perf_counter() - begin)
+        camera.pipeline.process(image)
+        detection.append(time.perf_counter() - begin)
+    ages = list(controller.timing.image_ages)  # the last ones: the run has settled
     executor.shutdown()
     for node in (camera, controller, source):
         node.destroy_node()
     context.try_shutdown()
-    if not over_dds or not local_camera:
-        print('vt-bench-latency: no cmd_vel was received')
-        return 1
-    figures = {'frames': len(over_dds) + len(local_camera),
-               'timer_wait_up_to_ms': controller.parameters['sample_time'] * 1e3}
-    for name, values, label in (
-            ('image_raw_over_dds', over_dds, 'image_raw over DDS -> camera_node'),
-            ('local_camera', local_camera, 'frame captured in camera_node (source:=0)'),
-            ('detection_alone', in_process, 'detection alone, in the capturing process')):
-        median, p99 = np.median(values) * 1e3, np.percentile(values, 99) * 1e3
-        figures[f'{name}_median_ms'], figures[f'{name}_p99_ms'] = float(median), float(p99)
-        print(f'{label}: median {median:.2f} ms, p99 {p99:.2f} ms over {len(values)} frames')
-    print('(the first two: capture stamp -> cmd_vel received, through camera_node and '
-          'controller_node with the control step run on arrival; add up to '
-          f"{figures['timer_wait_up_to_ms']:.0f} ms of waiting for the controller's timer)")
+    return {**latencies, 'image_age_at_command': ages, 'detection_alone': detection}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Print latency figures for both trigger modes; ``--json OUT`` writes them."""
+    parser = argparse.ArgumentParser(prog='vt-bench-latency',
+                                     description=__doc__.strip().splitlines()[0])
+    parser.add_argument('--frames', type=int, default=300)
+    parser.add_argument('--rate', type=float, default=20.0, help='frames per second')
+    parser.add_argument('--json', metavar='OUT')
+    args = parser.parse_args(argv)
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'
+    os.environ.setdefault('ROS_DOMAIN_ID', '97')
+    figures: dict[str, float] = {'frames': args.frames, 'rate_hz': args.rate}
+    for trigger in ('measurement', 'timer'):
+        results = _run(trigger, args.frames, args.rate)
+        if not results['image_raw_over_dds'] or not results['local_camera']:
+            print(f'vt-bench-latency: no cmd_vel was received ({trigger} mode)')
+            return 1
+        for name, values in results.items():
+            if name == 'detection_alone' and trigger == 'timer':
+                continue
+            median, p95 = np.median(values) * 1e3, np.percentile(values, 95) * 1e3
+            key = name if name == 'detection_alone' else f'{trigger}_{name}'
+            figures[f'{key}_median_ms'], figures[f'{key}_p95_ms'] = float(median), float(p95)
+            print(f'{key.replace("_", " ")}: median {median:.2f} ms, p95 {p95:.2f} ms '
+                  f'over {len(values)}')
+    print('(capture stamp -> cmd_vel received through camera_node and controller_node as '
+          'shipped; timer mode includes the wait for the control timer)')
     print(json.dumps(figures))
     if args.json:
         Path(args.json).write_text(json.dumps(figures, indent=2))

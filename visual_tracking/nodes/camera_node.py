@@ -14,31 +14,31 @@ marker, or one that is not a usable image, publishes nothing and is logged with 
 
 from __future__ import annotations
 
+from dataclasses import replace
 import math
-from typing import Optional
 
+from builtin_interfaces.msg import Time
 import cv2
 from geometry_msgs.msg import PoseWithCovarianceStamped
 import numpy as np
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Image
 
 from visual_tracking.nodes.messages import image_message, marker_pose_message
-from visual_tracking.nodes.parameters import declare, homography_spec, ParameterSpec
+from visual_tracking.nodes.parameters import (declare, homography_spec, ParameterSpec,
+                                              settings_from, settings_specs)
 from visual_tracking.nodes.runner import spin_node
 from visual_tracking.vision.image_conversion import image_fields_to_bgr, ImageFormatError
-from visual_tracking.vision.pipeline import MARKER_TYPES, MarkerPipeline, PipelineConfig
+from visual_tracking.vision.pipeline import MarkerPipeline, PipelineConfig
 from visual_tracking.vision.result import Detection
 
 
-def _check_marker_type(value: str) -> Optional[str]:
-    return None if value in MARKER_TYPES else (
-        f'marker_type must be one of {", ".join(MARKER_TYPES)}, got {value!r}')
-
-
-_DEFAULTS = PipelineConfig()
+#: What a pipeline parameter needs beyond its setting: the pipeline takes any distortion
+#: length cv2 accepts and checks it itself, so the parameter has no fixed length.
+_PIPELINE_RULES = {'distortion': {'length': None}}
+#: The pipeline's settings under their own names, and what only this node has: the frame
+#: source, the frame id, the debug image and the floor homography (for ``marker_height``).
 CAMERA_PARAMETERS = [
     ParameterSpec('source', 'topic', "'topic' to subscribe image_raw, else an OpenCV capture "
                   'source: device index, video file or URL', read_only=True),
@@ -47,52 +47,11 @@ CAMERA_PARAMETERS = [
     ParameterSpec('frame_id', 'camera', 'frame_id of marker_pose (and of captured frames)',
                   read_only=True),
     ParameterSpec('publish_debug_image', False, 'publish debug_image with the detection'),
-    ParameterSpec('marker_type', _DEFAULTS.marker_type, 'colour_patch | two_colour | aruco',
-                  read_only=True, check=_check_marker_type),
-    ParameterSpec('hsv_min', list(_DEFAULTS.hsv_min), 'lower HSV bound [hue 0-179, sat, val] '
-                  'of the (front) patch; hue min > max wraps through red', 0, 255, length=3),
-    ParameterSpec('hsv_max', list(_DEFAULTS.hsv_max), 'upper HSV bound of the (front) patch',
-                  0, 255, length=3),
-    ParameterSpec('rear_hsv_min', list(_DEFAULTS.rear_hsv_min), 'lower HSV bound of the rear '
-                  'patch (two_colour)', 0, 255, length=3),
-    ParameterSpec('rear_hsv_max', list(_DEFAULTS.rear_hsv_max), 'upper HSV bound of the rear '
-                  'patch (two_colour)', 0, 255, length=3),
-    ParameterSpec('max_separation_px', _DEFAULTS.max_separation_px, 'largest distance of the '
-                  'two patches (px)', 1.0, 1e5),
-    ParameterSpec('position_fraction', _DEFAULTS.position_fraction, "two_colour: the robot's "
-                  'point is rear + position_fraction * (front - rear) of the patch centroids: '
-                  '0.5 the midpoint (patches symmetric about it), 0 the rear, 1 the front '
-                  'patch; outside 0..1 beyond a patch', -1.0, 2.0),
-    ParameterSpec('min_area_px', _DEFAULTS.min_area_px, 'smallest patch area (px)', 1.0, 1e8),
-    ParameterSpec('max_area_px', _DEFAULTS.max_area_px, 'largest patch area (px)', 1.0, 1e8),
-    ParameterSpec('min_fill_ratio', _DEFAULTS.min_fill_ratio, 'patch area over its bounding '
-                  'box area, at least', 0.0, 1.0),
-    ParameterSpec('max_elongation', _DEFAULTS.max_elongation, 'patch elongation, at most', 1.0,
-                  1e3),
-    ParameterSpec('open_px', _DEFAULTS.open_px, 'morphological opening kernel (px, 0: off)',
-                  0, 51),
-    ParameterSpec('coarse_factor', _DEFAULTS.coarse_factor, 'shrink factor of the full-frame '
-                  'search (below the marker diameter in px)', 1, 16),
-    ParameterSpec('aruco_dictionary', _DEFAULTS.aruco_dictionary, 'cv2.aruco dictionary name'),
-    ParameterSpec('aruco_id', _DEFAULTS.aruco_id, 'ArUco id to track (-1: any)', -1, 100000),
-    ParameterSpec('tracking', _DEFAULTS.tracking, 'search a window around the last detection '
-                  'first'),
-    ParameterSpec('motion_margin_px', _DEFAULTS.motion_margin_px, 'tracking window margin '
-                  'for motion between frames (px)', 0.0, 1e4),
-    ParameterSpec('undistort', _DEFAULTS.undistort, 'undistort detected points with '
-                  'camera_matrix and distortion'),
-    ParameterSpec('camera_matrix', list(_DEFAULTS.camera_matrix), 'intrinsic matrix, '
-                  'row-major (px)', length=9),
-    ParameterSpec('distortion', list(_DEFAULTS.distortion), 'OpenCV distortion coefficients '
-                  'k1 k2 p1 p2 k3'),
-    ParameterSpec('marker_height', _DEFAULTS.marker_height, 'marker height above the floor (m);'
-                  ' needs homography and camera_centre', 0.0, 10.0),
+    *(replace(spec, **_PIPELINE_RULES.get(spec.name, {}))
+      for spec in settings_specs(PipelineConfig)),
     homography_spec('(for marker_height: the floor point below the marker)',
                     required='when marker_height > 0'),
-    ParameterSpec('camera_centre', list(_DEFAULTS.camera_centre), 'camera centre above the '
-                  'floor x, y, z (m) (for marker_height)', length=3),
 ]
-_PIPELINE_KEYS = tuple(PipelineConfig.__dataclass_fields__)
 
 
 class CameraNode(Node):
@@ -100,8 +59,8 @@ class CameraNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('camera_node', **kwargs)
-        self.parameters = declare(self, CAMERA_PARAMETERS, self._apply)
-        self.add_on_set_parameters_callback(self._check_pipeline)
+        self.parameters = declare(self, CAMERA_PARAMETERS, self._apply,
+                                  combination=self._pipeline_from)
         self.pipeline = MarkerPipeline(self._pipeline_config(self.parameters))
         self.marker_publisher = self.create_publisher(PoseWithCovarianceStamped, 'marker_pose',
                                                       10)
@@ -122,19 +81,15 @@ class CameraNode(Node):
 
     @staticmethod
     def _pipeline_config(values: dict) -> PipelineConfig:
-        return PipelineConfig(**{key: values[key] for key in _PIPELINE_KEYS})
+        """Build the pipeline's settings from parameter ``values`` (by name)."""
+        return replace(settings_from(PipelineConfig(), values), homography=values['homography'])
 
-    def _check_pipeline(self, parameters):
-        proposed = dict(self.parameters)
-        proposed.update({p.name: p.value for p in parameters if p.name in proposed})
-        try:
-            MarkerPipeline(self._pipeline_config(proposed))
-        except ValueError as error:
-            return SetParametersResult(successful=False, reason=str(error))
-        return SetParametersResult(successful=True)
+    @classmethod
+    def _pipeline_from(cls, values: dict) -> MarkerPipeline:
+        """Build the pipeline the values give; ValueError if they do not go together."""
+        return MarkerPipeline(cls._pipeline_config(values))
 
     def _apply(self, changed: dict) -> None:
-        self.parameters.update(changed)
         self.pipeline = MarkerPipeline(self._pipeline_config(self.parameters))
 
     def _on_image(self, message: Image) -> None:
@@ -144,7 +99,7 @@ class CameraNode(Node):
         except ImageFormatError as error:
             self._missed(f'bad image: {error}')
             return
-        self._process(image, message.header.stamp)
+        self.process_frame(image, message.header.stamp)
 
     def _on_capture(self) -> None:
         stamp = self.get_clock().now().to_msg()
@@ -152,9 +107,10 @@ class CameraNode(Node):
         if not ok:
             self._missed('capture returned no frame')
             return
-        self._process(image, stamp)
+        self.process_frame(image, stamp)
 
-    def _process(self, image: np.ndarray, stamp) -> None:
+    def process_frame(self, image: np.ndarray, stamp: Time) -> None:
+        """Detect the marker in a BGR frame captured at ``stamp`` and publish its pose."""
         self.frames += 1
         detection = self.pipeline.process(image)
         if self.parameters['publish_debug_image']:

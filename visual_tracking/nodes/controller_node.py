@@ -3,9 +3,15 @@ controller_node: image-based visual servoing of the robot (paper, section 3).
 
 Subscribes ``marker_pose`` (geometry_msgs/PoseWithCovarianceStamped, px, stamped with the
 capture time) and ``reference`` (trajectory_msgs/MultiDOFJointTrajectory from
-trajectory_node, latched). Every ``sample_time`` it runs the tracking supervisor (delayed
-Kalman filter, error MPC, compensator, and the safety rules of
-:mod:`visual_tracking.core.supervisor`) and publishes ``cmd_vel`` (geometry_msgs/Twist, or
+trajectory_node, latched). It runs the tracking supervisor (delayed Kalman filter, error MPC,
+compensator, and the safety rules of :mod:`visual_tracking.core.supervisor`) every
+``sample_time`` (``control_trigger: timer``), or as soon as each ``marker_pose`` arrives
+(``control_trigger: measurement``: the measurement is still placed at its capture stamp,
+and the estimate predicted to the instant the command applies). In measurement mode a timer
+remains as watchdog: with no measurement for 1.5 ``sample_time`` it steps on the prediction
+(coasting) and the usual safety rules apply. ``sample_time`` should then be the camera's
+frame period: ``~/status`` reports the measured ``frame_interval`` beside it, and the median
+``image_age_at_command``. It publishes ``cmd_vel`` (geometry_msgs/Twist, or
 TwistStamped with ``publish_twist_stamped``), ``tracking_error`` (geometry_msgs/
 Vector3Stamped: reference minus estimate in px, ``z`` = its norm) and ``~/status``
 (diagnostic_msgs/DiagnosticArray at 1 Hz and on every change of state: the state, the
@@ -24,7 +30,6 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseWithCovarianceStamped, Twist, TwistStamped, Vector3Stamped
 from nav_msgs.msg import Path
 import numpy as np
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -35,6 +40,7 @@ from visual_tracking.core.mpc import ErrorMPC
 from visual_tracking.core.rejoin import RejoinConfig
 from visual_tracking.core.supervisor import (CommandLimits, Output, SafetyConfig, State,
                                              TrackingSupervisor)
+from visual_tracking.core.timing import FrameTiming
 from visual_tracking.nodes.messages import (heading_from_pose, path_message,
                                             reference_from_message, seconds_to_stamp,
                                             stamp_to_seconds)
@@ -44,6 +50,11 @@ from visual_tracking.nodes.runner import spin_node
 
 LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                      reliability=ReliabilityPolicy.RELIABLE)
+CONTROL_TRIGGERS = ('timer', 'measurement')
+#: In measurement mode the watchdog steps after this many sample times without a measurement.
+WATCHDOG_SAMPLES = 1.5
+#: In measurement mode a frame interval this far (relative) from sample_time is warned about.
+FRAME_RATE_TOLERANCE = 0.2
 #: RejoinConfig's settings are parameters ``rejoin.distance``, ``rejoin.policy``, ...
 REJOIN_PREFIX = 'rejoin.'
 
@@ -56,6 +67,11 @@ CONTROLLER_PARAMETERS = [
     *settings_specs(SafetyConfig),
     *settings_specs(CommandLimits),
     *settings_specs(RejoinConfig, REJOIN_PREFIX),
+    ParameterSpec('control_trigger', 'timer', 'timer: step every sample_time; measurement: '
+                  'step on each marker_pose as it arrives (sample_time = the frame period), '
+                  'with a watchdog timer', read_only=True,
+                  check=lambda value: None if value in CONTROL_TRIGGERS else
+                  f'control_trigger must be one of {", ".join(CONTROL_TRIGGERS)}, got {value!r}'),
     ParameterSpec('max_heading_variance', 0.1, 'a marker_pose heading is used if its yaw '
                   'variance is at most this (rad^2)', 0.0, 1e9),
     ParameterSpec('publish_twist_stamped', False, 'publish geometry_msgs/TwistStamped (as '
@@ -70,10 +86,13 @@ class ControllerNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('controller_node', **kwargs)
-        self.parameters = declare(self, CONTROLLER_PARAMETERS, self._apply)
+        self.parameters = declare(self, CONTROLLER_PARAMETERS, self._apply,
+                                  combination=self._controller_from)
         camera = GroundPlaneCamera(np.reshape(self.parameters['homography'], (3, 3)))
-        self.supervisor = TrackingSupervisor(camera, *self._configs(self.parameters))
-        self.add_on_set_parameters_callback(self._check_combination)
+        self._on_arrival = self.parameters['control_trigger'] == 'measurement'
+        # Stepping on each frame, the sample grid is aligned to the frames' arrival.
+        self.supervisor = TrackingSupervisor(camera, *self._configs(self.parameters),
+                                             aligned=self._on_arrival)
         stamped = self.parameters['publish_twist_stamped']
         self.command_publisher = self.create_publisher(
             TwistStamped if stamped else Twist, 'cmd_vel', 10)
@@ -84,7 +103,12 @@ class ControllerNode(Node):
         self.create_subscription(PoseWithCovarianceStamped, 'marker_pose', self._on_marker, 10)
         self.create_subscription(MultiDOFJointTrajectory, 'reference', self._on_reference,
                                  LATCHED)
-        self.timer = self.create_timer(self.parameters['sample_time'], self._on_tick)
+        sample_time = self.parameters['sample_time']
+        # The watchdog checks twice a sample, so it steps within 1.5-2 sample times.
+        self.timer = self.create_timer(sample_time / 2.0 if self._on_arrival else sample_time,
+                                       self._on_timer)
+        self.timing = FrameTiming()
+        self._last_step = -math.inf
         self.last_output: Output | None = None
         self._last_status = -float('inf')
 
@@ -97,30 +121,33 @@ class ControllerNode(Node):
                 settings_from(SafetyConfig(), values),
                 settings_from(RejoinConfig(), values, REJOIN_PREFIX))
 
-    def _check_combination(self, parameters):
-        """Refuse MPC tunings that make no controller (e.g. Q all zero)."""
-        proposed = dict(self.parameters)
-        proposed.update({p.name: p.value for p in parameters if p.name in proposed})
-        config = settings_from(ControllerConfig(), proposed)
-        try:
-            ErrorMPC(config.sample_time, config.horizon, config.state_weight,
-                     config.input_weight, config.reference_model)
-        except ValueError as error:
-            return SetParametersResult(successful=False, reason=str(error))
-        return SetParametersResult(successful=True)
+    @staticmethod
+    def _controller_from(values: dict) -> ErrorMPC:
+        """Build the MPC the values give; ValueError for tunings with no gain (Q all zero)."""
+        config = settings_from(ControllerConfig(), values)
+        return ErrorMPC(config.sample_time, config.horizon, config.state_weight,
+                        config.input_weight, config.reference_model)
 
     def _apply(self, changed: dict) -> None:
         """Take accepted runtime changes; tracking restarts with the new tuning."""
-        self.parameters.update(changed)
         self.supervisor.reconfigure(*self._configs(self.parameters))
         self.get_logger().info(f'parameters changed: {sorted(changed)}')
 
     def _on_marker(self, message: PoseWithCovarianceStamped) -> None:
         position = (message.pose.pose.position.x, message.pose.pose.position.y)
         heading = heading_from_pose(message, self.parameters['max_heading_variance'])
-        if not self.supervisor.add_measurement(stamp_to_seconds(message.header.stamp),
-                                               position, self._now(), heading):
+        stamp = stamp_to_seconds(message.header.stamp)
+        if not self.supervisor.add_measurement(stamp, position, self._now(), heading):
             self.get_logger().debug(f'marker pose dropped: {position}')
+            return
+        self.timing.frame(stamp)
+        if self._on_arrival:
+            self._step()
+
+    def _on_timer(self) -> None:
+        watchdog = WATCHDOG_SAMPLES * self.parameters['sample_time']
+        if not self._on_arrival or self._now() - self._last_step >= watchdog:
+            self._step()
 
     def _on_reference(self, message: MultiDOFJointTrajectory) -> None:
         try:
@@ -136,14 +163,17 @@ class ControllerNode(Node):
             f'reference of {reference.duration:.2f} s ' +
             (f'starts at t = {start:.3f} s' if running else 'stopped'))
 
-    def _on_tick(self) -> None:
+    def _step(self) -> None:
+        """Run the supervisor now and publish what it decides."""
         previous = self.supervisor.state
-        output = self.supervisor.tick(self._now())
+        self._last_step = self._now()
+        output = self.supervisor.tick(self._last_step)
         if self.supervisor.state != previous:
             self._log_transition(previous)
         self.last_output = output
         if output is not None:
             self._publish_command(output)
+            self.timing.command(self._last_step)
             if output.transition is not None:
                 self._publish_transition(output.transition)
         now = self._now()
@@ -167,7 +197,7 @@ class ControllerNode(Node):
     def _publish_transition(self, transition) -> None:
         """Publish the planned transition as a path, every 0.1 s, stamped when it starts."""
         times = np.append(np.arange(transition.start, transition.join, 0.1), transition.join)
-        stamp = seconds_to_stamp(self.supervisor.start_time + transition.start)
+        stamp = seconds_to_stamp(self.supervisor.grid_origin + transition.start)
         self.rejoin_publisher.publish(path_message(transition, times, stamp, self._frame_id))
         duration = transition.join - transition.start
         self.get_logger().info(f'rejoining the reference: a {duration:.2f} s transition')
@@ -205,6 +235,13 @@ class ControllerNode(Node):
         state = self.supervisor.state
         status.level = DiagnosticStatus.OK if state.nominal else DiagnosticStatus.WARN
         status.message = state.value
+        interval, sample_time = self.timing.frame_interval, self.parameters['sample_time']
+        if self._on_arrival and interval is not None and abs(
+                interval - sample_time) > FRAME_RATE_TOLERANCE * sample_time:
+            # Stepping on each frame, the tuning (per sample) is only right at Ts.
+            status.level = DiagnosticStatus.WARN
+            status.message += (f'; frames every {interval * 1e3:.1f} ms, but sample_time is '
+                               f'{sample_time * 1e3:.1f} ms')
         counters = self.supervisor.counters
         status.values = [KeyValue(key='state', value=state.value)] + [
             KeyValue(key=f'{kind}_{reason}', value=str(count))
@@ -215,6 +252,12 @@ class ControllerNode(Node):
             status.values += [KeyValue(key='linear_velocity', value=f'{output.linear_velocity}'),
                               KeyValue(key='angular_velocity',
                                        value=f'{output.angular_velocity}')]
+        status.values.append(KeyValue(key='sample_time',
+                                      value=f"{self.parameters['sample_time']}"))
+        for key, value in (('frame_interval', self.timing.frame_interval),
+                           ('image_age_at_command', self.timing.image_age)):
+            if value is not None:
+                status.values.append(KeyValue(key=key, value=f'{value:.4f}'))
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
         self.status_publisher.publish(array)

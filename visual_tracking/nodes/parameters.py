@@ -195,15 +195,19 @@ def homography_spec(role: str, required: bool | str = True, **rules: Any) -> Par
 
 
 def declare(node: Node, specs: Sequence[ParameterSpec],
-            apply: Optional[Callable[[dict], None]] = None) -> dict:
+            apply: Optional[Callable[[dict], None]] = None,
+            combination: Optional[Callable[[dict], object]] = None) -> dict:
     """
     Declare ``specs`` on ``node`` and return their current values by name.
 
     Values loaded from a parameter file are checked like runtime changes, and a required
     parameter must have been given: otherwise ``ValueError`` names every such parameter, one
     per line, so a node never starts misconfigured. A parameter declared without a value
-    reads as None. Later changes go through the same checks (refused with a reason) and,
-    once accepted, are handed to ``apply`` as a ``{name: value}`` mapping.
+    reads as None. Later changes go through the same checks (refused with a reason); then
+    ``combination``, given all values as they would be, may raise ``ValueError`` to refuse
+    a set that is fine value by value but not together (e.g. weights that give no MPC
+    gain). Once accepted, the returned mapping is updated and the changes are handed to
+    ``apply`` as a ``{name: value}`` mapping.
     """
     by_name = {spec.name: spec for spec in specs}
     for spec in specs:
@@ -223,13 +227,21 @@ def declare(node: Node, specs: Sequence[ParameterSpec],
             reason = spec.reason_to_refuse(parameter.value)
             if reason is not None:
                 return SetParametersResult(successful=False, reason=reason)
+        if combination is not None:
+            proposed = dict(values)
+            proposed.update({p.name: p.value for p in parameters if p.name in by_name})
+            try:
+                combination(proposed)
+            except ValueError as error:
+                return SetParametersResult(successful=False, reason=str(error))
         return SetParametersResult(successful=True)
 
+    def post_set(parameters: list[Parameter]) -> None:
+        changed = {p.name: p.value for p in parameters if p.name in by_name}
+        values.update(changed)
+        if changed and apply is not None:
+            apply(changed)
+
     node.add_on_set_parameters_callback(validate)
-    if apply is not None:
-        def post_set(parameters: list[Parameter]) -> None:
-            changed = {p.name: p.value for p in parameters if p.name in by_name}
-            if changed:
-                apply(changed)
-        node.add_post_set_parameters_callback(post_set)
+    node.add_post_set_parameters_callback(post_set)
     return values

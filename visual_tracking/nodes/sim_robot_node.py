@@ -38,6 +38,8 @@ from visual_tracking.nodes.parameters import (check_homography, declare, homogra
 from visual_tracking.nodes.runner import spin_node
 from visual_tracking.vision.render import DiscMarker, SceneRenderer
 
+#: The rendered marker's defaults are the renderer's own.
+_MARKER = DiscMarker()
 SIM_PARAMETERS = [
     homography_spec('of the simulated camera (the TRUE one)', read_only=True,
                     check=check_homography),
@@ -45,10 +47,10 @@ SIM_PARAMETERS = [
                   length=3, read_only=True),
     ParameterSpec('image_width', 640, 'rendered image width (px)', 8, 8192, read_only=True),
     ParameterSpec('image_height', 480, 'rendered image height (px)', 8, 8192, read_only=True),
-    ParameterSpec('marker_radius', 0.04, 'radius of the colour disc on the robot (m)', 1e-3,
-                  1.0, read_only=True),
-    ParameterSpec('marker_colour_bgr', [40, 40, 210], 'marker colour, 0..255 B, G, R', 0, 255,
-                  length=3, read_only=True),
+    ParameterSpec('marker_radius', _MARKER.radius_m, 'radius of the colour disc on the robot '
+                  '(m)', 1e-3, 1.0, read_only=True),
+    ParameterSpec('marker_colour_bgr', list(_MARKER.colour_bgr), 'marker colour, 0..255 B, G, '
+                  'R', 0, 255, length=3, read_only=True),
     ParameterSpec('render_noise', 2.0, 'pixel noise of the rendered image (grey levels)', 0.0,
                   100.0, read_only=True),
     ParameterSpec('render_blur', 0.7, 'optics blur of the rendered image (px, Gaussian sigma)',
@@ -85,7 +87,8 @@ class SimRobotNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('sim_robot_node', **kwargs)
-        self.parameters = declare(self, SIM_PARAMETERS, self.parameters_changed)
+        # Accepted runtime changes land in self.parameters and act from the next step.
+        self.parameters = declare(self, SIM_PARAMETERS)
         values = self.parameters
         self.camera = GroundPlaneCamera(np.reshape(values['homography'], (3, 3)))
         self.pose = np.array(values['initial_pose'], dtype=float)
@@ -128,10 +131,6 @@ class SimRobotNode(Node):
                               clock=wall)
         if self.owns_clock:
             self._publish_clock()
-
-    def parameters_changed(self, changed: dict) -> None:
-        """Take accepted runtime changes; they act from the next step."""
-        self.parameters.update(changed)
 
     def _clock_seconds(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9

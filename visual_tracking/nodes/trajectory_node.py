@@ -105,7 +105,6 @@ class TrajectoryNode(Node):
         return SetParametersResult(successful=True)
 
     def _apply(self, changed: dict) -> None:
-        self.parameters.update(changed)
         if 'trajectory_file' in changed:
             name = changed['trajectory_file']
             self.reference = self._candidates.pop(name)

@@ -15,6 +15,7 @@ import cv2
 import numpy as np
 
 from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
+from visual_tracking.core.settings import setting
 from visual_tracking.vision.aruco import ArucoMarkerDetector
 from visual_tracking.vision.detection import ColourPatchDetector, ColourPatchParameters
 from visual_tracking.vision.geometry import PointCorrection
@@ -25,46 +26,68 @@ from visual_tracking.vision.tracking import MarkerTracker
 from visual_tracking.vision.two_colour import TwoColourDetector
 
 MARKER_TYPES = ('colour_patch', 'two_colour', 'aruco')
+#: Lengths of distortion vectors cv2.undistortPoints accepts.
+_DISTORTION_LENGTHS = (0, 4, 5, 8, 12, 14)
+
+
+#: The patch gate's own defaults (vision/patch.py), exposed as pipeline settings.
+_GATE = PatchGate()
 
 
 @dataclass(frozen=True)
 class PipelineConfig:
     """
-    Detector settings; HSV triples are ``[hue 0..179, sat 0..255, val 0..255]``.
+    Detector settings: the camera node's parameters, each declared once with :func:`setting`.
 
-    ``hsv_min``/``hsv_max`` bound the (front) patch colour, ``rear_hsv_*`` the rear patch of a
-    two-colour marker; a hue minimum above the maximum wraps through red. Areas are in px.
-    A two-colour marker's point is ``rear + position_fraction * (front - rear)`` (patch
-    centroids, px): 0.5 is the midpoint, 0 the rear and 1 the front patch.
-    ``camera_matrix`` (9, row-major) with ``distortion`` undistorts detected points when
-    ``undistort`` is set; ``marker_height`` (m) with ``homography`` and ``camera_centre`` maps
-    the elevated marker to the floor point below it (the homography is for the floor, and
-    only needed then: None without one).
+    HSV triples are ``[hue 0..179, sat 0..255, val 0..255]`` (whole numbers; a float such as
+    ``170.0`` is taken as 170). ``homography`` (floor m -> image px, 9 values row-major) is
+    needed only with ``marker_height``: None without one, and no setting, since no default
+    would be right for a real camera.
     """
 
-    marker_type: str = 'colour_patch'
-    hsv_min: Sequence[int] = (170, 120, 60)
-    hsv_max: Sequence[int] = (8, 255, 255)
-    rear_hsv_min: Sequence[int] = (100, 120, 60)
-    rear_hsv_max: Sequence[int] = (130, 255, 255)
-    max_separation_px: float = 60.0
-    position_fraction: float = 0.5
-    min_area_px: float = 20.0
-    max_area_px: float = 20000.0
-    min_fill_ratio: float = 0.5
-    max_elongation: float = 3.0
-    open_px: int = 3
-    coarse_factor: int = 4
-    aruco_dictionary: str = 'DICT_4X4_50'
-    aruco_id: int = -1
-    tracking: bool = True
-    motion_margin_px: float = 24.0
-    undistort: bool = False
-    camera_matrix: Sequence[float] = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
-    distortion: Sequence[float] = (0.0, 0.0, 0.0, 0.0, 0.0)
-    marker_height: float = 0.0
+    marker_type: str = setting('colour_patch', 'marker to detect: ' + ' | '.join(MARKER_TYPES),
+                               choices=MARKER_TYPES, read_only=True)
+    hsv_min: tuple[int, int, int] = setting(
+        (170, 120, 60), 'lower HSV bound [hue 0-179, sat, val] of the (front) patch; hue min > '
+        'max wraps through red', '', 0, 255)
+    hsv_max: tuple[int, int, int] = setting((8, 255, 255), 'upper HSV bound of the (front) '
+                                            'patch', '', 0, 255)
+    rear_hsv_min: tuple[int, int, int] = setting((100, 120, 60), 'lower HSV bound of the rear '
+                                                 'patch (two_colour)', '', 0, 255)
+    rear_hsv_max: tuple[int, int, int] = setting((130, 255, 255), 'upper HSV bound of the rear '
+                                                 'patch (two_colour)', '', 0, 255)
+    max_separation_px: float = setting(60.0, 'largest distance of the two patches', 'px', 1.0,
+                                       1e5)
+    position_fraction: float = setting(
+        0.5, "two_colour: the robot's point is rear + position_fraction * (front - rear) of the "
+        'patch centroids: 0.5 the midpoint (patches symmetric about it), 0 the rear, 1 the '
+        'front patch; outside 0..1 beyond a patch', '', -1.0, 2.0)
+    min_area_px: float = setting(_GATE.min_area_px, 'smallest patch area', 'px', 1.0, 1e8)
+    max_area_px: float = setting(_GATE.max_area_px, 'largest patch area', 'px', 1.0, 1e8)
+    min_fill_ratio: float = setting(_GATE.min_fill_ratio, 'patch area over its bounding box '
+                                    'area, at least', '', 0.0, 1.0)
+    max_elongation: float = setting(_GATE.max_elongation, 'patch elongation, at most', '', 1.0,
+                                    1e3)
+    open_px: int = setting(3, 'morphological opening kernel, 0: off', 'px', 0, 51)
+    coarse_factor: int = setting(4, 'shrink factor of the full-frame search (below the marker '
+                                 'diameter in px)', '', 1, 16)
+    aruco_dictionary: str = setting('DICT_4X4_50', 'cv2.aruco dictionary name')
+    aruco_id: int = setting(-1, 'ArUco id to track (-1: any)', '', -1, 100000)
+    tracking: bool = setting(True, 'search a window around the last detection first')
+    motion_margin_px: float = setting(24.0, 'tracking window margin for motion between frames',
+                                      'px', 0.0, 1e4)
+    undistort: bool = setting(False, 'undistort detected points with camera_matrix and '
+                              'distortion')
+    camera_matrix: tuple[float, ...] = setting((1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0),
+                                               'intrinsic matrix, row-major', 'px')
+    distortion: tuple[float, ...] = setting(
+        (0.0, 0.0, 0.0, 0.0, 0.0), 'OpenCV distortion coefficients k1 k2 p1 p2 k3 ...; '
+        f'count one of {_DISTORTION_LENGTHS}')
+    marker_height: float = setting(0.0, 'marker height above the floor; needs homography and '
+                                   'camera_centre', 'm', 0.0, 10.0)
+    camera_centre: tuple[float, float, float] = setting(
+        (0.0, 0.0, 1.0), 'camera centre x, y, z above the floor (for marker_height)', 'm')
     homography: Optional[Sequence[float]] = None
-    camera_centre: Sequence[float] = (0.0, 0.0, 1.0)
 
 
 def _hsv(low: Sequence[int], high: Sequence[int]) -> HsvRange:
@@ -72,10 +95,6 @@ def _hsv(low: Sequence[int], high: Sequence[int]) -> HsvRange:
         raise ValueError('HSV bounds need 3 values [hue, saturation, value]')
     return HsvRange(hue_min=low[0], hue_max=high[0], sat_min=low[1], sat_max=high[1],
                     val_min=low[2], val_max=high[2])
-
-
-#: Lengths of distortion vectors cv2.undistortPoints accepts.
-_DISTORTION_LENGTHS = (0, 4, 5, 8, 12, 14)
 
 
 def _check_correction(config: PipelineConfig) -> None:
