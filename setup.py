@@ -14,6 +14,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml') + glob('config/*.xml')),
+        ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
     ],
     install_requires=['setuptools', 'numpy', 'scipy', 'opencv-python-headless', 'PyYAML',
                       'matplotlib', 'mcap'],
@@ -44,6 +45,9 @@ setup(
             'vt-colour = visual_tracking.tools.colour:main',
             'vt-bench-detect = visual_tracking.tools.bench_detect:main',
             'vt-bench-latency = visual_tracking.demo.latency_bench:main',
+            'vt-bench-camera-rate = visual_tracking.demo.camera_rate_bench:main',
+            'vt-bench-rig = visual_tracking.demo.rig_bench:main',
+            'vt-rig = visual_tracking.nodes.rig:main',
         ],
     },
 )

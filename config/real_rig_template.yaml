@@ -9,6 +9,8 @@ camera_node:
   ros__parameters:
     source: "0"                           # CHANGE: OpenCV device index, video file or URL;
                                           # "topic" to subscribe image_raw from a driver
+    image_transport: raw                  # with "topic": compressed subscribes
+                                          # image_raw/compressed (jpeg/png from the driver)
     capture_rate: 30.0                    # Hz
     frame_id: camera
     marker_type: colour_patch             # colour_patch | two_colour | aruco
@@ -31,8 +33,10 @@ camera_node:
     camera_matrix: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
     distortion: [0.0, 0.0, 0.0, 0.0, 0.0]
     marker_height: 0.0                    # CHANGE: marker height above the floor (m)
-    # REQUIRED if marker_height > 0 (vt-calibrate); unused otherwise
+    # REQUIRED if marker_height > 0 (vt-calibrate); with it camera_node also publishes
+    # floor_pose (m, frame floor_frame_id). Delete the line to run without one.
     homography: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    floor_frame_id: floor
     camera_centre: [0.0, 0.0, 1.0]        # CHANGE if marker_height > 0: camera x, y, z (m)
 
 trajectory_node:
@@ -46,17 +50,30 @@ trajectory_node:
 
 controller_node:
   ros__parameters:
-    sample_time: 0.1                      # s
+    # The camera captures at 30 fps: step on each marker_pose as it arrives, with Ts its frame
+    # period (~/status warns when the measured frame interval is off Ts by more than 20 %).
+    # A timer loop at Ts = 0.1 s takes the paper's tuning instead (config/sim_rig.yaml).
+    control_trigger: measurement          # a watchdog steps after 1.5 Ts without a frame
+    sample_time: 0.0333333333             # s: CHANGE to 1 / your capture_rate
     homography: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]   # REQUIRED (vt-calibrate)
-    horizon: 5
+    # The paper's tuning is per sample of 0.1 s; at another Ts map it to the same behaviour
+    # in time (derivation in config/sim_rig_30fps.yaml; compare with vt-bench-camera-rate):
+    #   reference_model  A_r(Ts) = exp(-Ts / tau), tau = -0.1 / ln(0.65) = 0.232 s, i.e.
+    #                    0.65^(Ts / 0.1): the error decays by 0.65 per 0.1 s at any Ts;
+    #   horizon          5 * 0.1 / Ts samples: the same 0.5 s of prediction;
+    #   input_weight     0.001 * (Ts / 0.1)^2; state_weight unchanged;
+    #   process_covariance  [0.05, 0.5] * Ts / 0.1: noise per sample spans Ts;
+    #   coast_samples, max_delay_steps  the same times (0.5 s, 2 s) in samples.
+    horizon: 15
     state_weight: [1.0, 0.1]
-    input_weight: 0.001
-    reference_model: [0.65, 0.65]
+    input_weight: 0.000111111
+    reference_model: [0.866239, 0.866239]
     measurement_variance: 3.0                         # px^2: your detector's noise, measure it
-    process_covariance: [0.05, 0.5]
-    initial_covariance: [0.05, 0.5]
+    process_covariance: [0.0166667, 0.166667]
+    initial_covariance: [0.05, 50.0]      # velocity: the robot may rest when the reference runs
+    max_delay_steps: 60
     measurement_timeout: 0.5              # s
-    coast_samples: 5
+    coast_samples: 15
     max_linear_velocity: 0.3              # CHANGE: your robot's limits
     max_angular_velocity: 3.0
     max_linear_acceleration: 0.8

@@ -3,7 +3,9 @@ camera_node's parameters, now generated from PipelineConfig's settings, are the 
 
 The tables below were captured from ``CAMERA_PARAMETERS`` while it was still written by hand
 (each spec's name, ROS type, default, bounds, fixed length, read-only and requirement, and
-the descriptor that ``ros2 param describe`` shows): they are the node's contract.
+the descriptor that ``ros2 param describe`` shows): they are the node's contract. The live
+camera issue added ``image_transport``, ``floor_frame_id`` (and homography's use for
+``floor_pose``), the soccer rig issue ``robots``.
 """
 
 import pytest
@@ -19,6 +21,9 @@ EXPECTED = {
     'source': ('STRING', 'topic', None, None, None, True, False),
     'capture_rate': ('DOUBLE', 30.0, 0.1, 1000.0, None, True, False),
     'frame_id': ('STRING', 'camera', None, None, None, True, False),
+    'image_transport': ('STRING', 'raw', None, None, None, True, False),
+    'floor_frame_id': ('STRING', 'floor', None, None, None, True, False),
+    'robots': ('STRING_ARRAY', [], None, None, None, True, False),
     'publish_debug_image': ('BOOL', False, None, None, None, False, False),
     'marker_type': ('STRING', 'colour_patch', None, None, None, True, False),
     'hsv_min': ('INTEGER_ARRAY', [170, 120, 60], 0, 255, 3, False, False),
@@ -43,7 +48,7 @@ EXPECTED = {
     'distortion': ('DOUBLE_ARRAY', [0.0, 0.0, 0.0, 0.0, 0.0], None, None, None, False, False),
     'marker_height': ('DOUBLE', 0.0, 0.0, 10.0, None, False, False),
     'homography': ('DOUBLE_ARRAY', [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], None, None, 9,
-                   False, 'when marker_height > 0'),
+                   False, 'when marker_height > 0, or for floor_pose'),
     'camera_centre': ('DOUBLE_ARRAY', [0.0, 0.0, 1.0], None, None, 3, False, False),
 }
 
@@ -52,6 +57,9 @@ DESCRIPTORS = {
     'source': (None, '', True),
     'capture_rate': ((0.1, 1000.0), '', True),
     'frame_id': (None, '', True),
+    'image_transport': (None, '', True),
+    'floor_frame_id': (None, '', True),
+    'robots': (None, '', True),
     'publish_debug_image': (None, '', False),
     'marker_type': (None, '', True),
     'hsv_min': (None, 'exactly 3 values; each value in [0, 255]', False),
@@ -74,7 +82,8 @@ DESCRIPTORS = {
     'camera_matrix': (None, 'exactly 9 values', False),
     'distortion': (None, '', False),
     'marker_height': ((0.0, 10.0), '', False),
-    'homography': (None, 'required when marker_height > 0; exactly 9 values', False),
+    'homography': (None, 'required when marker_height > 0, or for floor_pose; exactly 9 values',
+                   False),
     'camera_centre': (None, 'exactly 3 values', False),
 }
 
@@ -153,6 +162,9 @@ def test_the_node_declares_the_table(ros_session):
         kind, default, *_, required = expected
         if required:
             assert parameter.type_ == Parameter.Type.NOT_SET, name
+        elif default == []:
+            # rclpy types an empty array as bytes: a names list is dynamically typed.
+            assert list(parameter.value) == [], name
         else:
             assert parameter.type_.name == kind, name
             assert typed(list(parameter.value) if kind.endswith('ARRAY')

@@ -7,5 +7,5 @@ import pytest
 @pytest.mark.flake8
 @pytest.mark.linter
 def test_flake8():
-    rc, errors = main_with_errors(argv=['visual_tracking', 'test', 'setup.py'])
+    rc, errors = main_with_errors(argv=['visual_tracking', 'test', 'launch', 'setup.py'])
     assert rc == 0, f'Found {len(errors)} code style errors / warnings:\n' + '\n'.join(errors)

@@ -109,7 +109,7 @@ def controller(context):
 def camera(context):
     """Return the rig's camera node (image_raw subscriber) with a marker_pose recorder."""
     node = quiet(CameraNode(context=context, cli_args=RIG))
-    recorder = Recorder(node.marker_publisher)
+    recorder = Recorder(node.marker_publishers[''])
     yield node, recorder
     node.destroy_node()
 
@@ -474,6 +474,8 @@ def typed_values(spec):
                                           math.nextafter(high, math.inf), default]), any_float)
     if isinstance(default, str):
         return st.one_of(st.just(default), st.text(max_size=20))
+    if default == []:  # a list of names (robots)
+        return st.lists(st.text(max_size=8), max_size=4)
     element = default[0] if default else 0.0
     length = spec.length if spec.length is not None else len(default)
     sizes = st.one_of(st.just(length), st.integers(0, length + 2))

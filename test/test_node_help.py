@@ -68,7 +68,9 @@ def test_help_gives_type_default_range_read_only_and_requirement():
     assert '  rejoin.policy: string, default "transition"\n' in text
     assert '  homography: double_array[9], required, read-only\n' in text
     camera = run('camera_node', '--help').stdout
-    assert '  homography: double_array[9], required when marker_height > 0\n' in camera
+    assert ('  homography: double_array[9], required when marker_height > 0, or for floor_pose\n'
+            in camera)
+    assert '  robots: string_array, default [], read-only\n' in camera
 
 
 def test_help_before_ros_arguments_still_wins():

@@ -7,5 +7,5 @@ import pytest
 @pytest.mark.linter
 @pytest.mark.pep257
 def test_pep257():
-    rc = main(argv=['visual_tracking', 'test'])
+    rc = main(argv=['visual_tracking', 'test', 'launch'])
     assert rc == 0, 'Found code style errors / warnings'

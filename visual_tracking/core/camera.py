@@ -14,7 +14,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import NamedTuple
 
-import cv2
 import numpy as np
 
 from visual_tracking.core.validation import require_finite
@@ -306,6 +305,9 @@ def estimate_homography(image_points: np.ndarray, floor_points: np.ndarray) -> H
     if _dlt_null_space_dimension(image, floor) > 1:
         raise ValueError('degenerate point set (too many collinear points): '
                          'the homography is not determined')
+    # Imported here, the one use: the nodes that only map points (trajectory_node,
+    # controller_node) then do not load OpenCV (about 15 MB each).
+    import cv2
     matrix, _ = cv2.findHomography(floor, image, method=0)
     if matrix is None:
         raise ValueError('OpenCV could not fit a homography to these points (degenerate set)')

@@ -216,6 +216,7 @@ class TrackingSupervisor:
         self._paused_at: Optional[float] = None
         self._heading: Optional[float] = None
         self._ticks_blind = 0
+        self._blind_from = -math.inf
         self._used_since_start = 0
         self.state = State.IDLE
 
@@ -305,15 +306,16 @@ class TrackingSupervisor:
             if self.controller is None:
                 return self._stop(State.START_OUTSIDE_VIEW)
         sample = round((now - self.grid_origin) / self.config.sample_time)
-        if self._feed(sample, now):
+        fed = self._feed(sample, now)
+        if fed:
             self._ticks_blind = 0
-        else:
+        elif now > self._blind_from:
             self._ticks_blind += 1
         if self._ticks_blind > self.safety.coast_samples:
             return self._lose(State.MARKER_LOST, now)
         if transition is None:
             transition = self._rejoin_if_far(sample, now)
-        output = self._control(sample, State.COASTING if self._ticks_blind else State.TRACKING)
+        output = self._control(sample, State.TRACKING if fed else State.COASTING)
         output.transition = transition
         return output
 
@@ -372,6 +374,10 @@ class TrackingSupervisor:
         self._last_used = latest
         self._resume_after = None
         self._ticks_blind = 0
+        # The frames captured since the one it starts from are still on their way (older
+        # than the start, they are dropped as too old): the first one captured after the
+        # start arrives one latency later, and until then not seeing one is no loss.
+        self._blind_from = now + (now - latest.stamp)
         self._used_since_start = 0
         self._paused_at = None
         if not far:

@@ -2,13 +2,15 @@
 The demo and the tools that drive the nodes: everything that starts, records or measures them.
 
 * :mod:`.run` -- ``vt-demo`` (also ``python -m visual_tracking.demo``): the closed loop on the
-  simulated rig, four nodes in four processes;
+  simulated rig, every node in a process of its own (``--robots 3``: the soccer team);
 * :mod:`.processes` -- starting the nodes as ``ros2 run`` would, and stopping them;
 * :mod:`.rig` -- reading a node's parameter from the rig's ROS parameter file;
 * :mod:`.observer` -- the demo's observer node, which records the run;
 * :mod:`.recording` -- MCAP files that Foxglove and rosbag2 open;
 * :mod:`.recorded` -- metrics of a recorded run (eqs 64-65), ROS-free;
-* :mod:`.latency_bench` -- ``vt-bench-latency``: image stamp -> ``cmd_vel`` latency.
+* :mod:`.latency_bench` -- ``vt-bench-latency``: image stamp -> ``cmd_vel`` latency;
+* :mod:`.camera_rate_bench` -- ``vt-bench-camera-rate``: control at 30 fps vs the paper's timer;
+* :mod:`.rig_bench` -- ``vt-bench-rig``: memory and command timing of a team in one process.
 
 Nothing is imported here: the demo sets the ROS environment before anything imports rclpy.
 """

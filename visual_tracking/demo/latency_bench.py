@@ -2,7 +2,8 @@
 ``vt-bench-latency``: time from an image's capture stamp to the ``cmd_vel`` it leads to.
 
 The shipped nodes in one process, talking over DDS, configured only through their
-parameters: a source publishes 640x480 frames of the robot moving along the reference
+parameters: a source publishes 640x480 frames (``--size``: the paper scenario's camera and
+reference scaled to another image size) of the robot moving along the reference
 (rendered as the simulated rig renders them) at ``--rate``, stamped when they are made, and
 the reference on ``reference`` (latched) as trajectory_node does; ``camera_node`` detects the
 marker and publishes ``marker_pose``; ``controller_node`` runs with ``sample_time`` = the frame
@@ -30,23 +31,46 @@ import numpy as np
 from visual_tracking.paths import config_file
 
 
-def _frames(count: int, rate: float):
-    """Yield ``(time_s, image)`` of the robot following the paper scenario's reference."""
+#: The paper scenario's image size (px): ``--size`` scales its camera and reference to another.
+SCENARIO_SIZE = (640, 480)
+
+
+class ScaledReference:
+    """The paper scenario's image reference seen by a camera with ``scale`` times the pixels."""
+
+    def __init__(self, reference, scale: np.ndarray) -> None:
+        self.reference, self.scale, self.duration = reference, scale, reference.duration
+
+    def evaluate(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Position (px), velocity (px/s), acceleration (px/s^2), each scaled per axis."""
+        return tuple(values * self.scale for values in self.reference.evaluate(times))
+
+
+def _scenario(size: tuple[int, int]):
+    """Return the floor -> image homography and the image reference at image ``size``."""
     from visual_tracking.sim.scenario import load_scenario
-    from visual_tracking.vision.render import DiscMarker, SceneRenderer
     experiment = load_scenario(config_file('paper_scenario.yaml')).experiment
-    camera = experiment.true_camera
-    renderer = SceneRenderer(camera.homography, (640, 480), blur_sigma_px=0.7,
-                             noise_sigma=2.0)
+    scale = np.array(size, dtype=float) / SCENARIO_SIZE
+    return (np.diag([*scale, 1.0]) @ experiment.true_camera.homography,
+            ScaledReference(experiment.reference, scale))
+
+
+def _frames(count: int, rate: float, size: tuple[int, int]):
+    """Yield ``(time_s, image)`` of the robot following the paper scenario's reference."""
+    from visual_tracking.core.camera import GroundPlaneCamera
+    from visual_tracking.vision.render import DiscMarker, SceneRenderer
+    homography, reference = _scenario(size)
+    camera = GroundPlaneCamera(homography)
+    renderer = SceneRenderer(homography, size, blur_sigma_px=0.7, noise_sigma=2.0)
     times = np.arange(count) / rate
-    positions, velocities, _ = experiment.reference.evaluate(times)
+    positions, velocities, _ = reference.evaluate(times)
     for time_s, position, velocity in zip(times, positions, velocities):
         floor = camera.back_project(position)
         heading = float(camera.heading(position, velocity))
         yield time_s, renderer.render([floor[0], floor[1], heading], DiscMarker()).image
 
 
-def _run(trigger: str, frames: int, rate: float) -> dict:
+def _run(trigger: str, frames: int, rate: float, size: tuple[int, int]) -> dict:
     """Run the nodes with ``control_trigger: trigger``; latencies (s) by path, image ages."""
     import rclpy
     from rclpy.context import Context
@@ -57,13 +81,15 @@ def _run(trigger: str, frames: int, rate: float) -> dict:
 
     from visual_tracking.nodes.camera_node import CameraNode
     from visual_tracking.nodes.controller_node import ControllerNode, LATCHED
-    from visual_tracking.nodes.messages import (image_message, reference_message,
+    from visual_tracking.nodes.image_messages import image_message
+    from visual_tracking.nodes.messages import (reference_message,
                                                 seconds_to_stamp)
-    from visual_tracking.sim.scenario import load_scenario
 
+    homography, reference = _scenario(size)
     rig = ['--ros-args', '--params-file', str(config_file('sim_rig.yaml'))]
     # Overrides, not -p: the rig file's own values for a node win over -p.
-    wall_clock = [Parameter('use_sim_time', value=False)]
+    wall_clock = [Parameter('use_sim_time', value=False),
+                  Parameter('homography', value=homography.ravel().tolist())]
     context = Context()
     rclpy.init(context=context)
     camera = CameraNode(context=context, cli_args=rig, parameter_overrides=wall_clock)
@@ -82,13 +108,12 @@ def _run(trigger: str, frames: int, rate: float) -> dict:
     def clock_now() -> float:
         return source.get_clock().now().nanoseconds * 1e-9
 
-    reference = load_scenario(config_file('paper_scenario.yaml')).experiment.reference
     start = clock_now() + 0.5
     knots = np.arange(0.0, reference.duration + 1e-9, 0.05)
     references.publish(reference_message(reference, knots, seconds_to_stamp(start), 'camera'))
     latencies: dict[str, list[float]] = {'image_raw_over_dds': [], 'local_camera': []}
     detection: list[float] = []
-    for index, (offset, image) in enumerate(_frames(frames, rate)):
+    for index, (offset, image) in enumerate(_frames(frames, rate, size)):
         while clock_now() < start + offset:
             executor.spin_once(timeout_sec=0.001)
         stamp_wall, stamp = time.perf_counter(), seconds_to_stamp(clock_now())
@@ -131,13 +156,17 @@ def main(argv: Sequence[str] | None = None) -> int:
                                      description=__doc__.strip().splitlines()[0])
     parser.add_argument('--frames', type=int, default=300)
     parser.add_argument('--rate', type=float, default=20.0, help='frames per second')
+    parser.add_argument('--size', default='640x480', help='image size WIDTHxHEIGHT (px); '
+                        "the paper scenario's camera and reference are scaled to it")
     parser.add_argument('--json', metavar='OUT')
     args = parser.parse_args(argv)
+    size = tuple(int(side) for side in args.size.lower().split('x'))
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'
     os.environ.setdefault('ROS_DOMAIN_ID', '97')
-    figures: dict[str, float] = {'frames': args.frames, 'rate_hz': args.rate}
+    figures: dict[str, float] = {'frames': args.frames, 'rate_hz': args.rate,
+                                 'width': size[0], 'height': size[1]}
     for trigger in ('measurement', 'timer'):
-        results = _run(trigger, args.frames, args.rate)
+        results = _run(trigger, args.frames, args.rate, size)
         if not results['image_raw_over_dds'] or not results['local_camera']:
             print(f'vt-bench-latency: no cmd_vel was received ({trigger} mode)')
             return 1

@@ -1,4 +1,12 @@
-"""Start the rig's four nodes in processes of their own, as ``ros2 run`` would; stop them."""
+"""
+Start the rig's nodes in processes of their own, as ``ros2 run`` would; stop them.
+
+A rig whose ``camera_node`` names ``robots`` runs a team: the camera and the simulated rig
+once, in the root namespace, and a controller and a trajectory node per robot ``N`` in
+namespace ``/N`` (``-r __ns:=/N``), so their topics are ``N/cmd_vel``, ``N/reference`` ...
+Each robot is known by its topic prefix: ``'N/'``, or ``''`` for the single robot of a rig
+without ``robots``, whose nodes stay in the root namespace.
+"""
 
 from __future__ import annotations
 
@@ -7,8 +15,14 @@ import shutil
 import signal
 import subprocess
 import sys
+from typing import Sequence
 
+from visual_tracking.demo.rig import node_parameter
+
+#: The rig's nodes, in the order they are started.
 NODES = ('controller_node', 'camera_node', 'trajectory_node', 'sim_robot_node')
+#: Those of :data:`NODES` that run once per robot, in the robot's namespace.
+ROBOT_NODES = ('controller_node', 'trajectory_node')
 
 
 def node_command(name: str) -> list[str]:
@@ -34,18 +48,40 @@ def node_command(name: str) -> list[str]:
     return [found]
 
 
-def start_nodes(rig: Path, environment: dict, log_directory: Path,
-                real_time_factor: float) -> dict[str, subprocess.Popen]:
-    """Start :data:`NODES` on the parameter file ``rig``, each logging to ``<name>.log``."""
+def robot_prefixes(rig: Path) -> list[str]:
+    """Return the topic prefixes of the rig's robots: ``N/`` per name in camera_node's robots."""
+    names = node_parameter(rig, '/camera_node', 'robots', [])
+    return [f'{name}/' for name in names] or ['']
+
+
+def node_names(prefixes: Sequence[str]) -> list[str]:
+    """Return the rig's nodes by fully qualified name less the ``/``: ``r1/controller_node``."""
+    return [prefix + node for node in NODES
+            for prefix in (prefixes if node in ROBOT_NODES else [''])]
+
+
+def start_nodes(rig: Path, environment: dict, log_directory: Path, real_time_factor: float,
+                prefixes: Sequence[str] = ('',)) -> dict[str, subprocess.Popen]:
+    """
+    Start the nodes of :func:`node_names` on the parameter file ``rig``.
+
+    Each logs to ``<log_directory>/<name>.log`` (a robot's in its folder: ``r1/...``).
+    """
     processes = {}
-    for name in NODES:
-        arguments = node_command(name) + ['--ros-args', '--params-file', str(rig)]
-        if name == 'sim_robot_node':
+    for name in node_names(prefixes):
+        namespace, _, node = name.rpartition('/')
+        arguments = node_command(node) + ['--ros-args']
+        if namespace:
+            arguments += ['-r', f'__ns:=/{namespace}']
+        arguments += ['--params-file', str(rig)]
+        if node == 'sim_robot_node':
             arguments += ['-p', f'real_time_factor:={real_time_factor}']
-        if name == 'trajectory_node':
-            # The observer starts the reference once every node is connected.
+        if node == 'trajectory_node':
+            # The observer starts the references once every node is connected.
             arguments += ['-p', 'autostart:=false']
-        log = open(log_directory / f'{name}.log', 'w')
+        log_path = log_directory / f'{name}.log'
+        log_path.parent.mkdir(parents=True, exist_ok=True)
+        log = open(log_path, 'w')
         processes[name] = subprocess.Popen(arguments, env=environment, stdout=log,
                                            stderr=subprocess.STDOUT)
     return processes

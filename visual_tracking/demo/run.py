@@ -1,5 +1,5 @@
 """
-``vt-demo``: the full closed loop on the simulated rig, four nodes in four processes.
+``vt-demo``: the full closed loop on the simulated rig, every node in a process of its own.
 
 It starts ``sim_robot_node``, ``camera_node``, ``trajectory_node`` and ``controller_node`` as
 ``ros2 run`` would (their console scripts, with ``--ros-args --params-file``), records the run
@@ -7,6 +7,11 @@ to an MCAP file (opens in Foxglove), waits for one full trajectory, stops the no
 SIGINT, and prints the paper's metrics (eqs 64-65) computed from the robot's ground truth at
 the control sample instants. Discovery stays on this machine (``LOCALHOST``) on a domain of
 its own.
+
+A team rig (``--robots 3``: config/soccer_rig_3.yaml; or ``--rig FILE`` whose camera_node
+names ``robots``) runs the camera and the simulator once and a controller and a trajectory
+node per robot ``N`` in namespace ``/N``; all references start together, and each robot's
+metrics, samples and node logs go to ``OUTPUT/N/``, beside one figure and one MCAP file.
 """
 
 from __future__ import annotations
@@ -20,14 +25,17 @@ import sys
 from typing import Sequence
 
 from visual_tracking.core.controller import ControllerConfig
-from visual_tracking.demo.processes import NODES, start_nodes, stop_nodes
+from visual_tracking.demo.processes import node_names, robot_prefixes, start_nodes, stop_nodes
 from visual_tracking.demo.rig import node_parameter
 from visual_tracking.paths import config_file
 
+#: The shipped simulated rigs, by number of robots.
+RIGS = {1: 'sim_rig.yaml', 3: 'soccer_rig_3.yaml'}
 
-def _sample_time(rig: Path) -> float:
-    """Return the controller's sample time Ts (s): the rig file's, else the default."""
-    return float(node_parameter(rig, '/controller_node', 'sample_time',
+
+def _sample_time(rig: Path, prefix: str) -> float:
+    """Return the Ts (s) of the robot's controller: the rig file's, else the default."""
+    return float(node_parameter(rig, f'/{prefix}controller_node', 'sample_time',
                                 ControllerConfig().sample_time))
 
 
@@ -39,19 +47,28 @@ def _image_size(rig: Path) -> tuple[int, int]:
                  for name in ('image_width', 'image_height'))
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the demo; exit 0 when the loop ran the whole trajectory."""
+def _arguments(argv: Sequence[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog='vt-demo',
                                      description=__doc__.strip().splitlines()[0])
-    parser.add_argument('--rig', default=None, help='ROS parameter file (default: sim_rig.yaml)')
+    rigs = parser.add_mutually_exclusive_group()
+    rigs.add_argument('--robots', type=int, choices=sorted(RIGS), default=1,
+                      help='robots on the shipped simulated rig: '
+                      + ', '.join(f'{count} ({name})' for count, name in RIGS.items()))
+    rigs.add_argument('--rig', default=None,
+                      help="ROS parameter file; a team's robots are camera_node's robots")
     parser.add_argument('--output', default='demo_output', help='folder for plot, MCAP, logs')
     parser.add_argument('--domain-id', type=int, default=None,
                         help='ROS_DOMAIN_ID (default: from the process id, 100..199)')
     parser.add_argument('--real-time-factor', type=float, default=1.0,
                         help='simulated seconds per wall second')
     parser.add_argument('--timeout', type=float, default=180.0, help='wall-clock limit (s)')
-    args = parser.parse_args(argv)
-    rig = Path(args.rig) if args.rig else config_file('sim_rig.yaml')
+    return parser.parse_args(argv)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the demo; exit 0 when the loop ran every robot's whole trajectory."""
+    args = _arguments(argv)
+    rig = Path(args.rig) if args.rig else config_file(RIGS[args.robots])
     output = Path(args.output)
     output.mkdir(parents=True, exist_ok=True)
     domain = args.domain_id if args.domain_id is not None else 100 + os.getpid() % 100
@@ -62,29 +79,38 @@ def main(argv: Sequence[str] | None = None) -> int:
                           str(config_file('fastdds_large_data.xml')))
     # rclpy reads the environment at import.
     from visual_tracking.demo.observer import observe
-    sample_time = _sample_time(rig)
-    print(f'vt-demo: starting {", ".join(NODES)} on ROS_DOMAIN_ID={domain} '
+    prefixes = robot_prefixes(rig)
+    sample_times = {prefix: _sample_time(rig, prefix) for prefix in prefixes}
+    print(f'vt-demo: starting {", ".join(node_names(prefixes))} on ROS_DOMAIN_ID={domain} '
           f'(logs in {output}/)')
-    processes = start_nodes(rig, dict(os.environ), output, args.real_time_factor)
+    processes = start_nodes(rig, dict(os.environ), output, args.real_time_factor, prefixes)
     try:
-        run = observe(output / 'run.mcap', processes, args.timeout, sample_time)
+        runs = observe(output / 'run.mcap', processes, args.timeout, sample_times)
     finally:
         codes = stop_nodes(processes)
     failed = {name: code for name, code in codes.items() if code not in (0, -signal.SIGINT)}
-    if failed or run is None:
+    if failed or runs is None:
         print(f'vt-demo: the loop did not complete (exit codes {codes}); see {output}/*.log',
               file=sys.stderr)
         return 1
     from visual_tracking.sim.plots import plot_recorded_run
+    plot_recorded_run(runs, output / 'demo.png', image_size=_image_size(rig))
+    for prefix, run in runs.items():
+        _report(run, output / prefix, prefix.rstrip('/'))
+    print(f'vt-demo: wrote {output / "demo.png"}, {output / "run.mcap"} (Foxglove), '
+          + ', '.join(f'{output / prefix / "metrics.json"}, {output / prefix / "samples.csv"}'
+                      for prefix in runs))
+    return 0
+
+
+def _report(run, folder: Path, robot: str) -> None:
+    """Print the run's metrics (of ``robot``, unless single); write them and its samples."""
     metrics = run.metrics()
-    plot_recorded_run(run, output / 'demo.png', image_size=_image_size(rig))
-    (output / 'metrics.json').write_text(json.dumps(metrics, indent=2))
-    run.write_csv(output / 'samples.csv')
-    print(f'vt-demo: tracked {run.duration:.1f} s of reference in '
+    (folder / 'metrics.json').write_text(json.dumps(metrics, indent=2))
+    run.write_csv(folder / 'samples.csv')
+    whose, of = (f'{robot}: ', f' of {robot}') if robot else ('', '')
+    print(f'vt-demo: {whose}tracked {run.duration:.1f} s of reference in '
           f'{run.wall_seconds:.1f} s wall time, {len(run.command_times)} commands')
-    print('metrics (eqs 64-65, true robot vs reference at the sample instants):')
+    print(f'metrics{of} (eqs 64-65, true robot vs reference at the sample instants):')
     for name, value in metrics.items():
         print(f'  {name:>20}: {value:.4g}')
-    print(f'vt-demo: wrote {output / "demo.png"}, {output / "run.mcap"} (Foxglove), '
-          f'{output / "metrics.json"}, {output / "samples.csv"}')
-    return 0

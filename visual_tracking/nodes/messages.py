@@ -4,11 +4,11 @@ Packing core values into standard ROS messages and back (no mathematics here).
 Pixel-space poses break REP 103's SI rule, as it allows when documented: in ``marker_pose``
 ``position.x, position.y`` are the image ``u, v`` in px (``z = 0``), the orientation is the
 image heading about the optical axis, and the covariance is in px^2 and rad^2.
+``floor_pose`` is the same measurement on the floor, in m and rad (REP 103).
 """
 
 from __future__ import annotations
 
-import array
 import math
 from typing import Optional
 
@@ -17,11 +17,10 @@ from geometry_msgs.msg import (PoseStamped, PoseWithCovarianceStamped, Quaternio
                                Twist)
 from nav_msgs.msg import Path
 import numpy as np
-from sensor_msgs.msg import Image
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
+from visual_tracking.core.floor_pose import FloorPose
 from visual_tracking.core.hermite import HermiteReference
-from visual_tracking.vision.image_conversion import bgr_to_image_fields
 
 #: Variance (rad^2) reported for a heading the marker does not measure: "unknown".
 UNKNOWN_VARIANCE = 1e9
@@ -65,21 +64,6 @@ def quaternion_yaw(orientation: Quaternion) -> float:
                       1.0 - 2.0 * (orientation.y ** 2 + orientation.z ** 2))
 
 
-def image_message(bgr: np.ndarray, stamp: Time, frame_id: str) -> Image:
-    """
-    Pack a BGR array into a stamped ``bgr8`` ``sensor_msgs/Image``.
-
-    The pixels go in as an ``array.array``: given ``bytes``, the generated setter checks every
-    byte in Python, about 7 ms for a 640x480 frame.
-    """
-    fields = bgr_to_image_fields(bgr)
-    fields['data'] = array.array('B', fields['data'])
-    message = Image(**fields)
-    message.header.stamp = stamp
-    message.header.frame_id = frame_id
-    return message
-
-
 def marker_pose_message(stamp: Time, frame_id: str, image_point: tuple[float, float],
                         position_variance: float, heading: Optional[float],
                         heading_variance: float) -> PoseWithCovarianceStamped:
@@ -94,6 +78,24 @@ def marker_pose_message(stamp: Time, frame_id: str, image_point: tuple[float, fl
     covariance[0, 0] = covariance[1, 1] = position_variance
     covariance[2, 2] = covariance[3, 3] = covariance[4, 4] = UNKNOWN_VARIANCE
     covariance[5, 5] = heading_variance if heading is not None else UNKNOWN_VARIANCE
+    message.pose.covariance = covariance.ravel().tolist()
+    return message
+
+
+def floor_pose_message(stamp: Time, frame_id: str, pose: FloorPose) -> PoseWithCovarianceStamped:
+    """``floor_pose``: floor position (m) and, if measured, floor heading (rad), REP 103."""
+    message = PoseWithCovarianceStamped()
+    message.header.stamp = stamp
+    message.header.frame_id = frame_id
+    message.pose.pose.position.x = float(pose.position[0])
+    message.pose.pose.position.y = float(pose.position[1])
+    measured = pose.heading is not None
+    message.pose.pose.orientation = yaw_quaternion(pose.heading if measured else 0.0)
+    covariance = np.zeros((6, 6))
+    covariance[:2, :2] = pose.covariance
+    covariance[2, 2] = covariance[3, 3] = covariance[4, 4] = UNKNOWN_VARIANCE
+    covariance[5, 5] = pose.heading_variance if measured and (
+        pose.heading_variance is not None) else UNKNOWN_VARIANCE
     message.pose.covariance = covariance.ravel().tolist()
     return message
 

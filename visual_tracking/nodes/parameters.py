@@ -14,6 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import json
 import math
+import re
 import textwrap
 from typing import Any, Callable, Optional, Sequence
 
@@ -37,6 +38,8 @@ class ParameterSpec:
     A ``required`` parameter is declared without a value (``default`` then only gives its
     type): ``True`` makes the node refuse to start until one is given; a text such as
     ``'when marker_height > 0'`` says when it is needed, which the node checks itself.
+    A parameter that ``inherits`` another is declared without a value too: while it is not
+    given, the value of the parameter it names applies (a per-robot override).
     """
 
     name: str
@@ -48,15 +51,34 @@ class ParameterSpec:
     length: Optional[int] = None
     check: Optional[Callable[[Any], Optional[str]]] = None
     required: bool | str = False
+    inherits: Optional[str] = None
 
     def parameter_type(self) -> Parameter.Type:
-        """Return the ROS parameter type, which ``default`` fixes."""
+        """Return the ROS parameter type, which ``default`` fixes ([]: a string array)."""
+        if self.names_list():
+            return Parameter.Type.STRING_ARRAY
         return Parameter.Type.from_parameter_value(self.default)
+
+    def declared_without_value(self) -> bool:
+        """Return whether the value is left unset: a required or an inherited parameter."""
+        return bool(self.required or self.inherits)
+
+    def names_list(self) -> bool:
+        """
+        Return whether this is a list of names with the empty list as default (``robots``).
+
+        rclpy types an empty default as a byte array and would refuse the string array a
+        user gives, so such a parameter is declared with dynamic typing and its type is
+        checked by :meth:`reason_to_refuse` instead.
+        """
+        return isinstance(self.default, list) and not self.default
 
     def requirement(self) -> str:
         """Return ``'required'``, ``'required when ...'``, or ``''`` (it has a default)."""
         if self.required is True:
             return 'required'
+        if self.inherits:
+            return f'default: the value of {self.inherits}'
         return f'required {self.required}' if self.required else ''
 
     def range_text(self) -> str:
@@ -71,8 +93,9 @@ class ParameterSpec:
 
     def descriptor(self) -> ParameterDescriptor:
         """Build the descriptor shown by ``ros2 param describe``."""
-        descriptor = ParameterDescriptor(description=self.description, read_only=self.read_only)
-        constraints = [self.requirement()] if self.required else []
+        descriptor = ParameterDescriptor(description=self.description, read_only=self.read_only,
+                                         dynamic_typing=self.names_list())
+        constraints = [self.requirement()] if self.requirement() else []
         if self.length is not None:
             constraints.append(f'exactly {self.length} values')
         if isinstance(self.default, bool) or not isinstance(self.default, (int, float)):
@@ -95,6 +118,9 @@ class ParameterSpec:
         if value is None:
             required = self.required is True
             return f'{self.name} is required: {self.description}' if required else None
+        if self.names_list() and not (isinstance(value, (list, tuple)) and all(
+                isinstance(name, str) for name in value)):
+            return f'{self.name} must be a list of names, got {value!r}'
         numbers = value if isinstance(value, (list, tuple)) or hasattr(value, 'tolist') else None
         if numbers is not None:
             numbers = list(numbers)
@@ -177,6 +203,30 @@ def check_homography(values: Sequence[float]) -> Optional[str]:
     return None
 
 
+#: A ROS name token (design article "Topic and Service name mapping"): what a namespace
+#: level may be, so each robot's name becomes its topics' namespace ``N/...``.
+_NAME_TOKEN = re.compile(r'[A-Za-z_][A-Za-z0-9_]*\Z')
+
+
+def check_robot_names(names: Sequence[str]) -> Optional[str]:
+    """Refuse robot names that are not ROS name tokens, or that repeat."""
+    for name in names:
+        if not _NAME_TOKEN.match(name):
+            return (f'robots: {name!r} is not a valid ROS name (letters, digits and '
+                    'underscores, not starting with a digit)')
+    repeated = sorted({name for name in names if list(names).count(name) > 1})
+    if repeated:
+        return f'robots: {", ".join(repeated)} given more than once'
+    return None
+
+
+def robots_spec(rendered: str) -> ParameterSpec:
+    """Build the ``robots`` parameter: names of the robots ``rendered`` (empty: one robot)."""
+    return ParameterSpec('robots', [], f'names of the robots {rendered}; each N gets its '
+                         "own N.* parameters and N/... topics; empty: one robot, today's "
+                         'parameters and topics', read_only=True, check=check_robot_names)
+
+
 def homography_spec(role: str, required: bool | str = True, **rules: Any) -> ParameterSpec:
     """
     Build the ``homography`` parameter: floor (m) -> image (px), 3x3 row-major, no default.
@@ -211,8 +261,9 @@ def declare(node: Node, specs: Sequence[ParameterSpec],
     """
     by_name = {spec.name: spec for spec in specs}
     for spec in specs:
-        node.declare_parameter(spec.name, spec.parameter_type() if spec.required
-                               else spec.default, spec.descriptor())
+        node.declare_parameter(spec.name, spec.parameter_type()
+                               if spec.declared_without_value() else spec.default,
+                               spec.descriptor())
     values = {spec.name: node.get_parameter_or(spec.name).value for spec in specs}
     reasons = [reason for reason in (spec.reason_to_refuse(values[spec.name]) for spec in specs)
                if reason is not None]

@@ -17,7 +17,7 @@ from typing import Callable, Optional, Sequence
 
 import rclpy
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
@@ -58,21 +58,37 @@ def spin_node(node_class: Callable[[], Node], args: Optional[list] = None,
     """
     Create and spin one node; SIGINT or SIGTERM stop it after its ``on_shutdown`` (if any).
 
-    rclpy's own signal handler is turned off and SIGINT/SIGTERM only set a flag, checked
-    between bounded waits: the context is still valid when the node stops, so it can still
-    publish (the controller sends a zero command), and no exception is injected into a call
-    into rclpy halfway. A configuration error (a parameter file value out of range, a bad
-    trajectory file, a parameter the node does not declare, a required one not given) ends
-    the process with its reason and exit code 2. ``args`` is an argv (program name first;
-    None: ``sys.argv``); with ``-h`` or ``--help`` in it, the node's help and ``specs`` (the
-    parameters it declares) are printed instead and ROS is never initialised.
+    ``args`` is an argv (program name first; None: ``sys.argv``); with ``-h`` or ``--help``
+    in it, the node's help and ``specs`` (the parameters it declares) are printed instead
+    and ROS is never initialised. Everything else is :func:`spin_nodes`'.
     """
-    name = getattr(node_class, '__name__', 'node')
     arguments = sys.argv if args is None else args
     if wants_help(arguments):
+        name = getattr(node_class, '__name__', 'node')
         print(help_text(os.path.basename(arguments[0]) if arguments else name, node_class,
                         specs))
         return
+    spin_nodes(getattr(node_class, '__name__', 'node'),
+               lambda nodes: nodes.append(node_class()), args)
+
+
+def spin_nodes(name: str, create: Callable[[list[Node]], None], args: Optional[list] = None,
+               executor: Callable[[list[Node]], Executor] = lambda nodes: (
+                   SingleThreadedExecutor())) -> None:
+    """
+    Create nodes in one process and spin them until SIGINT or SIGTERM.
+
+    rclpy's own signal handler is turned off and SIGINT/SIGTERM only set a flag, checked
+    between bounded waits: the context is still valid when the nodes stop, so each can still
+    publish in its ``on_shutdown`` (the controller sends a zero command), and no exception
+    is injected into a call into rclpy halfway. A configuration error (a parameter file
+    value out of range, a bad trajectory file, a parameter a node does not declare, a
+    required one not given) ends the process with its reason and exit code 2. Once ROS is
+    initialised with ``args`` (an argv; None: ``sys.argv``), ``create(nodes)`` builds the
+    nodes and appends each to ``nodes`` as soon as it exists, so that all made before one
+    fails are destroyed too. ``executor(nodes)`` makes what spins them (default: one thread).
+    """
+    arguments = sys.argv if args is None else args
     stop = threading.Event()
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
@@ -84,26 +100,42 @@ def spin_node(node_class: Callable[[], Node], args: Optional[list] = None,
         raise SystemExit(2) from None
     previous = {number: signal.signal(number, lambda *_: stop.set())
                 for number in (signal.SIGINT, signal.SIGTERM)}
-    node = None
+    nodes: list[Node] = []
+    spinner: Optional[Executor] = None
     try:
-        node = node_class()
-        # rclpy drops parameters the node never declared: a misspelt key would become a
-        # default without a word, so refuse it here.
-        check_node_parameters(node, arguments)
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
+        create(nodes)
+        spinner = executor(nodes)
+        for node in nodes:
+            # rclpy drops parameters a node never declared: a misspelt key would become a
+            # default without a word, so refuse it here.
+            check_node_parameters(node, arguments)
+            spinner.add_node(node)
         while rclpy.ok() and not stop.is_set():
-            executor.spin_once(timeout_sec=0.1)
+            spinner.spin_once(timeout_sec=0.1)
     except ExternalShutdownException:
         pass
     except (ValueError, ParameterException) as error:
         print(f'{name}: {error}', file=sys.stderr)
         raise SystemExit(2) from None
     finally:
-        if node is not None:
+        if spinner is not None:
+            _stop_executor(spinner)
+        for node in nodes:
             if rclpy.ok() and hasattr(node, 'on_shutdown'):
                 node.on_shutdown()
+        for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()
         for number, handler in previous.items():
             signal.signal(number, handler)
+
+
+def _stop_executor(spinner: Executor) -> None:
+    """Wait for the callbacks still running, then stop ``spinner``: none meets a dead node."""
+    # Jazzy's Executor.shutdown tests the flag it has just set and so never waits, and it
+    # destroys the guard condition that a MultiThreadedExecutor's pool threads still
+    # trigger. Nothing is dispatched any more (the loop has stopped): drain the pool first.
+    pool = getattr(spinner, '_executor', None)
+    if pool is not None:
+        pool.shutdown(wait=True)
+    spinner.shutdown(timeout_sec=1.0)

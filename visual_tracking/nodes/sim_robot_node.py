@@ -1,14 +1,35 @@
 """
-sim_robot_node: a simulated robot and overhead camera, so the loop runs without hardware.
+sim_robot_node: simulated robots and an overhead camera, so the loop runs without hardware.
 
-The robot integrates the unicycle (eq 2) under the last ``cmd_vel`` (zero after
-``cmd_timeout``, like diff_drive_controller). The camera sees it through the TRUE homography:
-every ``1 / camera_rate`` s it renders the floor and the marker (noise, blur) and publishes
-``image_raw`` (sensor_msgs/Image, bgr8) ``camera_latency`` s later, stamped with the capture
-time; frames can be dropped at random. With ``publish_marker_pose`` it also publishes
-``marker_pose`` directly (the true image point plus Gaussian noise: vision bypassed).
-``ground_truth`` (geometry_msgs/PoseStamped, floor pose in m) and ``ground_truth_image``
-(geometry_msgs/PointStamped, px) give the truth at every capture.
+Each robot integrates the unicycle (eq 2) under its last ``cmd_vel`` (zero after
+``cmd_timeout``, like diff_drive_controller). The camera sees the robots through the TRUE
+homography: every ``1 / camera_rate`` s it renders the floor and the markers (noise, blur)
+into one image and publishes ``image_raw`` (sensor_msgs/Image, bgr8) ``camera_latency`` s
+later, stamped with the capture time; frames can be dropped at random. With
+``publish_marker_pose`` it also publishes ``marker_pose`` directly (the true image point plus
+Gaussian noise: vision bypassed). ``ground_truth`` (geometry_msgs/PoseStamped, floor pose in
+m) and ``ground_truth_image`` (geometry_msgs/PointStamped, px) give the truth at every
+capture. The simulation itself is :mod:`visual_tracking.sim.rig`; this node packs messages.
+
+Robots: ``robots`` (string array, read-only) names them. Empty (the default): one robot, set
+by ``initial_pose``, ``marker_radius`` and ``marker_colour_bgr``, on the topics ``cmd_vel``,
+``ground_truth``, ``ground_truth_image`` and ``marker_pose``. ``robots: [r1, r2]``: a team
+under the one camera (``image_raw``), each robot N on ``N/cmd_vel``, ``N/ground_truth``,
+``N/ground_truth_image`` and ``N/marker_pose`` (relative names: the node's namespace comes
+first), with read-only parameters of its own. Names are ROS name tokens (letters, digits,
+underscores, not starting with a digit), each once; the node refuses to start otherwise.
+
+- ``N.initial_pose``: double[3], start pose x (m), y (m), phi (rad); unset: initial_pose
+- ``N.marker_radius``: double in [0.001, 1], disc radius (m); unset: marker_radius
+- ``N.marker_colour_bgr``: integer[3], each in [0, 255]; unset: marker_colour_bgr
+- ``N.aruco_id``: integer in [-1, 49]; >= 0: the robot carries that DICT_4X4_50 tag,
+  2 * N.marker_radius wide, instead of the disc; default -1
+
+A parameter file may write them ``r1.initial_pose: [...]`` or nest them under ``r1:``; a key
+of a robot not in ``robots`` is refused as unknown.
+
+Robots pass through each other: there are no collisions, and where markers overlap in the
+image the robot later in ``robots`` is drawn on top.
 
 Time: with ``publish_clock`` the node owns simulated time and publishes ``/clock``; other
 nodes run with ``use_sim_time:=true``. ``real_time_factor`` > 0 advances it on a wall timer
@@ -18,7 +39,8 @@ Without ``publish_clock`` it follows its own node clock.
 
 from __future__ import annotations
 
-import math
+from dataclasses import replace
+from typing import Optional
 
 from geometry_msgs.msg import (PointStamped, PoseStamped, PoseWithCovarianceStamped, Twist,
                                TwistStamped)
@@ -29,50 +51,59 @@ from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock as ClockMessage
 from sensor_msgs.msg import Image
 
-from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
-from visual_tracking.core.robot import integrate_unicycle
-from visual_tracking.nodes.messages import (image_message, marker_pose_message,
+from visual_tracking.core.camera import GroundPlaneCamera
+from visual_tracking.nodes.image_messages import image_message
+from visual_tracking.nodes.messages import (marker_pose_message,
                                             seconds_to_stamp, yaw_quaternion)
 from visual_tracking.nodes.parameters import (check_homography, declare, homography_spec,
-                                              ParameterSpec)
+                                              ParameterSpec, robots_spec, settings_from,
+                                              settings_specs)
 from visual_tracking.nodes.runner import spin_node
-from visual_tracking.vision.render import DiscMarker, SceneRenderer
+from visual_tracking.sim.rig import (Advance, CameraSettings, DriveLimits, FrameFaults,
+                                     RobotSetup, SimulatedRig)
+from visual_tracking.vision.render import ArucoMarker, DiscMarker, Marker, SceneRenderer
 
+#: The largest id of the DICT_4X4_50 tags a robot may carry.
+_LAST_ARUCO_ID = 49
 #: The rendered marker's defaults are the renderer's own.
 _MARKER = DiscMarker()
+ROBOTS = robots_spec('under the simulated camera, all in its one image_raw')
+INITIAL_POSE = ParameterSpec('initial_pose', [0.0, 0.0, 0.0], 'robot start pose x (m), y (m), '
+                             'phi (rad)', length=3, read_only=True)
+MARKER_RADIUS = ParameterSpec('marker_radius', _MARKER.radius_m, 'radius of the colour disc '
+                              'on the robot (m)', 1e-3, 1.0, read_only=True)
+MARKER_COLOUR = ParameterSpec('marker_colour_bgr', list(_MARKER.colour_bgr), 'marker colour, '
+                              '0..255 B, G, R', 0, 255, length=3, read_only=True)
+#: Only per robot (``N.aruco_id``): a team may tell its robots apart by tag.
+ARUCO_ID = ParameterSpec('aruco_id', -1, 'DICT_4X4_50 tag id the robot carries instead of the '
+                         'disc, 2 * marker_radius wide; -1: the disc', -1, _LAST_ARUCO_ID,
+                         read_only=True)
+#: The parameters that --help lists (``robots`` and ``N.*``: in the module docstring).
 SIM_PARAMETERS = [
+    ROBOTS,
     homography_spec('of the simulated camera (the TRUE one)', read_only=True,
                     check=check_homography),
-    ParameterSpec('initial_pose', [0.0, 0.0, 0.0], 'robot start pose x (m), y (m), phi (rad)',
-                  length=3, read_only=True),
+    INITIAL_POSE,
     ParameterSpec('image_width', 640, 'rendered image width (px)', 8, 8192, read_only=True),
     ParameterSpec('image_height', 480, 'rendered image height (px)', 8, 8192, read_only=True),
-    ParameterSpec('marker_radius', _MARKER.radius_m, 'radius of the colour disc on the robot '
-                  '(m)', 1e-3, 1.0, read_only=True),
-    ParameterSpec('marker_colour_bgr', list(_MARKER.colour_bgr), 'marker colour, 0..255 B, G, '
-                  'R', 0, 255, length=3, read_only=True),
+    MARKER_RADIUS,
+    MARKER_COLOUR,
     ParameterSpec('render_noise', 2.0, 'pixel noise of the rendered image (grey levels)', 0.0,
                   100.0, read_only=True),
     ParameterSpec('render_blur', 0.7, 'optics blur of the rendered image (px, Gaussian sigma)',
                   0.0, 20.0, read_only=True),
-    ParameterSpec('camera_rate', 30.0, 'frames per second', 0.1, 1000.0, read_only=True),
-    ParameterSpec('camera_latency', 0.2, 'capture-to-publication delay (s)', 0.0, 10.0),
-    ParameterSpec('drop_probability', 0.0, 'chance that a frame is lost', 0.0, 1.0),
+    *settings_specs(CameraSettings),
+    *settings_specs(FrameFaults),
     ParameterSpec('publish_image', True, 'publish rendered image_raw frames', read_only=True),
     ParameterSpec('publish_marker_pose', False, 'publish marker_pose directly (vision '
                   'bypassed)', read_only=True),
-    ParameterSpec('marker_noise_variance', 2.0, 'noise of the direct marker_pose (px^2)', 0.0,
-                  1e6),
     ParameterSpec('publish_clock', False, 'own simulated time and publish /clock',
                   read_only=True),
     ParameterSpec('real_time_factor', 1.0, 'simulated seconds per wall second with '
                   'publish_clock; 0: advanced only by advance() (tests)', 0.0, 1000.0,
                   read_only=True),
     ParameterSpec('physics_step', 0.01, 'integration step (s)', 1e-4, 1.0, read_only=True),
-    ParameterSpec('cmd_timeout', 0.5, 'robot stops when cmd_vel is older than this (s)',
-                  1e-3, 60.0),
-    ParameterSpec('max_linear_velocity', 2.0, 'robot speed limit (m/s)', 1e-3, 100.0),
-    ParameterSpec('max_angular_velocity', 20.0, 'robot turn-rate limit (rad/s)', 1e-3, 1000.0),
+    *settings_specs(DriveLimits),
     ParameterSpec('cmd_vel_stamped', False, 'subscribe cmd_vel as TwistStamped',
                   read_only=True),
     ParameterSpec('camera_frame_id', 'camera', 'frame_id of image_raw and marker_pose',
@@ -82,48 +113,54 @@ SIM_PARAMETERS = [
 ]
 
 
+def robot_specs(name: str) -> list[ParameterSpec]:
+    """Return robot ``name``'s parameters ``name.*``; unset, each takes the plain one's value."""
+    return [replace(spec, name=f'{name}.{spec.name}', inherits=spec.name)
+            for spec in (INITIAL_POSE, MARKER_RADIUS, MARKER_COLOUR)] + [
+        replace(ARUCO_ID, name=f'{name}.{ARUCO_ID.name}')]
+
+
+def robot_marker(values: dict) -> Marker:
+    """Build the marker that ``marker_radius``, ``marker_colour_bgr`` and ``aruco_id`` give."""
+    radius = values[MARKER_RADIUS.name]
+    tag = values.get(ARUCO_ID.name, ARUCO_ID.default)
+    if tag >= 0:
+        # A quiet zone a fifth of the side, as on the renderer's default tag.
+        return ArucoMarker(side_m=2.0 * radius, marker_id=tag, quiet_m=0.4 * radius)
+    return DiscMarker(radius, tuple(values[MARKER_COLOUR.name]))
+
+
 class SimRobotNode(Node):
     """The simulated rig: robot kinematics, rendered camera frames and ground truth."""
 
     def __init__(self, **kwargs) -> None:
         super().__init__('sim_robot_node', **kwargs)
+        names = list(declare(self, [ROBOTS])['robots'])
         # Accepted runtime changes land in self.parameters and act from the next step.
-        self.parameters = declare(self, SIM_PARAMETERS)
+        self.parameters = declare(self, [spec for spec in SIM_PARAMETERS if spec is not ROBOTS],
+                                  apply=self._apply)
         values = self.parameters
-        self.camera = GroundPlaneCamera(np.reshape(values['homography'], (3, 3)))
-        self.pose = np.array(values['initial_pose'], dtype=float)
-        try:
-            self.camera.project(self.pose[:2])
-        except HomographyError:
-            raise ValueError('initial_pose is not in view of the camera') from None
-        self.rng = np.random.default_rng(values['seed'])
-        self.marker = DiscMarker(values['marker_radius'], tuple(values['marker_colour_bgr']))
-        self.renderer = None
-        if values['publish_image']:
-            self.renderer = SceneRenderer(
-                self.camera.homography, (values['image_width'], values['image_height']),
-                blur_sigma_px=values['render_blur'], noise_sigma=values['render_noise'],
-                seed=values['seed'])
-        self.command = (0.0, 0.0)
-        self.command_time = -math.inf
+        values[ROBOTS.name] = names
+        self.names = names or ['']
         self.owns_clock = values['publish_clock']
-        self.sim_time = 0.0
-        self.next_capture = 0.0
-        self.outbox: list[tuple[float, object, object]] = []
+        self.rig = self._build_rig(self._robot_setups(names))
+        topics = [f'{name}/' if name else '' for name in self.names]
         self.image_publisher = self.create_publisher(Image, 'image_raw', qos_profile_sensor_data)
-        self.marker_publisher = self.create_publisher(PoseWithCovarianceStamped, 'marker_pose',
-                                                      10)
-        self.truth_publisher = self.create_publisher(PoseStamped, 'ground_truth', 10)
-        self.truth_image_publisher = self.create_publisher(PointStamped, 'ground_truth_image',
-                                                           10)
+        self.marker_publishers = [self.create_publisher(
+            PoseWithCovarianceStamped, f'{topic}marker_pose', 10) for topic in topics]
+        self.truth_publishers = [self.create_publisher(PoseStamped, f'{topic}ground_truth', 10)
+                                 for topic in topics]
+        self.truth_image_publishers = [self.create_publisher(
+            PointStamped, f'{topic}ground_truth_image', 10) for topic in topics]
         self.clock_publisher = (self.create_publisher(ClockMessage, '/clock', 10)
                                 if self.owns_clock else None)
         command_type = TwistStamped if values['cmd_vel_stamped'] else Twist
-        self.create_subscription(command_type, 'cmd_vel', self._on_command, 10)
+        for index, topic in enumerate(topics):
+            self.create_subscription(command_type, f'{topic}cmd_vel',
+                                     lambda message, index=index: self._on_command(message,
+                                                                                   index), 10)
         step = values['physics_step']
         if not self.owns_clock:
-            self.sim_time = self._clock_seconds()
-            self.next_capture = self.sim_time
             self.create_timer(step, self._follow_clock)
         elif values['real_time_factor'] > 0.0:
             wall = Clock(clock_type=ClockType.STEADY_TIME)
@@ -132,24 +169,79 @@ class SimRobotNode(Node):
         if self.owns_clock:
             self._publish_clock()
 
+    def _robot_setups(self, names: list[str]) -> list[RobotSetup]:
+        """Describe the robots: one from the plain parameters, or each from its own ``N.*``."""
+        values = self.parameters
+        if not names:
+            return [RobotSetup('', tuple(values['initial_pose']), robot_marker(values))]
+        given = declare(self, [spec for name in names for spec in robot_specs(name)])
+        setups = []
+        for name in names:
+            prefix = f'{name}.'
+            # What a robot does not set for itself, it inherits from the plain parameter.
+            own = {**values, **{key[len(prefix):]: value for key, value in given.items()
+                                if key.startswith(prefix) and value is not None}}
+            setups.append(RobotSetup(name, tuple(own['initial_pose']), robot_marker(own)))
+        return setups
+
+    def _build_rig(self, setups: list[RobotSetup]) -> SimulatedRig:
+        """Build the simulated rig; refuse a robot that starts out of the camera's view."""
+        values = self.parameters
+        camera = GroundPlaneCamera(np.reshape(values['homography'], (3, 3)))
+        renderer = None
+        if values['publish_image']:
+            renderer = SceneRenderer(
+                camera.homography, (values['image_width'], values['image_height']),
+                blur_sigma_px=values['render_blur'], noise_sigma=values['render_noise'],
+                seed=values['seed'])
+        rig = SimulatedRig(
+            camera, setups, renderer, values['publish_marker_pose'],
+            settings_from(CameraSettings(), values), settings_from(FrameFaults(), values),
+            settings_from(DriveLimits(), values), np.random.default_rng(values['seed']),
+            0.0 if self.owns_clock else self._clock_seconds())
+        for robot in rig.robots:
+            if rig.image_point(robot.pose) is None:
+                name = robot.setup.name
+                raise ValueError(f'{name + "." if name else ""}initial_pose is not in view of '
+                                 'the camera')
+        return rig
+
+    @property
+    def sim_time(self) -> float:
+        """Return simulated time (s)."""
+        return self.rig.time
+
+    @property
+    def pose(self) -> np.ndarray:
+        """Return the first robot's pose x (m), y (m), phi (rad); the only one by default."""
+        return self.rig.robots[0].pose
+
+    @property
+    def command(self) -> tuple[float, float]:
+        """Return the first robot's last command: v (m/s), omega (rad/s)."""
+        return self.rig.robots[0].command
+
+    def _apply(self, _changed: dict) -> None:
+        rig, values = self.rig, self.parameters
+        rig.camera_settings = settings_from(rig.camera_settings, values)
+        rig.faults = settings_from(rig.faults, values)
+        rig.limits = settings_from(rig.limits, values)
+
     def _clock_seconds(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
-    def _on_command(self, message) -> None:
+    def _on_command(self, message, robot: int = 0) -> None:
         twist = message.twist if isinstance(message, TwistStamped) else message
         linear, angular = twist.linear.x, twist.angular.z
-        if not (math.isfinite(linear) and math.isfinite(angular)):
-            self.get_logger().error(f'non-finite cmd_vel ({linear}, {angular}) ignored: '
+        if not self.rig.command(robot, linear, angular):
+            topic = f'{self.names[robot]}/cmd_vel' if self.names[robot] else 'cmd_vel'
+            self.get_logger().error(f'non-finite {topic} ({linear}, {angular}) ignored: '
                                     'robot stopped')
-            self.command = (0.0, 0.0)
-            return
-        self.command = (linear, angular)
-        self.command_time = self.sim_time
 
     def _follow_clock(self) -> None:
         now = self._clock_seconds()
-        if now > self.sim_time:
-            self._simulate(now - self.sim_time)
+        if now > self.rig.time:
+            self._simulate(now - self.rig.time)
 
     def advance(self, duration: float) -> None:
         """Advance simulated time by ``duration`` s and publish ``/clock``."""
@@ -158,75 +250,42 @@ class SimRobotNode(Node):
 
     def _publish_clock(self) -> None:
         if self.clock_publisher is not None:
-            self.clock_publisher.publish(ClockMessage(clock=seconds_to_stamp(self.sim_time)))
+            self.clock_publisher.publish(ClockMessage(clock=seconds_to_stamp(self.rig.time)))
 
     def _simulate(self, duration: float) -> None:
-        """Integrate the robot, capture frames when due and publish those whose time came."""
-        end = self.sim_time + duration
-        while self.sim_time < end - 1e-12:
-            until = min(end, self.next_capture) if self.next_capture > self.sim_time else end
-            self._drive(until - self.sim_time)
-            if self.sim_time >= self.next_capture - 1e-12:
-                self._capture()
-                self.next_capture += 1.0 / self.parameters['camera_rate']
-        self._deliver()
+        """Run the rig; publish the truth of every capture, then the frames that arrived."""
+        self._publish(self.rig.advance(duration))
 
-    def _drive(self, duration: float) -> None:
-        if duration <= 0.0:
-            return
-        values = self.parameters
-        linear, angular = self.command
-        if self.sim_time - self.command_time > values['cmd_timeout']:
-            linear, angular = 0.0, 0.0
-        linear = float(np.clip(linear, -values['max_linear_velocity'],
-                               values['max_linear_velocity']))
-        angular = float(np.clip(angular, -values['max_angular_velocity'],
-                                values['max_angular_velocity']))
-        self.pose = integrate_unicycle(self.pose, linear, angular, duration)
-        self.sim_time += duration
+    def _publish(self, advance: Advance) -> None:
+        frame_id = self.parameters['camera_frame_id']
+        for capture in advance.captures:
+            stamp = seconds_to_stamp(capture.stamp)
+            for index, (pose, point) in enumerate(zip(capture.poses, capture.image_points)):
+                self._publish_truth(index, stamp, pose, point)
+        for frame in advance.frames:
+            stamp = seconds_to_stamp(frame.stamp)
+            if frame.image is not None:
+                self.image_publisher.publish(image_message(frame.image, stamp, frame_id))
+            for index, measurement in enumerate(frame.measurements):
+                if measurement is not None:
+                    self.marker_publishers[index].publish(marker_pose_message(
+                        stamp, frame_id, measurement.position, measurement.position_variance,
+                        measurement.heading, measurement.heading_variance))
 
-    def _capture(self) -> None:
-        """Take one frame at the current time; queue it for publication after the latency."""
-        stamp = seconds_to_stamp(self.sim_time)
-        try:
-            true_image = self.camera.project_point(self.pose[0], self.pose[1])
-        except HomographyError:
-            true_image = None
-        self._publish_truth(stamp, true_image)
-        if self.rng.random() < self.parameters['drop_probability']:
-            return
-        due = self.sim_time + self.parameters['camera_latency']
-        frame = self.parameters['camera_frame_id']
-        if self.renderer is not None:
-            rendered = self.renderer.render(self.pose, self.marker)
-            self.outbox.append((due, self.image_publisher,
-                                image_message(rendered.image, stamp, frame)))
-        if self.parameters['publish_marker_pose'] and true_image is not None:
-            deviation = math.sqrt(self.parameters['marker_noise_variance'])
-            measured = np.array(true_image) + deviation * self.rng.standard_normal(2)
-            message = marker_pose_message(stamp, frame, tuple(measured),
-                                          self.parameters['marker_noise_variance'], None, 0.0)
-            self.outbox.append((due, self.marker_publisher, message))
-
-    def _publish_truth(self, stamp, true_image) -> None:
+    def _publish_truth(self, robot: int, stamp, pose: np.ndarray,
+                       point: Optional[tuple[float, float]]) -> None:
         truth = PoseStamped()
         truth.header.stamp = stamp
         truth.header.frame_id = self.parameters['floor_frame_id']
-        truth.pose.position.x, truth.pose.position.y = float(self.pose[0]), float(self.pose[1])
-        truth.pose.orientation = yaw_quaternion(float(self.pose[2]))
-        self.truth_publisher.publish(truth)
-        if true_image is not None:
-            point = PointStamped()
-            point.header.stamp = stamp
-            point.header.frame_id = self.parameters['camera_frame_id']
-            point.point.x, point.point.y = true_image
-            self.truth_image_publisher.publish(point)
-
-    def _deliver(self) -> None:
-        due = [entry for entry in self.outbox if entry[0] <= self.sim_time + 1e-12]
-        self.outbox = [entry for entry in self.outbox if entry[0] > self.sim_time + 1e-12]
-        for _, publisher, message in due:
-            publisher.publish(message)
+        truth.pose.position.x, truth.pose.position.y = float(pose[0]), float(pose[1])
+        truth.pose.orientation = yaw_quaternion(float(pose[2]))
+        self.truth_publishers[robot].publish(truth)
+        if point is not None:
+            message = PointStamped()
+            message.header.stamp = stamp
+            message.header.frame_id = self.parameters['camera_frame_id']
+            message.point.x, message.point.y = point
+            self.truth_image_publishers[robot].publish(message)
 
 
 def main(args=None) -> None:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Sequence
+from typing import Mapping, Sequence
 
 import matplotlib
 
@@ -95,17 +95,31 @@ def plot_runs(runs: Sequence[SimulationResult], path: str | Path, title: str,
 
 def plot_recorded_run(run, path: str | Path, image_size: tuple[int, int] | None = None
                       ) -> None:
-    """Plot reference vs robot in the image and the commands of a recorded run (see plot_runs)."""
-    reference, truth, commands = run.at_samples()
+    """
+    Plot reference vs robot in the image and the commands of a recorded run (see plot_runs).
+
+    ``run`` is one recorded run, or a team's runs by robot prefix (``{'r1/': run, ...}``):
+    then all references and robots share the image panel, each robot in its own colour, and
+    its commands are drawn in that colour (v solid, omega dotted).
+    """
+    runs = run if isinstance(run, Mapping) else {'': run}
     figure, (image_axes, command_axes) = plt.subplots(1, 2, figsize=(11, 4.2))
-    image_axes.plot(*reference.T, 'k--', linewidth=1.5, label='reference')
-    image_axes.plot(*truth.T, 'C0', linewidth=1.0, label='robot (ground truth)')
+    for index, (prefix, recorded) in enumerate(runs.items()):
+        reference, truth, commands = recorded.at_samples()
+        robot, colour = prefix.rstrip('/'), f'C{index}'
+        image_axes.plot(*reference.T, 'k--', linewidth=1.5,
+                        label='reference' if index == 0 else None)
+        image_axes.plot(*truth.T, colour, linewidth=1.0,
+                        label=f'{robot or "robot"} (ground truth)')
+        time = recorded.sample_instants() - recorded.start_time
+        # A single robot keeps the colours it always had: v C2, omega C3.
+        linear, angular = (colour, f'{colour}:') if robot else ('C2', 'C3')
+        whose = f'{robot} ' if robot else ''
+        command_axes.plot(time, commands[:, 0], linear, label=f'{whose}v [m/s]')
+        command_axes.plot(time, commands[:, 1], angular, label=f'{whose}omega [rad/s]')
     _image_axes(image_axes, image_size)
     image_axes.legend(loc='best', fontsize='small')
     image_axes.set_title('closed loop through the ROS nodes')
-    time = run.sample_instants() - run.start_time
-    command_axes.plot(time, commands[:, 0], 'C2', label='v [m/s]')
-    command_axes.plot(time, commands[:, 1], 'C3', label='omega [rad/s]')
     command_axes.set_xlabel('t [s]')
     command_axes.legend(loc='best', fontsize='small')
     command_axes.set_title('commands sent (cmd_vel)')

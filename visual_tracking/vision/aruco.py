@@ -14,6 +14,7 @@ from collections.abc import Sequence
 import cv2
 import numpy as np
 
+from visual_tracking.vision.hsv import Frame
 from visual_tracking.vision.image_check import clip_window, prepare_bgr
 from visual_tracking.vision.result import Detection, FULL_FRAME, not_found, WINDOW
 
@@ -41,6 +42,7 @@ class ArucoMarkerDetector:
                              f'DICT_4X4_50, got {dictionary!r}')
         if marker_id is not None and (int(marker_id) != marker_id or marker_id < 0):
             raise ValueError(f'marker_id must be an integer >= 0 or None, got {marker_id!r}')
+        self.dictionary = dictionary
         self.marker_id = marker_id
         self.image_size = None if image_size is None else tuple(image_size)
         parameters = cv2.aruco.DetectorParameters()
@@ -61,21 +63,28 @@ class ArucoMarkerDetector:
             return np.zeros(0, int), np.zeros((0, 4, 2))
         return ids.reshape(-1).astype(int), np.array(corners, dtype=float).reshape(-1, 4, 2)
 
-    def detect(self, image: np.ndarray, window: Sequence[float] | None = None
+    def detect(self, image: np.ndarray | Frame, window: Sequence[float] | None = None
                ) -> Detection:
-        """Detect the tag in a BGR image, optionally only in ``(x0, y0, x1, y1)`` (px)."""
+        """
+        Detect the tag in a BGR image, optionally only in ``(x0, y0, x1, y1)`` (px).
+
+        The full-frame search of a :class:`Frame` finds all tags of the dictionary once, for
+        every detector of that dictionary reading the frame (a team's other robots).
+        """
         search = FULL_FRAME if window is None else WINDOW
-        bgr, problem = prepare_bgr(image, self.image_size)
-        if bgr is None:
+        frame, problem = Frame.of(image, self.image_size)
+        if frame is None:
             return not_found(problem, search)
         offset = np.zeros(2)
-        if window is not None:
-            bounds = clip_window(window, bgr.shape[1], bgr.shape[0])
+        if window is None:
+            ids, corners = frame.shared(('aruco', self.dictionary),
+                                        lambda: self._find(frame.bgr))
+        else:
+            bounds = clip_window(window, frame.width, frame.height)
             if bounds is None:
                 return not_found(f'search window {tuple(window)} misses the image', search)
-            bgr = bgr[bounds[1]:bounds[3], bounds[0]:bounds[2]]
+            ids, corners = self._find(frame.bgr[bounds[1]:bounds[3], bounds[0]:bounds[2]])
             offset = np.array(bounds[:2], dtype=float)
-        ids, corners = self._find(bgr)
         if self.marker_id is not None:
             keep = ids == self.marker_id
             ids, corners = ids[keep], corners[keep]

@@ -16,6 +16,11 @@ A search restricted to a window (tracking mode, :mod:`visual_tracking.vision.tra
 skips step 1. Step 1 sees a marker of diameter ``d`` px in about ``(d / coarse_factor)^2``
 samples: keep ``coarse_factor`` at most a third of the marker's diameter.
 
+Detectors take a BGR image or a :class:`~visual_tracking.vision.hsv.Frame`; the frame keeps
+the small HSV image of step 1 (per ``coarse_factor``) and the HSV pixels step 2 converted,
+so every search of one frame (tracking window, fallback, a team's other robots) shares
+them and gets the same numbers as alone.
+
 Configured with :class:`ColourPatchParameters` (hue in OpenCV units 0..179,
 ``hue_min > hue_max`` wraps through red; areas in px at full resolution); the camera node
 builds it from its flat parameters through :mod:`visual_tracking.vision.pipeline`::
@@ -37,8 +42,8 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from visual_tracking.vision.hsv import HsvRange, HsvThreshold
-from visual_tracking.vision.image_check import clip_window, prepare_bgr
+from visual_tracking.vision.hsv import Frame, HsvRange, HsvThreshold
+from visual_tracking.vision.image_check import clip_window
 from visual_tracking.vision.patch import (label_components, Patch, PatchFinder, PatchGate,
                                           PatchSearch)
 from visual_tracking.vision.result import Detection, FULL_FRAME, not_found, WINDOW
@@ -76,6 +81,14 @@ class ColourPatchParameters:
             object.__setattr__(self, 'image_size', size)
 
 
+def coarse_hsv(bgr: np.ndarray, factor: int) -> np.ndarray:
+    """Return the HSV of the frame subsampled by ``factor`` (nearest neighbour: see above)."""
+    height, width = bgr.shape[:2]
+    small = cv2.resize(bgr, (max(width // factor, 1), max(height // factor, 1)),
+                       interpolation=cv2.INTER_NEAREST)
+    return cv2.cvtColor(small, cv2.COLOR_BGR2HSV)
+
+
 class ColourPatchDetector:
     """
     Finds the centre of the largest gated colour patch (no heading).
@@ -88,13 +101,11 @@ class ColourPatchDetector:
 
     def __init__(self, parameters: ColourPatchParameters) -> None:
         self.parameters = parameters
-        threshold = HsvThreshold(parameters.hsv)
         self._coarse_threshold = HsvThreshold(parameters.hsv)
-        self._finder = PatchFinder(threshold, parameters.gate, parameters.open_px,
-                                   parameters.close_px)
-        self._coarse_shape: tuple[int, int] = (0, 0)
+        self._finder = PatchFinder(HsvThreshold(parameters.hsv), parameters.gate,
+                                   parameters.open_px, parameters.close_px)
 
-    def detect(self, image: np.ndarray, window: Sequence[float] | None = None
+    def detect(self, image: np.ndarray | Frame, window: Sequence[float] | None = None
                ) -> Detection:
         """Detect the marker in a BGR image, optionally only in ``(x0, y0, x1, y1)`` (px)."""
         search = FULL_FRAME if window is None else WINDOW
@@ -105,40 +116,31 @@ class ColourPatchDetector:
                          radius_px=result.radius_px, position_std_px=result.position_std_px,
                          search=search)
 
-    def find_patch(self, image: np.ndarray, window: Sequence[float] | None = None
+    def find_patch(self, image: np.ndarray | Frame, window: Sequence[float] | None = None
                    ) -> Patch | str:
         """Return the accepted :class:`Patch`, or a reason string when there is none."""
-        bgr, problem = prepare_bgr(image, self.parameters.image_size)
-        if bgr is None:
+        frame, problem = Frame.of(image, self.parameters.image_size)
+        if frame is None:
             return problem
-        height, width = bgr.shape[:2]
         if window is None:
-            return self._search_full_frame(bgr)
-        bounds = clip_window(window, width, height)
+            return self._search_full_frame(frame)
+        bounds = clip_window(window, frame.width, frame.height)
         if bounds is None:
-            return f'search window {tuple(window)} misses the {width} x {height} image'
-        search = self._refine(bgr, bounds)
+            return (f'search window {tuple(window)} misses the {frame.width} x {frame.height} '
+                    'image')
+        search = self._refine(frame, bounds)
         return search.patch if search.patch is not None else search.reason
 
-    def _refine(self, bgr: np.ndarray, bounds: tuple[int, int, int, int]) -> PatchSearch:
+    def _refine(self, frame: Frame, bounds: tuple[int, int, int, int]) -> PatchSearch:
         """Full-resolution search; a patch cut by the window is searched again in a larger one."""
-        search = self._finder.find(bgr, bounds)
+        search = self._finder.find(frame, bounds)
         if search.clipped:
             left, top, box_w, box_h = search.patch.bbox
             margin = max(box_w, box_h)
             wider = clip_window((left - margin, top - margin, left + box_w + margin,
-                                 top + box_h + margin), bgr.shape[1], bgr.shape[0])
-            search = self._finder.find(bgr, wider)
+                                 top + box_h + margin), frame.width, frame.height)
+            search = self._finder.find(frame, wider)
         return search
-
-    def _coarse_buffers(self, width: int, height: int) -> None:
-        factor = self.parameters.coarse_factor
-        shape = (max(height // factor, 1), max(width // factor, 1))
-        if shape != self._coarse_shape:
-            self._coarse_shape = shape
-            self._small = np.empty(shape + (3,), np.uint8)
-            self._small_hsv = np.empty(shape + (3,), np.uint8)
-            self._small_mask = np.empty(shape, np.uint8)
 
     def _coarse_candidates(self, stats: np.ndarray, pixel_area: float
                            ) -> tuple[np.ndarray, np.ndarray]:
@@ -165,14 +167,13 @@ class ColourPatchDetector:
         order = candidates[np.argsort(-areas[candidates], kind='stable')]
         return order, largest[order]
 
-    def _search_full_frame(self, bgr: np.ndarray) -> Patch | str:
-        height, width = bgr.shape[:2]
+    def _search_full_frame(self, frame: Frame) -> Patch | str:
+        height, width = frame.height, frame.width
         parameters = self.parameters
-        self._coarse_buffers(width, height)
-        small_h, small_w = self._coarse_shape
-        cv2.resize(bgr, (small_w, small_h), dst=self._small, interpolation=cv2.INTER_NEAREST)
-        cv2.cvtColor(self._small, cv2.COLOR_BGR2HSV, dst=self._small_hsv)
-        mask = self._coarse_threshold(self._small_hsv, self._small_mask)
+        small_hsv = frame.shared(('coarse_hsv', parameters.coarse_factor),
+                                 lambda: coarse_hsv(frame.bgr, parameters.coarse_factor))
+        small_h, small_w = small_hsv.shape[:2]
+        mask = self._coarse_threshold(small_hsv, np.empty((small_h, small_w), np.uint8))
         count, _, stats, _ = label_components(mask)
         if count < 2:
             return 'no pixels in the HSV range'
@@ -192,7 +193,7 @@ class ColourPatchDetector:
             bounds = clip_window((left * scale_u - margin, top * scale_v - margin,
                                   (left + box_w) * scale_u + margin,
                                   (top + box_h) * scale_v + margin), width, height)
-            search = self._refine(bgr, bounds)
+            search = self._refine(frame, bounds)
             if search.patch is None:
                 reasons.append(search.reason)
             elif best is None or search.patch.area_px > best.area_px:

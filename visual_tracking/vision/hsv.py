@@ -1,21 +1,35 @@
 """
-HSV colour thresholds, including red hues that wrap around 0.
+HSV colour thresholds (red hues wrap around 0) and the frame whose HSV they read.
 
 Hue is in OpenCV 8-bit units (degrees / 2, 0..179), saturation and value in 0..255, as
 ``cv2.cvtColor(..., cv2.COLOR_BGR2HSV)`` produces them. A range with ``hue_min > hue_max``
 wraps through red: ``hue_min = 170, hue_max = 10`` accepts 170..179 and 0..10.
+
+A :class:`Frame` converts a BGR frame to HSV lazily, where a search asks for it, and keeps
+it for every later search of the same frame (the tracking window, the full-frame fallback,
+the other robots of a team): nothing outside the searched windows is converted, and a pixel
+twice only where windows overlap (see :meth:`Frame.hsv`). Converting all of a 1280 x 720
+frame costs 3.5 ms here, one robot's tracking window about 0.07 ms.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Hashable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import cv2
 import numpy as np
 
+from visual_tracking.vision.image_check import prepare_bgr
+
 _HUE_LIMIT = 179
 _CHANNEL_LIMIT = 255
+#: Side (px) of the squares in which a Frame records which pixels it has converted.
+_TILE_PX = 8
+#: cv2's BGR -> HSV runs vectorised on rows of at least this many px and 6x slower on
+#: narrower ones (OpenCV 4.x/5.x here), so a narrower strip is widened to it.
+_MIN_CONVERSION_WIDTH_PX = 64
 
 
 def _check_integer(value: int, low: int, high: int, name: str) -> int:
@@ -67,15 +81,25 @@ class HsvRange:
         """Tell whether the hue interval passes through 0 (red)."""
         return self.hue_min > self.hue_max
 
+    def hue_intervals(self) -> list:
+        """Inclusive ``(low, high)`` hue intervals: one, or two when wrapping through 0."""
+        if self.wraps:
+            return [(self.hue_min, _HUE_LIMIT), (0, self.hue_max)]
+        return [(self.hue_min, self.hue_max)]
+
     def bounds(self) -> list:
         """``(low, high)`` uint8 triples for ``cv2.inRange``: one pair, two when wrapping."""
-        if self.wraps:
-            hues = [(self.hue_min, _HUE_LIMIT), (0, self.hue_max)]
-        else:
-            hues = [(self.hue_min, self.hue_max)]
         return [(np.array([h_low, self.sat_min, self.val_min], np.uint8),
                  np.array([h_high, self.sat_max, self.val_max], np.uint8))
-                for h_low, h_high in hues]
+                for h_low, h_high in self.hue_intervals()]
+
+    def overlaps(self, other: HsvRange) -> bool:
+        """Tell whether some HSV pixel lies in both ranges (hue, saturation and value)."""
+        return (self.sat_min <= other.sat_max and other.sat_min <= self.sat_max
+                and self.val_min <= other.val_max and other.val_min <= self.val_max
+                and any(low <= other_high and other_low <= high
+                        for low, high in self.hue_intervals()
+                        for other_low, other_high in other.hue_intervals()))
 
     def hue_contains(self, hue: np.ndarray) -> np.ndarray:
         """Whether hue value(s) lie in the (possibly wrapping) hue interval."""
@@ -104,3 +128,88 @@ class HsvThreshold:
             cv2.inRange(hsv, low, high, dst=self._scratch)
             cv2.bitwise_or(mask, self._scratch, dst=mask)
         return mask
+
+
+class Frame:
+    """
+    One BGR frame and what its searches derive from it, each made once.
+
+    ``bgr`` is ``H x W x 3`` uint8 as :func:`prepare_bgr` passes it. Derived: the HSV image,
+    converted lazily (module docstring, :meth:`hsv`), and any other per-frame result a
+    detector keeps with :meth:`shared` (the coarse frame, an ArUco dictionary's tags).
+    """
+
+    def __init__(self, bgr: np.ndarray) -> None:
+        self.bgr = bgr
+        self.height, self.width = bgr.shape[:2]
+        self._hsv = np.empty_like(bgr)
+        self._converted = np.zeros((-(-self.height // _TILE_PX), -(-self.width // _TILE_PX)),
+                                   bool)
+        self._shared: dict = {}
+
+    @classmethod
+    def of(cls, image: object, expected_size: Sequence[int] | None = None
+           ) -> tuple[Frame | None, str]:
+        """
+        Return ``(frame, '')`` for a usable image or Frame, else ``(None, why)``.
+
+        Checks as :func:`prepare_bgr`; a Frame is returned as it is (its size checked), so
+        the searches given it share its conversions.
+        """
+        if isinstance(image, Frame):
+            bgr, problem = prepare_bgr(image.bgr, expected_size)
+            return (None if bgr is None else image), problem
+        bgr, problem = prepare_bgr(image, expected_size)
+        return (None if bgr is None else cls(bgr)), problem
+
+    def hsv(self, window: tuple[int, int, int, int]) -> np.ndarray:
+        """
+        Return the HSV of the clipped window ``(x0, y0, x1, y1)`` (px), converting what is not.
+
+        What is converted is the window's part within the bounding box of its tiles not yet
+        converted, in one call: pixels converted before inside that box (where windows
+        overlap) are converted again, to the same values, since one call costs less here
+        than several narrower ones. A tile counts as converted once all its pixels are.
+        """
+        x0, y0, x1, y1 = window
+        top, left = y0 // _TILE_PX, x0 // _TILE_PX
+        pending = ~self._converted[top:-(-y1 // _TILE_PX), left:-(-x1 // _TILE_PX)]
+        if x1 > x0 and y1 > y0 and pending.any():
+            rows = np.flatnonzero(pending.any(axis=1)) + top
+            columns = np.flatnonzero(pending.any(axis=0)) + left
+            self._convert(max(x0, columns[0] * _TILE_PX), max(y0, rows[0] * _TILE_PX),
+                          min(x1, (columns[-1] + 1) * _TILE_PX),
+                          min(y1, (rows[-1] + 1) * _TILE_PX))
+        return self._hsv[y0:y1, x0:x1]
+
+    def _convert(self, x0: int, y0: int, x1: int, y1: int) -> None:
+        """Convert the pixels ``[y0, y1) x [x0, x1)``; mark the tiles wholly inside."""
+        if x1 - x0 < _MIN_CONVERSION_WIDTH_PX:
+            x1 = min(x0 + _MIN_CONVERSION_WIDTH_PX, self.width)
+            x0 = max(x1 - _MIN_CONVERSION_WIDTH_PX, 0)
+        cv2.cvtColor(self.bgr[y0:y1, x0:x1], cv2.COLOR_BGR2HSV, dst=self._hsv[y0:y1, x0:x1])
+        rows, columns = self._converted.shape
+        self._converted[-(-y0 // _TILE_PX):rows if y1 == self.height else y1 // _TILE_PX,
+                        -(-x0 // _TILE_PX):columns if x1 == self.width else x1 // _TILE_PX] = True
+
+    def shared(self, key: Hashable, compute: Callable[[], Any]) -> Any:
+        """
+        Return ``compute()``, made at the first call for ``key`` in this frame only.
+
+        ``key`` must name everything the result depends on besides the frame; callers must
+        not modify the result, which every later caller receives.
+        """
+        if key not in self._shared:
+            self._shared[key] = compute()
+        return self._shared[key]
+
+
+def shared_frame(image: object) -> object:
+    """
+    Return a :class:`Frame` of a usable image (or the Frame itself), else ``image``.
+
+    Searches of one frame that all receive the result share its conversions; an unusable
+    image is passed on unchanged for each detector to report why.
+    """
+    frame, _ = Frame.of(image)
+    return image if frame is None else frame

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from visual_tracking.vision.hsv import HsvThreshold
+from visual_tracking.vision.hsv import Frame, HsvThreshold
 
 #: How many rejection reasons a failed search reports.
 _MAX_REASONS = 3
@@ -119,12 +119,28 @@ class PatchFinder:
                       if open_px > 1 else None)
         self._close = (cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (close_px, close_px))
                        if close_px > 1 else None)
+        # How far (px) from the pixels in range the morphology reads or writes: the opening's
+        # erosion reads open_px // 2 (its dilation stays inside the mask), the closing's
+        # dilation writes close_px // 2 further and its erosion reads as far again.
+        self._reach = open_px // 2 + 2 * (close_px // 2)
 
-    def find(self, image: np.ndarray, window: tuple[int, int, int, int]) -> PatchSearch:
-        """Search ``image[y0:y1, x0:x1]`` for window ``(x0, y0, x1, y1)`` (clipped, px)."""
+    def find(self, frame: Frame, window: tuple[int, int, int, int]) -> PatchSearch:
+        """
+        Search the frame's window ``(x0, y0, x1, y1)`` (clipped, px).
+
+        Morphology and labelling run on the bounding box of the pixels in range grown by the
+        kernels' reach, not on the whole window: the same result (nothing outside can become
+        set; labels keep their raster order) at a fraction of the cost for one marker.
+        """
         x0, y0, x1, y1 = window
-        hsv = cv2.cvtColor(image[y0:y1, x0:x1], cv2.COLOR_BGR2HSV)
-        mask = self.threshold(hsv, np.empty(hsv.shape[:2], np.uint8))
+        mask = self.threshold(frame.hsv(window), np.empty((y1 - y0, x1 - x0), np.uint8))
+        left, top, box_w, box_h = cv2.boundingRect(mask)
+        if box_w == 0:
+            return PatchSearch(None, 'no pixels in the HSV range')
+        # Crop origin (window px), so that crop + (u0, v0) is the window's coordinate.
+        u0, v0 = max(left - self._reach, 0), max(top - self._reach, 0)
+        mask = mask[v0:min(top + box_h + self._reach, y1 - y0),
+                    u0:min(left + box_w + self._reach, x1 - x0)]
         if self._open is not None:
             cv2.morphologyEx(mask, cv2.MORPH_OPEN, self._open, dst=mask)
         if self._close is not None:
@@ -134,7 +150,7 @@ class PatchFinder:
             return PatchSearch(None, 'no pixels in the HSV range')
         order = 1 + np.argsort(-stats[1:, cv2.CC_STAT_AREA], kind='stable')
         reasons: list[str] = []
-        height, width = image.shape[:2]
+        height, width = frame.height, frame.width
         for label in order:
             left, top, box_w, box_h, area = (int(value) for value in stats[label])
             rejection = self._rejection(area, box_w * box_h)
@@ -147,10 +163,11 @@ class PatchFinder:
             if rejection is not None:
                 reasons.append(rejection)
                 continue
+            left, top = left + u0, top + v0
             clipped = ((left == 0 and x0 > 0) or (top == 0 and y0 > 0)
                        or (left + box_w == x1 - x0 and x1 < width)
                        or (top + box_h == y1 - y0 and y1 < height))
-            patch = Patch(centroid=centroids[label] + (x0, y0), area_px=float(area),
+            patch = Patch(centroid=centroids[label] + (x0 + u0, y0 + v0), area_px=float(area),
                           bbox=(left + x0, top + y0, box_w, box_h),
                           fill_ratio=area / (box_w * box_h), elongation=elongation)
             return PatchSearch(patch, clipped=clipped)

@@ -19,7 +19,7 @@ from visual_tracking.core.settings import setting
 from visual_tracking.vision.aruco import ArucoMarkerDetector
 from visual_tracking.vision.detection import ColourPatchDetector, ColourPatchParameters
 from visual_tracking.vision.geometry import PointCorrection
-from visual_tracking.vision.hsv import HsvRange
+from visual_tracking.vision.hsv import Frame, HsvRange
 from visual_tracking.vision.patch import PatchGate
 from visual_tracking.vision.result import Detection, not_found
 from visual_tracking.vision.tracking import MarkerTracker
@@ -97,6 +97,16 @@ def _hsv(low: Sequence[int], high: Sequence[int]) -> HsvRange:
                     val_min=low[2], val_max=high[2])
 
 
+def marker_colours(config: PipelineConfig) -> tuple[HsvRange, ...]:
+    """Return the HSV ranges of the marker's patches: (patch,), (front, rear), () for aruco."""
+    if config.marker_type == 'colour_patch':
+        return (_hsv(config.hsv_min, config.hsv_max),)
+    if config.marker_type == 'two_colour':
+        return (_hsv(config.hsv_min, config.hsv_max),
+                _hsv(config.rear_hsv_min, config.rear_hsv_max))
+    return ()
+
+
 def _check_correction(config: PipelineConfig) -> None:
     """Refuse undistortion and height settings that could not correct any point."""
     if config.undistort:
@@ -134,16 +144,13 @@ class MarkerPipeline:
         gate = PatchGate(config.min_area_px, config.max_area_px, config.min_fill_ratio,
                          config.max_elongation)
 
-        def patch(low: Sequence[int], high: Sequence[int]) -> ColourPatchParameters:
-            return ColourPatchParameters(_hsv(low, high), gate, open_px=config.open_px,
+        patches = [ColourPatchParameters(colour, gate, open_px=config.open_px,
                                          coarse_factor=config.coarse_factor)
-
+                   for colour in marker_colours(config)]
         if config.marker_type == 'colour_patch':
-            detector = ColourPatchDetector(patch(config.hsv_min, config.hsv_max))
+            detector = ColourPatchDetector(*patches)
         elif config.marker_type == 'two_colour':
-            detector = TwoColourDetector(patch(config.hsv_min, config.hsv_max),
-                                         patch(config.rear_hsv_min, config.rear_hsv_max),
-                                         config.max_separation_px,
+            detector = TwoColourDetector(*patches, config.max_separation_px,
                                          position_fraction=config.position_fraction)
         else:
             detector = ArucoMarkerDetector(config.aruco_dictionary,
@@ -160,8 +167,12 @@ class MarkerPipeline:
                 np.reshape(config.homography, (3, 3)),
                 np.asarray(config.camera_centre, dtype=float), config.marker_height)
 
-    def process(self, image: np.ndarray) -> Detection:
-        """Find the marker in ``image`` (BGR uint8); never raises for a bad image."""
+    def process(self, image: np.ndarray | Frame) -> Detection:
+        """
+        Find the marker in ``image`` (BGR uint8, or a Frame shared with other pipelines).
+
+        Never raises for a bad image.
+        """
         detection = (self.tracker.update(image) if self.tracker is not None
                      else self.detector.detect(image))
         if self.correction is not None:

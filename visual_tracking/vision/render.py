@@ -1,5 +1,5 @@
 """
-Synthetic overhead-camera images of a floor with a marker, with exact ground truth.
+Synthetic overhead-camera images of a floor with markers, with exact ground truth.
 
 The floor (grey, low-frequency texture, optional clutter patches) is rendered once through
 the floor -> image homography ``H`` and blurred once. Per frame only a window around the
@@ -11,6 +11,9 @@ blurred from the unblurred floor, which equals blurring the whole frame because 
 is linear and the window has a margin of the kernel radius. Lighting (``gain``, ``offset``)
 and Gaussian pixel noise are applied in one ``cv2.addWeighted`` over the frame; the noise
 is a random crop of a precomputed noise field (independent per pixel, not between frames).
+Several markers in one frame (:meth:`SceneRenderer.render_scene`, a team under one camera)
+are composed the same way, in one window per marker; windows that share pixels are merged
+into one, so a marker never erases its neighbour.
 
 Ground truth (:class:`RenderTruth`): ``centre_px = H (x, y)`` is what a controller needs.
 The centroid of a projected disc is not the projection of its centre under perspective;
@@ -114,6 +117,14 @@ class RenderedFrame:
 
     image: np.ndarray
     truth: RenderTruth
+
+
+@dataclass(frozen=True)
+class SceneFrame:
+    """A rendered BGR image of several markers and one ground truth per marker."""
+
+    image: np.ndarray
+    truths: tuple[RenderTruth, ...]
 
 
 def _rotate(points: np.ndarray, angle: float) -> np.ndarray:
@@ -320,33 +331,61 @@ class SceneRenderer:
 
         Each pixel is ``gain * radiance + offset + noise``, saturated to 0..255.
         """
-        pose = np.asarray(pose, dtype=float)
-        if pose.shape != (3,) or not np.all(np.isfinite(pose)):
-            raise ValueError(f'pose must be finite (x, y, phi), got {pose!r}')
+        scene = self.render_scene([(pose, marker)], gain, offset)
+        return RenderedFrame(scene.image, scene.truths[0])
+
+    def render_scene(self, placements: Sequence[tuple[Sequence[float], Marker]],
+                     gain: float = 1.0, offset: float = 0.0) -> SceneFrame:
+        """
+        Render several markers, each at its floor pose ``(x, y, phi)`` (m, m, rad), in one frame.
+
+        Later placements are drawn over earlier ones where they overlap (flat markers at one
+        height: no depth order). Lighting and noise as in :meth:`render`; one truth per
+        placement, in their order (``visible`` ignores occlusion by another marker).
+        """
+        poses = [np.asarray(pose, dtype=float) for pose, _ in placements]
+        for pose in poses:
+            if pose.shape != (3,) or not np.all(np.isfinite(pose)):
+                raise ValueError(f'pose must be finite (x, y, phi), got {pose!r}')
         noise = None
         if self._noise is not None:
             dy, dx = self._rng.integers(0, _NOISE_MARGIN_PX, 2)
             noise = self._noise[dy:dy + self.height, dx:dx + self.width]
-        try:
-            layers, outlines = self._layers(pose, marker)
-            centre = self.camera.project(pose[:2])
-        except HomographyError:
-            return RenderedFrame(self._expose(self.background, gain, offset, noise),
-                                 RenderTruth(None, None, None, False))
+        image = self._expose(self.background, gain, offset, noise)
+        truths, windows = [], []
+        # The blurred marker spreads one kernel radius beyond its outline, and blurring that
+        # ring needs one more radius of floor around it.
+        margin = 2 * self._blur_radius + 2
+        for index, (pose, (_, marker)) in enumerate(zip(poses, placements)):
+            try:
+                layers, outlines = self._layers(pose, marker)
+                centre = self.camera.project(pose[:2])
+            except HomographyError:
+                truths.append(RenderTruth(None, None, None, False))
+                continue
+            truths.append(self._truth(pose, centre, outlines))
+            bounds = _bounds(_layer_corners(layers), margin, self.width, self.height)
+            if bounds is not None:
+                windows.append((bounds, [(index, layers)]))
+        for bounds, drawn in _merge_overlapping(windows):
+            layers = [layer for _, marker_layers in sorted(drawn, key=lambda item: item[0])
+                      for layer in marker_layers]
+            self._compose(image, bounds, layers, gain, offset, noise)
+        return SceneFrame(image, tuple(truths))
+
+    def _truth(self, pose: np.ndarray, centre: np.ndarray, outlines: list) -> RenderTruth:
         direction = self.camera.jacobian(centre) @ [np.cos(pose[2]), np.sin(pose[2])]
         centroid = np.mean([polygon_centroid(outline) for outline in outlines], axis=0)
         every = np.vstack(outlines)
         visible = bool(np.all(every >= -0.5) and np.all(every[:, 0] <= self.width - 0.5)
                        and np.all(every[:, 1] <= self.height - 0.5))
-        truth = RenderTruth(centre, centroid, float(np.arctan2(direction[1], direction[0])),
-                            visible)
-        image = self._expose(self.background, gain, offset, noise)
-        # The blurred marker spreads one kernel radius beyond its outline, and blurring that
-        # ring needs one more radius of floor around it.
+        return RenderTruth(centre, centroid, float(np.arctan2(direction[1], direction[0])),
+                           visible)
+
+    def _compose(self, image: np.ndarray, bounds: tuple[int, int, int, int], layers: list,
+                 gain: float, offset: float, noise: np.ndarray | None) -> None:
+        """Paint ``layers`` into the window ``bounds`` of the exposed ``image``, blurred."""
         margin = self._blur_radius
-        bounds = _bounds(_layer_corners(layers), 2 * margin + 2, self.width, self.height)
-        if bounds is None:
-            return RenderedFrame(image, truth)
         x0, y0, x1, y1 = bounds
         scratch = self._sharp[y0:y1, x0:x1].copy()
         self._paint(scratch, [(first, _shift(second, x0, y0)) if _is_texture((first, second))
@@ -361,7 +400,6 @@ class SceneRenderer:
             part = blurred[top - y0:bottom - y0, left - x0:right - x0]
             part_noise = None if noise is None else noise[top:bottom, left:right]
             image[top:bottom, left:right] = self._expose(part, gain, offset, part_noise)
-        return RenderedFrame(image, truth)
 
     @staticmethod
     def _expose(radiance: np.ndarray, gain: float, offset: float,
@@ -371,6 +409,30 @@ class SceneRenderer:
         if gain == 1.0 and offset == 0.0:
             return radiance.copy()
         return cv2.addWeighted(radiance, gain, radiance, 0.0, offset)
+
+
+def _merge_overlapping(windows: list) -> list:
+    """
+    Merge windows ``((x0, y0, x1, y1), items)`` whose rectangles intersect, until none do.
+
+    Each window is composed from the unblurred floor on its own: two that share pixels must
+    be one, or the later would paint the floor over the earlier's marker.
+    """
+    pending, merged = list(windows), []
+    while pending:
+        bounds, items = pending.pop()
+        index = next((index for index, (other, _) in enumerate(merged)
+                      if bounds[0] < other[2] and other[0] < bounds[2]
+                      and bounds[1] < other[3] and other[1] < bounds[3]), None)
+        if index is None:
+            merged.append((bounds, items))
+            continue
+        # The union may now reach a third window: it goes round again.
+        other, other_items = merged.pop(index)
+        union = (min(bounds[0], other[0]), min(bounds[1], other[1]),
+                 max(bounds[2], other[2]), max(bounds[3], other[3]))
+        pending.append((union, items + other_items))
+    return merged
 
 
 def _shift(texture_to_image: np.ndarray, x0: int, y0: int) -> np.ndarray:

@@ -4,7 +4,8 @@ Tracking mode: after a lock, search only a window around the predicted marker po
 A window search costs a small fraction of a full-frame search. When the marker is not in
 the window (fast motion, occlusion, a bad prediction), the same frame is searched in full;
 when that fails too the tracker is unlocked and later frames are searched in full until
-the marker is found again.
+the marker is found again. Both searches read one :class:`~visual_tracking.vision.hsv.Frame`,
+so the fallback reuses what the window search converted.
 """
 
 from __future__ import annotations
@@ -14,15 +15,16 @@ from typing import Protocol
 
 import numpy as np
 
+from visual_tracking.vision.hsv import Frame, shared_frame
 from visual_tracking.vision.result import Detection, not_found
 
 
 class WindowDetector(Protocol):
     """A detector that can search the full frame or a window ``(x0, y0, x1, y1)`` in px."""
 
-    def detect(self, image: np.ndarray, window: Sequence[float] | None = None
+    def detect(self, image: np.ndarray | Frame, window: Sequence[float] | None = None
                ) -> Detection:
-        """Detect the marker in ``image``."""
+        """Detect the marker in ``image`` (BGR or a Frame of it)."""
 
 
 class MarkerTracker:
@@ -60,14 +62,15 @@ class MarkerTracker:
         """Drop the lock: the next frame is searched in full."""
         self._last = None
 
-    def update(self, image: np.ndarray, predicted_position: Sequence[float] | None = None
-               ) -> Detection:
+    def update(self, image: np.ndarray | Frame,
+               predicted_position: Sequence[float] | None = None) -> Detection:
         """
         Detect in ``image``; ``predicted_position`` (px) centres the window when locked.
 
         Without a (finite) prediction the window is centred on the last detection.
         ``Detection.search`` tells which search produced the result.
         """
+        image = shared_frame(image)
         window_reason = ''
         if self._last is not None:
             centre = self._last.position

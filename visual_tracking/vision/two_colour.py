@@ -18,7 +18,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from visual_tracking.vision.detection import ColourPatchDetector, ColourPatchParameters
-from visual_tracking.vision.image_check import prepare_bgr
+from visual_tracking.vision.hsv import Frame
 from visual_tracking.vision.result import Detection, FULL_FRAME, not_found, WINDOW
 
 
@@ -42,19 +42,19 @@ class TwoColourDetector:
         self.min_separation_px = float(min_separation_px)
         self.position_fraction = float(position_fraction)
 
-    def detect(self, image: np.ndarray, window: Sequence[float] | None = None
+    def detect(self, image: np.ndarray | Frame, window: Sequence[float] | None = None
                ) -> Detection:
         """Detect in a BGR image, optionally with the front patch searched in a window (px)."""
         search = FULL_FRAME if window is None else WINDOW
-        bgr, problem = prepare_bgr(image, self.front.parameters.image_size)
-        if bgr is None:
+        frame, problem = Frame.of(image, self.front.parameters.image_size)
+        if frame is None:
             return not_found(problem, search)
-        front = self.front.find_patch(bgr, window)
+        front = self.front.find_patch(frame, window)
         if isinstance(front, str):
             return not_found(f'front patch: {front}', search)
         reach = self.max_separation_px + front.radius_px
         u, v = front.centroid
-        rear = self.rear.find_patch(bgr, (u - reach, v - reach, u + reach + 1, v + reach + 1))
+        rear = self.rear.find_patch(frame, (u - reach, v - reach, u + reach + 1, v + reach + 1))
         if isinstance(rear, str):
             return not_found(f'rear patch: {rear}', search)
         vector = front.centroid - rear.centroid

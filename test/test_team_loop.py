@@ -1,0 +1,112 @@
+"""
+A team of three in one process, closed loop through the vision path on simulated time.
+
+config/soccer_rig_3.yaml as the demo runs it: one sim_robot_node rendering robots r1, r2 and
+r3 into one image_raw and one camera_node finding all three, and per robot ``rN`` a
+trajectory_node and a controller_node in namespace ``/rN``. The simulated rig owns the clock
+and is stepped by the test; a few simulated seconds of each robot's lap are judged.
+"""
+
+from geometry_msgs.msg import PointStamped, Twist
+import numpy as np
+import pytest
+import rclpy
+from rclpy.executors import TimeoutException
+
+from visual_tracking.nodes.camera_node import CameraNode
+from visual_tracking.nodes.controller_node import ControllerNode
+from visual_tracking.nodes.messages import stamp_to_seconds
+from visual_tracking.nodes.sim_robot_node import SimRobotNode
+from visual_tracking.nodes.trajectory_node import TrajectoryNode
+from visual_tracking.paths import config_file
+
+pytestmark = pytest.mark.ros(domain_id=111)
+
+TEAM_RIG = str(config_file('soccer_rig_3.yaml'))
+ROBOTS = ('r1', 'r2', 'r3')
+#: Seconds of each reference that run (of its 20 s lap); the second half of them is judged.
+TRACKED = 6.0
+
+
+def team_arguments(*overrides: str) -> list:
+    """``cli_args`` loading the team rig, plus ``name:=value`` overrides."""
+    arguments = ['--ros-args', '--params-file', TEAM_RIG]
+    for override in overrides:
+        arguments += ['-p', override]
+    return arguments
+
+
+def run_ready_callbacks(executor) -> None:
+    """Run every callback that is ready, and those that this makes ready, until none is."""
+    while True:
+        try:
+            handler, _, _ = executor.wait_for_ready_callbacks(timeout_sec=0.0)
+        except TimeoutException:
+            return
+        handler()
+        handler.result()  # raises what the callback raised
+
+
+def step_team(session, simulator, until: float, step: float = 1.0 / 60.0) -> None:
+    """
+    Advance the simulated rig to ``until`` s, letting every node react after each step.
+
+    Eight nodes have more callbacks per step than a fixed number of spins would run: each
+    step runs all that are ready, so no node falls behind the simulated clock.
+    """
+    while simulator.sim_time < until:
+        simulator.advance(step)
+        run_ready_callbacks(session.executor)
+
+
+@pytest.fixture
+def team(ros_session):
+    session = ros_session
+    simulator = session.add(SimRobotNode(
+        context=session.context, cli_args=team_arguments('real_time_factor:=0.0')))
+    camera = session.add(CameraNode(context=session.context, cli_args=team_arguments()))
+    robots = {}
+    for name in ROBOTS:
+        namespace = f'/{name}'
+        robots[name] = (
+            session.add(TrajectoryNode(context=session.context, namespace=namespace,
+                                       cli_args=team_arguments())),
+            session.add(ControllerNode(context=session.context, namespace=namespace,
+                                       cli_args=team_arguments())))
+    probe = session.add(rclpy.create_node('probe', context=session.context))
+    probe.truth = {name: [] for name in ROBOTS}
+    probe.commands = {name: [] for name in ROBOTS}
+    for name in ROBOTS:
+        probe.create_subscription(
+            PointStamped, f'{name}/ground_truth_image',
+            lambda m, name=name: probe.truth[name].append(
+                (stamp_to_seconds(m.header.stamp), m.point.x, m.point.y)), 50)
+        probe.create_subscription(
+            Twist, f'{name}/cmd_vel',
+            lambda m, name=name: probe.commands[name].append((m.linear.x, m.angular.z)), 10)
+    return session, simulator, camera, robots, probe
+
+
+def test_each_robot_of_the_team_tracks_its_own_reference(team):
+    session, simulator, camera, robots, probe = team
+    assert camera.robots == list(ROBOTS)
+    starts = {name: trajectory._start for name, (trajectory, _) in robots.items()}
+    step_team(session, simulator, max(starts.values()) + TRACKED)
+    for name, (trajectory, controller) in robots.items():
+        truth = np.array(probe.truth[name])
+        start = starts[name]
+        judged = (truth[:, 0] >= start + TRACKED / 2) & (truth[:, 0] <= start + TRACKED)
+        wanted, _, _ = trajectory.reference.evaluate(truth[judged, 0] - start)
+        error = np.hypot(*(wanted - truth[judged, 1:]).T)
+        print(f'{name}: second half of {TRACKED:.0f} s: mean {error.mean():.2f} px, '
+              f'max {error.max():.2f} px over {len(error)} frames')
+        # One robot alone settles to ~0.4 px mean (test_nodes_in_process); the team adds the
+        # other markers in the image, never closer than 1.3 m. 1.5 px mean / 4 px max allow
+        # for noise several times over, yet fail a robot that follows another's reference,
+        # lags its own by a tenth of a second (~4 px) or is lost by the camera.
+        assert len(error) > 0.9 * simulator.parameters['camera_rate'] * TRACKED / 2
+        assert error.mean() < 1.5
+        assert error.max() < 4.0
+        commands = np.array(probe.commands[name])
+        assert np.all(np.isfinite(commands))
+        assert np.all(np.abs(commands[:, 0]) <= controller.parameters['max_linear_velocity'])
