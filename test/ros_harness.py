@@ -26,9 +26,9 @@ def discovery_variables(domain_id: int, discovery: str = 'OFF') -> dict:
     return {'ROS_AUTOMATIC_DISCOVERY_RANGE': discovery, 'ROS_DOMAIN_ID': str(domain_id)}
 
 
-def rig_arguments(*overrides: str) -> list:
-    """``cli_args`` loading the simulated rig, plus ``name:=value`` overrides."""
-    arguments = ['--ros-args', '--params-file', SIM_RIG]
+def rig_arguments(*overrides: str, rig: str = SIM_RIG) -> list:
+    """``cli_args`` loading the parameter file ``rig``, plus ``name:=value`` overrides."""
+    arguments = ['--ros-args', '--params-file', rig]
     for override in overrides:
         arguments += ['-p', override]
     return arguments

@@ -17,6 +17,7 @@ import pytest
 from visual_tracking.core.controller import ControllerConfig
 from visual_tracking.core.settings import with_settings
 from visual_tracking.core.supervisor import CommandLimits, SafetyConfig, State
+from visual_tracking.core.timing import CONTROL_TRIGGERS, WATCHDOG_SAMPLES
 from visual_tracking.demo import camera_rate_bench as bench
 from visual_tracking.paths import config_file
 from visual_tracking.sim import live
@@ -88,7 +89,7 @@ def test_the_watchdog_steps_through_a_blackout_and_stops_the_robot(camera):
     watchdog = times[blind]
     # Checked every Ts / 2, the watchdog steps 1.5-2 Ts after the last frame, then every 1.5 Ts.
     assert 1.5 * sample_time - TOLERANCE <= watchdog[0] - last <= 2.0 * sample_time + TOLERANCE
-    np.testing.assert_allclose(np.diff(watchdog), live.WATCHDOG_SAMPLES * sample_time,
+    np.testing.assert_allclose(np.diff(watchdog), WATCHDOG_SAMPLES * sample_time,
                                atol=TOLERANCE)
     outputs = [out for out, inside in zip(run.outputs, blind) if inside]
     assert outputs[0].state is State.COASTING
@@ -117,9 +118,10 @@ def test_the_30fps_tuning_starts_no_worse_than_the_timer_and_tracks_to_1px(
 
 @pytest.mark.ros
 def test_the_trigger_rules_are_controller_nodes():
+    """The node and the simulated loop use the one definition in core/timing.py."""
     from visual_tracking.nodes import controller_node
-    assert live.TRIGGERS == controller_node.CONTROL_TRIGGERS
-    assert live.WATCHDOG_SAMPLES == controller_node.WATCHDOG_SAMPLES
+    assert live.CONTROL_TRIGGERS is controller_node.CONTROL_TRIGGERS is CONTROL_TRIGGERS
+    assert live.WATCHDOG_SAMPLES == controller_node.WATCHDOG_SAMPLES == WATCHDOG_SAMPLES
 
 
 def test_a_latency_longer_than_the_coast_window_still_starts_tracking():

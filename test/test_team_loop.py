@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import rclpy
 from rclpy.executors import TimeoutException
+from ros_harness import rig_arguments
 
 from visual_tracking.nodes.camera_node import CameraNode
 from visual_tracking.nodes.controller_node import ControllerNode
@@ -23,17 +24,10 @@ from visual_tracking.paths import config_file
 pytestmark = pytest.mark.ros(domain_id=111)
 
 TEAM_RIG = str(config_file('soccer_rig_3.yaml'))
+TEAM_ARGUMENTS = rig_arguments(rig=TEAM_RIG)
 ROBOTS = ('r1', 'r2', 'r3')
 #: Seconds of each reference that run (of its 20 s lap); the second half of them is judged.
 TRACKED = 6.0
-
-
-def team_arguments(*overrides: str) -> list:
-    """``cli_args`` loading the team rig, plus ``name:=value`` overrides."""
-    arguments = ['--ros-args', '--params-file', TEAM_RIG]
-    for override in overrides:
-        arguments += ['-p', override]
-    return arguments
 
 
 def run_ready_callbacks(executor) -> None:
@@ -63,16 +57,16 @@ def step_team(session, simulator, until: float, step: float = 1.0 / 60.0) -> Non
 def team(ros_session):
     session = ros_session
     simulator = session.add(SimRobotNode(
-        context=session.context, cli_args=team_arguments('real_time_factor:=0.0')))
-    camera = session.add(CameraNode(context=session.context, cli_args=team_arguments()))
+        context=session.context, cli_args=rig_arguments('real_time_factor:=0.0', rig=TEAM_RIG)))
+    camera = session.add(CameraNode(context=session.context, cli_args=TEAM_ARGUMENTS))
     robots = {}
     for name in ROBOTS:
         namespace = f'/{name}'
         robots[name] = (
             session.add(TrajectoryNode(context=session.context, namespace=namespace,
-                                       cli_args=team_arguments())),
+                                       cli_args=TEAM_ARGUMENTS)),
             session.add(ControllerNode(context=session.context, namespace=namespace,
-                                       cli_args=team_arguments())))
+                                       cli_args=TEAM_ARGUMENTS)))
     probe = session.add(rclpy.create_node('probe', context=session.context))
     probe.truth = {name: [] for name in ROBOTS}
     probe.commands = {name: [] for name in ROBOTS}

@@ -40,7 +40,7 @@ from visual_tracking.core.mpc import ErrorMPC
 from visual_tracking.core.rejoin import RejoinConfig
 from visual_tracking.core.supervisor import (CommandLimits, Output, SafetyConfig, State,
                                              TrackingSupervisor)
-from visual_tracking.core.timing import FrameTiming
+from visual_tracking.core.timing import CONTROL_TRIGGERS, FrameTiming, WATCHDOG_SAMPLES
 from visual_tracking.nodes.messages import (heading_from_pose, path_message,
                                             reference_from_message, seconds_to_stamp,
                                             stamp_to_seconds)
@@ -50,9 +50,6 @@ from visual_tracking.nodes.runner import spin_node
 
 LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                      reliability=ReliabilityPolicy.RELIABLE)
-CONTROL_TRIGGERS = ('timer', 'measurement')
-#: In measurement mode the watchdog steps after this many sample times without a measurement.
-WATCHDOG_SAMPLES = 1.5
 #: In measurement mode a frame interval this far (relative) from sample_time is warned about.
 FRAME_RATE_TOLERANCE = 0.2
 #: RejoinConfig's settings are parameters ``rejoin.distance``, ``rejoin.policy``, ...

@@ -29,15 +29,11 @@ import numpy as np
 
 from visual_tracking.core.supervisor import (CommandLimits, Output, SafetyConfig,
                                              TrackingSupervisor)
+from visual_tracking.core.timing import CONTROL_TRIGGERS, WATCHDOG_SAMPLES
 from visual_tracking.sim.rig import (CameraSettings, FrameFaults, RobotSetup, SAME_INSTANT,
                                      SimulatedRig, UNLIMITED_DRIVE)
 from visual_tracking.sim.simulator import Experiment, true_image_point
 
-#: controller_node's control_trigger values.
-TRIGGERS = ('timer', 'measurement')
-#: controller_node's watchdog: in measurement mode, a step after this many sample times
-#: without one (the node's constant of the same name; rclpy-free here, so not imported).
-WATCHDOG_SAMPLES = 1.5
 #: The faults of :func:`run_live` are the rig's; this name stays for its many callers.
 Faults = FrameFaults
 #: run_live's default: every frame arrives, on time and exact but for the noise.
@@ -144,8 +140,8 @@ def run_live(experiment: Experiment, rng: np.random.Generator, faults: FrameFaul
     reference plus ``extra_time`` s. ``trigger`` is controller_node's ``control_trigger``
     (module doc): ``timer`` or ``measurement``.
     """
-    if trigger not in TRIGGERS:
-        raise ValueError(f'trigger must be one of {", ".join(TRIGGERS)}, got {trigger!r}')
+    if trigger not in CONTROL_TRIGGERS:
+        raise ValueError(f'trigger must be one of {", ".join(CONTROL_TRIGGERS)}, got {trigger!r}')
     camera = experiment.controller_camera or experiment.true_camera
     supervisor = TrackingSupervisor(camera, experiment.controller, limits, safety,
                                     experiment.rejoin, aligned=trigger == 'measurement')
