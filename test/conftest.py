@@ -5,6 +5,7 @@ This file loads no ROS itself (test_ros_marker.py checks it): the tests not mark
 run without rclpy.
 """
 
+from hypothesis import settings
 import numpy as np
 import pytest
 
@@ -14,6 +15,13 @@ from visual_tracking.core.camera import (
     homography_from_camera,
     intrinsic_matrix,
 )
+
+# The same commit passes or fails the same way every time: Hypothesis draws its examples from a
+# seed fixed by each test and keeps no database of past failures (CI and the default). Found
+# failures are pinned with @example. `scripts/test --hypothesis-profile=random` explores anew.
+settings.register_profile('derandomized', derandomize=True, database=None, print_blob=True)
+settings.register_profile('random', derandomize=False, print_blob=True)
+settings.load_profile('derandomized')
 
 #: Camera 2.2 m above the floor, 1.2 m behind the origin, looking 45 deg down at (0, 1, 0).
 CAMERA_POSITION = (0.0, -1.2, 2.2)

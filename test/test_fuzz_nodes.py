@@ -16,7 +16,7 @@ import tempfile
 from builtin_interfaces.msg import Duration, Time
 import cv2
 from geometry_msgs.msg import PoseWithCovarianceStamped, Transform, Twist, TwistStamped
-from hypothesis import event, given, HealthCheck, settings
+from hypothesis import event, example, given, HealthCheck, settings
 from hypothesis import strategies as st
 import numpy as np
 import pytest
@@ -573,8 +573,43 @@ def controller_params(controller, saved_parameters):
     return controller
 
 
+def test_lowered_turn_limits_hold_while_the_robot_turns(controller_params):
+    """The case the fuzz test found: omega stayed at -0.611 rad/s under a 1e-6 limit."""
+    node, clock, recorder, state = controller_params
+    now = clock.now + 0.1
+    node._on_reference(valid_reference(now))
+    start = node.supervisor.start_time
+    for _ in range(60):
+        now += 0.1
+        node._on_marker(marker_message(seconds_to_stamp(now - 0.05),
+                                       *_reference_point(start, now - 0.05)))
+        clock.set_time(now)
+        node._on_timer()
+    turning = node.last_output.angular_velocity
+    assert abs(turning) > 0.05
+    assert node.set_parameters_atomically([
+        Parameter('max_angular_velocity', value=1e-6),
+        Parameter('max_angular_acceleration', value=1e-6)]).successful
+    for _ in range(3):
+        now += 0.1
+        node._on_marker(marker_message(seconds_to_stamp(now - 0.05),
+                                       *_reference_point(start, now - 0.05)))
+        clock.set_time(now)
+        node._on_timer()
+        assert abs(node.last_output.angular_velocity) <= 1e-6
+    state['command'] = (node.last_output.linear_velocity, node.last_output.angular_velocity)
+
+
+def _controller_spec(name):
+    return next(spec for spec in CONTROLLER_PARAMETERS if spec.name == name)
+
+
 @FUZZ
 @given(change=parameter_changes(CONTROLLER_PARAMETERS))
+# Found by this test: both turn limits lowered to 1e-6 while the robot turned at -0.611 rad/s
+# (the test above leaves it turning) kept omega at -0.611.
+@example(change=(_controller_spec('max_angular_acceleration'), 1e-6))
+@example(change=(_controller_spec('max_angular_velocity'), 1e-6))
 def test_controller_parameters_fuzz(controller_params, change):
     """Any value for any controller parameter: never raises, bad ones refused, keeps working."""
     node, clock, recorder, state = controller_params
@@ -596,10 +631,18 @@ def test_controller_parameters_fuzz(controller_params, change):
         assert node.set_parameters_atomically([Parameter('horizon', value=5),
                                                Parameter('max_delay_steps', value=20)]).successful
     if output is not None:
-        assert math.isfinite(output.linear_velocity) and math.isfinite(output.angular_velocity)
-        assert abs(output.linear_velocity) <= limits.max_linear_velocity * (1 + TOLERANCE)
-        assert abs(output.angular_velocity) <= limits.max_angular_velocity * (1 + TOLERANCE)
-        state['command'] = (output.linear_velocity, output.angular_velocity)
+        command = (output.linear_velocity, output.angular_velocity)
+        assert math.isfinite(command[0]) and math.isfinite(command[1])
+        ts = node.supervisor.config.sample_time
+        for value, last, speed, rate in zip(
+                command, state['command'],
+                (limits.max_linear_velocity, limits.max_angular_velocity),
+                (limits.max_linear_acceleration, limits.max_angular_acceleration)):
+            assert abs(value) <= speed * (1 + TOLERANCE)
+            if abs(value - last) > rate * ts * (1 + TOLERANCE) + 1e-12:
+                # Across a lowered limit only the speed limit may break the rate limit.
+                assert abs(value) == pytest.approx(speed, rel=TOLERANCE), (value, last)
+        state['command'] = command
     else:
         state['command'] = (0.0, 0.0)
 

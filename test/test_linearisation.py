@@ -82,8 +82,9 @@ def test_command_does_not_change_zeta_until_advanced(camera):
     compensator = DynamicCompensator(camera, initial_speed=0.2, initial_heading=0.0)
     compensator.command(camera.project([0.0, 1.0]), [40.0, 0.0], [1.0, 2.0])
     assert compensator.zeta == 0.2
-    compensator.advance(0.5, 0.1)  # forward Euler: 0.2 + 0.1 * 0.5
-    assert compensator.zeta == pytest.approx(0.25, abs=1e-15)
+    compensator.advance(0.25, 2.0, 0.1)
+    assert compensator.zeta == 0.25
+    assert compensator.heading == pytest.approx(0.2, abs=1e-15)
 
 
 @pytest.mark.parametrize('speed', [0.0, 1e-9, -1e-9])

@@ -73,9 +73,15 @@ def test_a_consistent_run_of_outliers_re_anchors_the_estimate(paper):
     # The marker jumps 40 px (the robot was bumped) and stays there: after
     # max_consecutive_outliers gated measurements the estimate follows it.
     supervisor = supervisor_for(paper, gate_warmup=10, max_consecutive_outliers=3)
-    run(supervisor, paper, 40, displacement=lambda tick: (40.0, 0.0) if tick >= 20 else (0, 0))
+
+    def jump(tick):
+        return (40.0, 0.0) if tick >= 20 else (0, 0)
+    run(supervisor, paper, 25, displacement=jump)
     assert supervisor.counters.events['re_anchor'] == 1
     assert supervisor.counters.dropped['outlier'] == 2
+    # These measurements ignore the commands (the robot is told to turn towards the reference
+    # and does not): the estimate, which predicts what it was told, may re-anchor again.
+    run(supervisor, paper, 15, displacement=jump, first=25)
     position = supervisor.controller.estimator.present(39)[0]
     shifted = np.array(on_reference(paper, START + 3.9)) + (40.0, 0.0)
     assert np.linalg.norm(position - shifted) < 3.0

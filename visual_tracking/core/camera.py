@@ -136,6 +136,15 @@ class GroundPlaneCamera:
             raise HomographyError('image point looks at or above the horizon of the floor')
         return floor
 
+    def back_project_point(self, u: float, v: float) -> tuple[float, float]:
+        """:meth:`back_project` of one image point in scalars, for per-sample loops (m)."""
+        h = self._inverse_rows
+        scale = h[2][0] * u + h[2][1] * v + h[2][2]
+        if not scale > 0.0:
+            raise HomographyError('image point looks at or above the horizon of the floor')
+        return ((h[0][0] * u + h[0][1] * v + h[0][2]) / scale,
+                (h[1][0] * u + h[1][1] * v + h[1][2]) / scale)
+
     def jacobian(self, image_point: np.ndarray) -> np.ndarray:
         """
         Image Jacobian ``F = d(u, v) / d(x, y)`` at one image point (eq 7), px/m, 2x2.

@@ -254,11 +254,16 @@ class VisualServoController:
         """
         Decide the command ``(v, omega)`` to hold over sample ``k = sample``, within limits.
 
-        The limits bound ``|v|``, ``|omega|`` and their change from the last command; ``zeta``
-        continues from the speed applied (back-calculation anti-windup), saturated so that
-        the next command is reachable. The estimator records the image acceleration that the
-        applied command realises (:meth:`DynamicCompensator.realised_acceleration`), not the
-        one asked for. Raises :class:`NonFiniteCommand` rather than return a NaN.
+        Eq 11 gives ``zetadot`` and ``omega``; ``zeta`` ramps by ``zetadot`` over the sample
+        in the compensator's model, while the robot holds one speed for the whole sample, so
+        the speed sent is the ramp's mean ``zeta + Ts zetadot / 2``: it covers the ramp's
+        distance. The limits apply to what is sent (:meth:`CommandLimits.apply`). ``zeta(k+1)``
+        is the end of a ramp whose mean is the speed sent and whose slope is within the
+        acceleration limit (back-calculation anti-windup): where the limits cut the command,
+        ``zeta`` stays what the robot really does, and it never leaves the speed range. The
+        estimator is told the motion the sent command really gives
+        (:meth:`DynamicCompensator.held_motion`), not the one asked for. Raises
+        :class:`NonFiniteCommand` rather than return a NaN.
         """
         compensator = self._require_started()
         ts = self.config.sample_time
@@ -268,22 +273,23 @@ class VisualServoController:
         acceleration = (feed_u - self.mpc.feedback(ru - pu, dru - vu),
                         feed_v - self.mpc.feedback(rv - pv, drv - vv))
         wanted = compensator.command((pu, pv), (vu, vv), acceleration)
-        if not (math.isfinite(wanted.linear_velocity) and math.isfinite(wanted.angular_velocity)
-                and math.isfinite(wanted.zeta_rate)):
+        if not math.isfinite(wanted.linear_velocity + wanted.angular_velocity
+                             + wanted.zeta_rate):
             raise NonFiniteCommand(f'non-finite command {wanted}')
         limits = self.limits
-        speed, omega = limits.apply(
-            self.command, (wanted.linear_velocity, wanted.angular_velocity), ts)
-        reach = limits.max_linear_acceleration * ts
         slowest = 0.0 if self.config.forward_only else -limits.max_linear_velocity
-        next_speed = min(max(speed + ts * wanted.zeta_rate, speed - reach, slowest),
-                         speed + reach, limits.max_linear_velocity)
-        speed_rate = (next_speed - speed) / ts
-        realised = compensator.realised_acceleration(speed, speed_rate, omega)
-        self.estimator.record_input(sample, realised)
-        self._last_input = realised
-        compensator.zeta = speed
-        compensator.advance(speed_rate, ts, omega)
+        zeta = compensator.zeta
+        ramp_mean = max(zeta + 0.5 * ts * wanted.zeta_rate, slowest)
+        speed, omega = limits.apply(self.command, (ramp_mean, wanted.angular_velocity), ts)
+        # The ramp ends at most half an acceleration step from its mean, the speed sent: where
+        # a limit cut the command, zeta goes on from the steepest feasible ramp about it.
+        half_reach = 0.5 * limits.max_linear_acceleration * ts
+        next_zeta = min(max(zeta + ts * wanted.zeta_rate, speed - half_reach, slowest),
+                        speed + half_reach, limits.max_linear_velocity)
+        motion = compensator.held_motion(speed, omega, next_zeta, ts)
+        self.estimator.record_input(sample, motion.velocity_input, motion.position_input)
+        self._last_input = motion.velocity_input
+        compensator.advance(next_zeta, omega, ts)
         self.command = (speed, omega)
-        return ControlStep(speed, omega, (ru, rv), (pu, pv), (vu, vv), realised,
+        return ControlStep(speed, omega, (ru, rv), (pu, pv), (vu, vv), motion.velocity_input,
                            wanted.heading)

@@ -3,8 +3,11 @@ Kalman filter for image measurements that arrive ``d`` samples late (paper, eqs 
 
 Each image axis is the double integrator ``x(k+1) = A x(k) + B u(k)``, ``x = [p, pdot]``
 (px, px/s), ``u`` the linearised input (px/s^2), held over a sample, and ``y = C x``
-(eq 17-19). The filter keeps a *delayed* estimate at the time of the newest measurement it
-has used and the inputs applied since. A measurement taken at time ``t_m`` (not before the
+(eq 17-19). The controller tells it the motion a held command really gives, as a position
+input and a velocity input per axis (``B u`` with ``u_p``, ``u_v`` in its two rows), so one
+sample's prediction is exact for a robot that holds ``(v, omega)``. The filter keeps a
+*delayed* estimate at the time of the newest measurement it has used and the inputs applied
+since. A measurement taken at time ``t_m`` (not before the
 delayed estimate) moves the delayed estimate to ``t_m`` by prediction alone (eqs 39-40: that
 stretch had no measurement), corrects it (eqs 33-35), and the present estimate is predicted
 from ``t_m`` to now through the stored inputs (eqs 36-38).
@@ -74,7 +77,7 @@ class DelayedKalmanFilter:
                        float(velocity[0]), float(velocity[1])]
         p0, p1 = self.initial_covariance
         self._covariance = (p0, 0.0, p1)
-        self._inputs: dict[int, tuple[float, float]] = {}
+        self._inputs: dict[int, tuple[float, float, float, float]] = {}
         self._newest_input = int(sample) - 1
 
     def squared_innovation(self, time: float,
@@ -132,21 +135,28 @@ class DelayedKalmanFilter:
     def _sample_of(self, time: float) -> int:
         return math.floor(time / self.sample_time + _TIME_TOLERANCE)
 
-    def record_input(self, sample: int, acceleration: np.ndarray) -> None:
+    def record_input(self, sample: int, acceleration: np.ndarray,
+                     position_input: Optional[np.ndarray] = None) -> None:
         """
         Remember the input ``u(sample)`` (px/s^2 per axis) held over that sample.
 
-        Samples skipped since the last recorded one held the previous input, as the robot
-        keeps its last command.
+        ``position_input``, when given, is the input ``u_p`` that moves the position over the
+        sample (``p += Ts pdot + Ts^2 / 2 u_p``) while ``acceleration`` moves the velocity
+        (``pdot += Ts u``): together they make the prediction of a sample with a held command
+        exact (:meth:`~visual_tracking.core.linearisation.DynamicCompensator.held_motion`).
+        Without it both are ``u``, the paper's ``B u`` (eq 19). Samples skipped since the last
+        recorded one held the previous input, as the robot keeps its last command.
         """
-        acceleration_u, acceleration_v = float(acceleration[0]), float(acceleration[1])
-        if not (math.isfinite(acceleration_u) and math.isfinite(acceleration_v)):
-            raise ValueError(f'acceleration must be finite, got {acceleration!r}')
+        velocity_u, velocity_v = float(acceleration[0]), float(acceleration[1])
+        position_u, position_v = ((velocity_u, velocity_v) if position_input is None
+                                  else (float(position_input[0]), float(position_input[1])))
+        if not math.isfinite(velocity_u + velocity_v + position_u + position_v):
+            raise ValueError(f'inputs must be finite, got {acceleration!r}, {position_input!r}')
         sample = int(sample)
-        held = self._inputs.get(self._newest_input, (0.0, 0.0))
+        held = self._inputs.get(self._newest_input, (0.0, 0.0, 0.0, 0.0))
         for skipped in range(self._newest_input + 1, sample):
             self._inputs[skipped] = held
-        self._inputs[sample] = (acceleration_u, acceleration_v)
+        self._inputs[sample] = (position_u, position_v, velocity_u, velocity_v)
         self._newest_input = max(self._newest_input, sample)
 
     def correct(self, sample: int, measurement: np.ndarray) -> bool:
@@ -227,12 +237,13 @@ class DelayedKalmanFilter:
         while time < end - _TIME_TOLERANCE:
             sample = self._sample_of(time)
             step = min((sample + 1) * ts, end) - time
-            au, av = self._inputs.get(sample, (0.0, 0.0))
+            position_u, position_v, velocity_u, velocity_v = self._inputs.get(
+                sample, (0.0, 0.0, 0.0, 0.0))
             half_step_squared = 0.5 * step * step
-            pu += step * vu + half_step_squared * au
-            pv += step * vv + half_step_squared * av
-            vu += step * au
-            vv += step * av
+            pu += step * vu + half_step_squared * position_u
+            pv += step * vv + half_step_squared * position_v
+            vu += step * velocity_u
+            vv += step * velocity_v
             if covariance is not None:
                 # A P A^T + F V F^T with F = I (eq 40); V scales with the time elapsed.
                 p00, p01, p11 = covariance

@@ -14,8 +14,8 @@ class CommandLimits:
     Limits on ``|v|`` (m/s), ``|omega|`` (rad/s) and their rates (m/s^2, rad/s^2).
 
     ``math.inf`` means unlimited. The defaults suit a small robot-soccer robot; their
-    accelerations stop it from 0.3 m/s and 4 rad/s within one 0.1 s sample, so a watchdog stop
-    is complete one sample after the timeout.
+    accelerations stop it from 0.3 m/s and 4 rad/s within one 0.1 s sample (from the 0.5 m/s
+    speed limit, within two), so a watchdog stop is complete soon after the timeout.
     """
 
     max_linear_velocity: float = setting(0.5, 'limit on |v|', 'm/s', 1e-6, 100.0)
@@ -31,13 +31,24 @@ class CommandLimits:
 
     def apply(self, previous: tuple[float, float], wanted: tuple[float, float],
               sample_time: float) -> tuple[float, float]:
-        """Return ``wanted`` limited in speed and in its change from ``previous`` over a sample."""
+        """
+        Return ``wanted`` limited in its change from ``previous`` over a sample, then in speed.
+
+        Per component: ``clamp(clamp(wanted, previous +- rate Ts), +-speed)``. The speed clamp
+        comes last, on both signs, as in ros2_controllers' ``SpeedLimiter``: the speed limit is
+        the hard envelope, and where a limit was just lowered below the present speed,
+        breaking the rate limit to honour it only ever slows the robot. Raises
+        ``ValueError`` for a non-finite ``wanted`` or ``previous``: no NaN is ever passed on.
+        """
         limited = []
         for last, target, speed, rate in zip(
                 previous, wanted, (self.max_linear_velocity, self.max_angular_velocity),
                 (self.max_linear_acceleration, self.max_angular_acceleration)):
+            if not (math.isfinite(target) and math.isfinite(last)):
+                raise ValueError(f'cannot limit a non-finite command {wanted!r} '
+                                 f'(previous {previous!r})')
             step = rate * sample_time
-            limited.append(min(max(target, last - step, -speed), last + step, speed))
+            limited.append(min(max(min(max(target, last - step), last + step), -speed), speed))
         return limited[0], limited[1]
 
 

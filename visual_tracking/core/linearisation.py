@@ -24,6 +24,21 @@ import math
 import numpy as np
 
 from visual_tracking.core.camera import GroundPlaneCamera
+from visual_tracking.core.robot import integrate_unicycle
+
+
+@dataclass(frozen=True)
+class HeldSampleMotion:
+    """
+    What a sample with a held command does to the image point, as double-integrator inputs.
+
+    ``position_input`` ``u_p`` and ``velocity_input`` ``u_v`` (px/s^2 per axis) make
+    ``p += Ts pdot + Ts^2 / 2 u_p`` and ``pdot += Ts u_v`` exact over the sample (see
+    :meth:`DynamicCompensator.held_motion`); the paper's model has ``u_p = u_v = u``.
+    """
+
+    position_input: tuple[float, float]
+    velocity_input: tuple[float, float]
 
 
 @dataclass(frozen=True)
@@ -38,19 +53,21 @@ class CompensatorOutput:
 
 class DynamicCompensator:
     """
-    Eq 11 with its integrator ``zeta`` (m/s), advanced by forward Euler over a sample.
+    Eq 11 with its integrator ``zeta`` (m/s), the speed at the sample instants.
 
-    ``zeta`` is the commanded speed, so it is held constant over a sample, like the command
-    itself. T is singular at ``zeta = 0``: below ``min_speed`` (m/s) in magnitude, ``T`` is
-    evaluated with ``zeta = +-min_speed`` (the sign of the last non-zero ``zeta``), which keeps
-    ``omega`` finite; that regime is only passed through (a stop or a reversal), never tracked.
+    Over a sample ``zeta`` ramps by ``zetadot``; the robot is sent the ramp's mean and holds
+    it (see :meth:`held_motion`). T is singular at ``zeta = 0``: below ``min_speed`` (m/s) in
+    magnitude, ``T`` is evaluated with ``zeta = +-min_speed`` (the sign of the last non-zero
+    ``zeta``), which keeps ``omega`` finite; that regime is only passed through (a stop or a
+    reversal), never tracked.
     With ``turn_time`` (s) > 0, ``T`` is also evaluated with ``|zeta| >= turn_time |a|`` (``a``
     the floor acceleration asked for), so that near rest the robot turns towards ``a`` by at
     most the angle to it over ``turn_time`` instead of at the rate limit.
-    The heading comes from the image velocity (eq 12) only while the floor speed seen exceeds
-    ``heading_speed`` (m/s): below it eq 12 is ill-conditioned (0/0 at rest, and the velocity
-    estimate is mostly noise), so the heading is carried on by the unicycle model,
-    ``phi(k+1) = phi(k) + Ts omega(k)``, or set from a measured marker heading.
+    The heading comes from the image velocity (eq 12) only while both the floor speed seen and
+    the speed ``zeta`` exceed ``heading_speed`` (m/s): below it eq 12 is ill-conditioned (0/0
+    at rest, and the velocity estimate is mostly noise: a robot stopping to turn on the spot
+    leaves an estimate that can point backwards), so the heading is carried on by the unicycle
+    model, ``phi(k+1) = phi(k) + Ts omega(k)``, or set from a measured marker heading.
     """
 
     def __init__(self, camera: GroundPlaneCamera, initial_speed: float, initial_heading: float,
@@ -69,9 +86,10 @@ class DynamicCompensator:
         self.zeta = float(initial_speed)
         self.heading = float(initial_heading)
         self.floor_speed = 0.0
+        self.heading_from_image = False
         self._direction = 1.0 if initial_speed >= 0.0 else -1.0
+        self._position = (0.0, 0.0)
         self._jacobian = (1.0, 0.0, 0.0, 1.0)
-        self._alpha = (0.0, 0.0)
         self._cos_sin = (1.0, 0.0)
 
     def command(self, image_position: np.ndarray, image_velocity: np.ndarray,
@@ -94,14 +112,16 @@ class DynamicCompensator:
         if self.zeta != 0.0:
             self._direction = 1.0 if self.zeta > 0.0 else -1.0
         self.floor_speed = math.hypot(floor_dx, floor_dy)
-        if self.floor_speed > self.heading_speed:
+        self.heading_from_image = (self.floor_speed > self.heading_speed
+                                   and abs(self.zeta) > self.heading_speed)
+        if self.heading_from_image:
             # A robot driving backwards moves against its heading.
             self.heading = math.atan2(self._direction * floor_dy, self._direction * floor_dx)
         cos_phi, sin_phi = math.cos(self.heading), math.sin(self.heading)
         alpha_u = r00 * floor_dx + r01 * floor_dy
         alpha_v = r10 * floor_dx + r11 * floor_dy
+        self._position = (float(image_position[0]), float(image_position[1]))
         self._jacobian = (f00, f01, f10, f11)
-        self._alpha = (alpha_u, alpha_v)
         self._cos_sin = (cos_phi, sin_phi)
         # T = F [[c, -zeta s], [s, zeta c]]; its inverse is [[c, s], [-s/zeta, c/zeta]] F^{-1}.
         residual_u = float(image_acceleration[0]) - alpha_u
@@ -117,35 +137,59 @@ class DynamicCompensator:
         omega = (cos_phi * floor_ay - sin_phi * floor_ax) / zeta
         return CompensatorOutput(self.zeta, omega, zeta_rate, self.heading)
 
-    def realised_acceleration(self, speed: float, speed_rate: float,
-                              omega: float) -> tuple[float, float]:
+    def held_motion(self, speed: float, omega: float, next_zeta: float,
+                    sample_time: float) -> HeldSampleMotion:
         """
-        Image acceleration (px/s^2) that ``(zeta, zetadot, omega)`` give (eqs 9-10).
+        Return the image motion over one sample in which the robot holds ``(v, omega)``.
 
-        ``pddot = alpha + T(zeta) [zetadot, omega]^T`` at the state of the last
-        :meth:`command`: when a limit changed the command, this, not the ``u`` that was asked
-        for, is what the robot's image motion follows, so the estimator must predict with it.
-        Unlike eq 11, this direction is regular at ``zeta = 0`` (turning on the spot does not
-        move the image point).
+        A real drive (and the simulated one) holds the ``Twist`` it is sent for the whole
+        sample, so from the floor pose ``x0 = H^{-1} p`` and heading ``phi`` of the last
+        :meth:`command` the robot runs along the arc of eq 2 with constant inputs,
+        ``x(Ts) = x0 + v Ts sinc(omega Ts / 2) [cos, sin](phi + omega Ts / 2)`` (a turn on the
+        spot, ``v = 0``, stays at ``x0``), and is seen at ``p(Ts) = H x(Ts)`` (eq 6). The
+        compensator's velocity model runs from ``F(p) zeta [cos phi, sin phi]`` to
+        ``F(p(Ts)) zeta(k+1) [cos, sin](phi + omega Ts)``: ``zeta`` ramps by ``zetadot`` where
+        ``v`` is held at the ramp's mean, so the sampled positions of the ramp and of the held
+        speed agree. The estimator's double integrator (eq 19) reproduces both exactly with
+        a position input and a velocity input per axis,
+
+            p(k+1)    = p + Ts pdot_m + Ts^2 / 2 u_p,   u_p = 2 (p(Ts) - p - Ts pdot_m) / Ts^2,
+            pdot(k+1) = pdot_m + Ts u_v,                u_v = (pdot_m(Ts) - pdot_m) / Ts,
+
+        with ``pdot_m`` the model's velocity; for the paper's ramp plant and small ``Ts`` both
+        tend to eq 9's ``alpha + T [zetadot, omega]^T``. Unlike eq 11 this direction is regular
+        at ``zeta = 0``: a turn on the spot does not move the image point, but it turns the
+        velocity the next sample starts with, which eq 9's instantaneous form misses.
         """
         f00, f01, f10, f11 = self._jacobian
         cos_phi, sin_phi = self._cos_sin
-        floor_ax = cos_phi * speed_rate - sin_phi * speed * omega
-        floor_ay = sin_phi * speed_rate + cos_phi * speed * omega
-        return (self._alpha[0] + f00 * floor_ax + f01 * floor_ay,
-                self._alpha[1] + f10 * floor_ax + f11 * floor_ay)
+        start_u = self.zeta * (f00 * cos_phi + f01 * sin_phi)
+        start_v = self.zeta * (f10 * cos_phi + f11 * sin_phi)
+        x0, y0 = self.camera.back_project_point(*self._position)
+        x1, y1, heading = integrate_unicycle((x0, y0, self.heading), speed, omega, sample_time)
+        end_position = self.camera.project_point(x1, y1)
+        g00, g01, g10, g11 = self.camera.jacobian_entries(end_position, (0.0, 0.0))[:4]
+        cos_end, sin_end = math.cos(heading), math.sin(heading)
+        end_u = next_zeta * (g00 * cos_end + g01 * sin_end)
+        end_v = next_zeta * (g10 * cos_end + g11 * sin_end)
+        squared = sample_time * sample_time
+        return HeldSampleMotion(
+            (2.0 * (end_position[0] - self._position[0] - sample_time * start_u) / squared,
+             2.0 * (end_position[1] - self._position[1] - sample_time * start_v) / squared),
+            ((end_u - start_u) / sample_time, (end_v - start_v) / sample_time))
 
-    def advance(self, zeta_rate: float, sample_time: float, omega: float = 0.0) -> None:
+    def advance(self, next_zeta: float, omega: float, sample_time: float) -> None:
         """
-        Integrate over one sample: ``zeta(k+1) = zeta(k) + Ts zetadot(k)``, and the heading.
+        End the sample: ``zeta(k+1) = next_zeta`` and ``phi(k+1) = phi(k) + Ts omega``.
 
-        ``omega`` (rad/s) is the turn rate applied over the sample; it carries the heading
-        where eq 12 cannot give it (see the class doc).
+        ``next_zeta`` (m/s) is ``zeta + Ts zetadot`` where the limits left the command alone,
+        else what the robot was really sent; ``omega`` (rad/s) is the turn rate held over the
+        sample, which carries the heading where eq 12 cannot give it (see the class doc).
         """
-        self.zeta += sample_time * zeta_rate
+        self.zeta = float(next_zeta)
         self.heading += sample_time * omega
 
     def set_heading(self, heading: float) -> None:
         """Take a measured floor heading (rad), used while eq 12 is ill-conditioned."""
-        if math.isfinite(heading) and self.floor_speed <= self.heading_speed:
+        if math.isfinite(heading) and not self.heading_from_image:
             self.heading = float(heading)

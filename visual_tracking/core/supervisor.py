@@ -344,7 +344,8 @@ class TrackingSupervisor:
         Start the controller from the newest measurement (at rest before, or resuming).
 
         Near the reference it starts as the paper's does; farther than ``rejoin.distance``
-        it starts from rest (or from the speed still commanded) and plans a transition.
+        it starts from rest (or from the speed still commanded) and plans a transition, and
+        without a feasible one it starts as near the reference.
         The heading is the marker's, else the one the last controller ended with, else the
         reference's.
         """
@@ -383,7 +384,12 @@ class TrackingSupervisor:
         if not far:
             return None
         self._trigger.mark(now)
-        return self._plan(sample)
+        transition = self._plan(sample)
+        if transition is None:
+            # Without a transition nothing would bring it up to speed: start moving instead,
+            # as near the reference (an unlimited robot needs no transition).
+            controller.start(latest.position, sample, heading, self._command)
+        return transition
 
     def _rejoin_if_far(self, sample: int, now: float) -> Optional[TransitionReference]:
         try:

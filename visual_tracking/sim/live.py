@@ -80,8 +80,10 @@ class _Loop:
     """
 
     def __init__(self, experiment: Experiment, supervisor: TrackingSupervisor,
-                 rig: SimulatedRig, start_time: float) -> None:
+                 rig: SimulatedRig, start_time: float,
+                 before_tick: Callable[[float, TrackingSupervisor], None] | None) -> None:
         self.experiment = experiment
+        self.before_tick = before_tick
         self.supervisor = supervisor
         self.rig = rig
         self.start_time = start_time
@@ -115,6 +117,8 @@ class _Loop:
 
     def step(self, now: float) -> None:
         """Tick the supervisor at ``now`` (s), command the robot and record the truth."""
+        if self.before_tick is not None:
+            self.before_tick(now, self.supervisor)
         output = self.supervisor.tick(now)
         self.rig.command(0, *((0.0, 0.0) if output is None
                               else (output.linear_velocity, output.angular_velocity)))
@@ -130,7 +134,8 @@ class _Loop:
 def run_live(experiment: Experiment, rng: np.random.Generator, faults: FrameFaults = NO_FAULTS,
              frame_rate: float = 30.0, latency: float = 0.2, start_time: float = 1.0,
              limits: CommandLimits = CommandLimits(), safety: SafetyConfig = SafetyConfig(),
-             extra_time: float = 1.0, trigger: str = 'timer') -> LiveRun:
+             extra_time: float = 1.0, trigger: str = 'timer',
+             before_tick: Callable[[float, TrackingSupervisor], None] | None = None) -> LiveRun:
     """
     Run ``experiment`` through the supervisor on a clock starting at 0 s.
 
@@ -138,7 +143,8 @@ def run_live(experiment: Experiment, rng: np.random.Generator, faults: FrameFaul
     frames are captured every ``1 / frame_rate`` s and delivered ``latency`` s later
     (plus jitter), measured with the experiment's noise variances. The run lasts the
     reference plus ``extra_time`` s. ``trigger`` is controller_node's ``control_trigger``
-    (module doc): ``timer`` or ``measurement``.
+    (module doc): ``timer`` or ``measurement``. ``before_tick(now, supervisor)``, if given,
+    runs before every tick: a runtime parameter change of controller_node, for instance.
     """
     if trigger not in CONTROL_TRIGGERS:
         raise ValueError(f'trigger must be one of {", ".join(CONTROL_TRIGGERS)}, got {trigger!r}')
@@ -151,7 +157,7 @@ def run_live(experiment: Experiment, rng: np.random.Generator, faults: FrameFaul
         camera_settings=CameraSettings(frame_rate, latency, experiment.noise_variance,
                                        experiment.heading_noise_variance),
         faults=faults, limits=UNLIMITED_DRIVE, rng=rng)
-    loop = _Loop(experiment, supervisor, rig, start_time)
+    loop = _Loop(experiment, supervisor, rig, start_time, before_tick)
     end = start_time + experiment.reference.duration + extra_time
     if trigger == 'timer':
         _timer_loop(loop, end)

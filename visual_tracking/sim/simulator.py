@@ -95,7 +95,8 @@ def simulate(experiment: Experiment, rng: np.random.Generator) -> SimulationResu
     Before the start the robot rests at ``initial_pose`` and is seen, so the controller
     starts from a (noisy) measurement of it; afterwards the measurement of sample ``k``
     reaches the controller at sample ``k + delay_steps``. A start farther than
-    ``rejoin.distance`` from the reference starts at rest with a transition.
+    ``rejoin.distance`` from the reference starts at rest with a transition, if one is feasible
+    within the limits, and otherwise moving, as a start near it does.
     """
     ts = experiment.controller.sample_time
     count = experiment.sample_count
@@ -128,7 +129,10 @@ def simulate(experiment: Experiment, rng: np.random.Generator) -> SimulationResu
             controller.start(np.array(measured[0]), sample=0, heading=heading, at_rest=far)
             if far:
                 trigger.mark(0.0)
-                controller.rejoin(0, experiment.rejoin)
+                if controller.rejoin(0, experiment.rejoin) is None:
+                    # Nothing to bring it up to speed (an unlimited robot needs no transition):
+                    # start moving, as the paper's experiment does.
+                    controller.start(np.array(measured[0]), sample=0, heading=heading)
         elif k - delay >= 1:
             measurement = measured[k - delay]
             screening = screen.screen(controller, (k - delay) * ts, measurement)
