@@ -93,7 +93,8 @@ def test_ros_arguments_still_reach_rcl():
     environment = dict(os.environ, **discovery_variables(80))
     result = run('controller_node', *rig_arguments('x:=1'), environment=environment)
     assert result.returncode == 2, result.stderr
-    assert "'x' on the command line ('-p x:=1')" in result.stderr
+    assert "x: unknown (no declared parameter is close); on the command line ('-p x:=1')" \
+        in result.stderr
 
 
 def test_help_after_ros_arguments_is_refused_by_rcl():

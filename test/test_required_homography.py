@@ -60,11 +60,14 @@ def test_the_real_rig_template_placeholder_is_refused():
     assert_refused_for_homography(result)
 
 
-def test_every_problem_is_reported_at_once():
-    result = start('controller_node', '--ros-args', '-p', 'rejoin.policy:=wander')
+def test_every_problem_is_reported_at_once_unknown_names_first():
+    result = start('controller_node', '--ros-args', '-p', 'rejoin.policy:=wander',
+                   '-p', 'horizn:=7')
     assert result.returncode == 2, result.stderr
-    assert 'parameter homography is required' in result.stderr
-    assert 'rejoin.policy must be one of' in result.stderr
+    assert 'Traceback' not in result.stderr
+    unknown = result.stderr.index('horizn: unknown (did you mean horizon?)')
+    assert unknown < result.stderr.index('parameter homography is required')
+    assert unknown < result.stderr.index('rejoin.policy must be one of')
 
 
 @pytest.mark.parametrize('node_class', [ControllerNode, SimRobotNode, CameraNode])

@@ -7,11 +7,14 @@ import subprocess
 import sys
 import threading
 import time
+from types import SimpleNamespace
 
 import pytest
 
 from visual_tracking.nodes.unknown_parameters import (check_node_parameters,
+                                                      find_overridden_rules,
                                                       find_unknown_parameters,
+                                                      find_unmatched_sections,
                                                       parse_ros_arguments, read_params_file,
                                                       section_matches)
 
@@ -41,10 +44,9 @@ def test_a_misspelt_key_in_the_nodes_section_is_an_error_naming_it_and_the_fix(t
                                                ['sample_tme', 'horizon'], [path])
     assert warnings == []
     assert len(errors) == 1
-    assert "'sample_tme'" in errors[0]
+    assert errors[0].startswith('sample_tme: unknown (did you mean sample_time?); in ')
     assert path in errors[0]
     assert "section 'controller_node:'" in errors[0]
-    assert "did you mean 'sample_time'?" in errors[0]
 
 
 def test_a_namespaced_section_is_the_nodes_own(tmp_path):
@@ -53,7 +55,7 @@ def test_a_namespaced_section_is_the_nodes_own(tmp_path):
                                                [path])
     assert warnings == []
     assert "section '/r1/controller_node:'" in errors[0]
-    assert "did you mean 'horizon'?" in errors[0]
+    assert 'horizn: unknown (did you mean horizon?)' in errors[0]
 
 
 def test_namespace_levels_nested_in_the_file_make_one_section(tmp_path):
@@ -70,7 +72,7 @@ def test_an_unknown_key_in_a_wildcard_section_is_only_a_warning(tmp_path):
                                                ['use_sim_time', 'camera_rate'], [path])
     assert errors == []
     assert len(warnings) == 1
-    assert "'camera_rate'" in warnings[0]
+    assert 'camera_rate: unknown' in warnings[0]
     assert "section '/**:'" in warnings[0]
 
 
@@ -81,7 +83,7 @@ def test_other_wildcard_sections_are_shared_too(tmp_path, section):
                                                [path])
     assert errors == []
     assert f"section '{section}:'" in warnings[0]
-    assert "did you mean 'horizon'?" in warnings[0]
+    assert 'did you mean horizon?' in warnings[0]
 
 
 def test_a_key_in_both_a_shared_and_the_own_section_is_an_error(tmp_path):
@@ -100,8 +102,7 @@ def test_nested_parameter_names_are_joined_with_dots(tmp_path):
     errors, _ = find_unknown_parameters('/controller_node', ['gains.kp', 'gains.ki'],
                                         ['gains.kp', 'gains.kq'], [path])
     assert len(errors) == 1
-    assert "'gains.kq'" in errors[0]
-    assert "did you mean 'gains.kp'?" in errors[0]
+    assert errors[0].startswith('gains.kq: unknown (did you mean gains.kp?)')
 
 
 def test_each_unknown_key_is_reported_and_a_hopeless_one_gets_no_suggestion(tmp_path):
@@ -110,8 +111,7 @@ def test_each_unknown_key_is_reported_and_a_hopeless_one_gets_no_suggestion(tmp_
     errors, _ = find_unknown_parameters('/controller_node', CONTROLLER,
                                         ['sample_tme', 'xyzzy'], [path])
     assert len(errors) == 2
-    assert "'xyzzy'" in errors[1]
-    assert 'no declared parameter is close' in errors[1]
+    assert errors[1].startswith('xyzzy: unknown (no declared parameter is close)')
 
 
 def test_declared_and_rclpy_own_names_are_never_reported(tmp_path):
@@ -120,6 +120,59 @@ def test_declared_and_rclpy_own_names_are_never_reported(tmp_path):
     assert find_unknown_parameters(
         '/controller_node', ['horizon'],
         ['horizon', 'use_sim_time', 'start_type_description_service'], [path]) == ([], [])
+
+
+def test_a_near_miss_of_a_missing_required_parameter_suggests_it_as_required(tmp_path):
+    path = write(tmp_path, 'controller_node:\n  ros__parameters:\n    homograpy: 1\n'
+                           '    horizn: 5\n')
+    errors, _ = find_unknown_parameters('/controller_node', CONTROLLER + ['homography'],
+                                        ['homograpy', 'horizn'], [path], missing=['homography'])
+    assert errors[0].startswith('homograpy: unknown (did you mean homography, which is '
+                                'required?)')
+    assert errors[1].startswith('horizn: unknown (did you mean horizon?)')
+
+
+def test_sections_that_reach_no_node_of_the_package_are_found_with_the_closest_node(tmp_path):
+    sections = ['controler_node', '/r1/camera_nod', '/**', '/r1/*', '/**/controler_node',
+                '/r2/controller_node', 'trajectory_node', 'sim_robot_node', 'camera_node',
+                'planner']
+    nested = 'r3:\n  trajectory_nod:\n    ros__parameters:\n      horizon: 5\n'
+    path = write(tmp_path, ''.join(f'{section}:\n  ros__parameters:\n    horizon: 5\n'
+                                   for section in sections) + nested)
+    assert find_unmatched_sections([path]) == [
+        f"section '{section}:' in {path} names no node of this package, so its values reach "
+        f'no node ({hint})' for section, hint in [
+            ('controler_node', 'did you mean controller_node?'),
+            ('/r1/camera_nod', 'did you mean camera_node?'),
+            ('planner', 'the nodes are camera_node, controller_node, trajectory_node, '
+                        'sim_robot_node'),
+            ('r3/trajectory_nod', 'did you mean trajectory_node?')]]
+
+
+def test_a_rule_whose_value_the_node_did_not_get_names_both_values_and_the_rule(tmp_path):
+    # frame_id differs but no section sets it: not lost to the file, so not reported.
+    path = write(tmp_path, 'controller_node:\n  ros__parameters:\n    horizon: 5\n'
+                           '    publish_twist_stamped: false\n')
+    lines = find_overridden_rules(
+        '/controller_node', {'horizon': 5, 'publish_twist_stamped': False, 'sample_time': 0.2,
+                             'input_weight': 1e-3, 'frame_id': 'a'},
+        [path], ['publish_twist_stamped:=true', 'camera_node:horizon:=3', 'sample_time:=0.2',
+                 'horizon:=5', 'input_weight:=1e-3', 'frame_id:=b'])
+    assert lines == [
+        '-p publish_twist_stamped:=true is overridden: publish_twist_stamped is False, set by '
+        f"section 'controller_node:' of {path}, not True (a -p value counts as a '/**' value: "
+        "a node's own section of a parameter file beats it, and a later '/**' value replaces "
+        'it); set it in that section instead']
+
+
+def test_the_last_rule_for_a_name_is_the_one_compared(tmp_path):
+    path = write(tmp_path, 'controller_node:\n  ros__parameters:\n    horizon: 5\n')
+    lines = find_overridden_rules('/controller_node', {'horizon': 5}, [path],
+                                  ['horizon:=5', 'controller_node:horizon:=[3, 4]'])
+    assert len(lines) == 1
+    assert lines[0].startswith('-p controller_node:horizon:=[3, 4] is overridden: horizon is '
+                               '5, set by')
+    assert 'not [3, 4]' in lines[0]
 
 
 def test_keys_are_read_as_written_not_as_yaml_booleans(tmp_path):
@@ -133,14 +186,15 @@ def test_a_command_line_rule_is_an_error_and_other_nodes_rules_do_not_count():
         ['horizn:=5', 'controller_node:sampletime:=0.1', 'camera_node:sampletime:=0.2'])
     assert warnings == []
     assert errors == [
-        "'horizn' on the command line ('-p horizn:=5'): did you mean 'horizon'?",
-        "'sampletime' on the command line ('-p controller_node:sampletime:=0.1'): "
-        "did you mean 'sample_time'?"]
+        "horizn: unknown (did you mean horizon?); on the command line ('-p horizn:=5')",
+        'sampletime: unknown (did you mean sample_time?); '
+        "on the command line ('-p controller_node:sampletime:=0.1')"]
 
 
 def test_an_unknown_name_from_nowhere_known_is_still_an_error():
     errors, _ = find_unknown_parameters('/controller_node', CONTROLLER, ['horizn'], [])
-    assert "'horizn' given, not in any parameter file or -p rule found" in errors[0]
+    assert 'horizn: unknown (did you mean horizon?); given, not in any parameter file or -p ' \
+        'rule found' == errors[0]
 
 
 @pytest.mark.parametrize('section, node, matches', [
@@ -181,7 +235,7 @@ class _FakeNode:
     """The few Node methods check_node_parameters uses, to test it without DDS."""
 
     def __init__(self, overrides, declared):
-        self._parameter_overrides = dict.fromkeys(overrides)
+        self._parameter_overrides = {name: SimpleNamespace(value=1.0) for name in overrides}
         self._declared = dict.fromkeys(declared)
         self.logger = _FakeLogger()
 
@@ -199,7 +253,7 @@ def test_check_node_parameters_raises_on_errors_and_logs_shared_ones(tmp_path):
     own = write(tmp_path, 'controller_node:\n  ros__parameters:\n    sample_tme: 0.1\n', 'a.yaml')
     shared = write(tmp_path, '/**:\n  ros__parameters:\n    camera_rate: 20.0\n', 'b.yaml')
     node = _FakeNode(['sample_tme', 'camera_rate'], CONTROLLER)
-    with pytest.raises(ValueError, match=r"(?s)unknown parameter.*'sample_tme'.*sample_time"):
+    with pytest.raises(ValueError, match=r'(?s)cannot start.*sample_tme: unknown.*sample_time'):
         check_node_parameters(node, ['x', '--ros-args', '--params-file', shared],
                               cli_args=['--ros-args', '--params-file', own])
     assert len(node.logger.warnings) == 1
@@ -262,10 +316,9 @@ def test_a_misspelt_key_stops_the_node_with_exit_code_2(tmp_path, node, domain_i
                             env=node_environment(domain_id), capture_output=True, text=True,
                             timeout=60)
     assert result.returncode == 2, result.stderr
-    assert f"'{unknown}'" in result.stderr
+    assert f'{unknown}: unknown (did you mean {suggested}?)' in result.stderr
     assert parameters in result.stderr
     assert f"section '{section}'" in result.stderr
-    assert f"did you mean '{suggested}'?" in result.stderr
     assert 'Traceback' not in result.stderr
 
 
@@ -278,8 +331,8 @@ def test_an_unknown_command_line_parameter_stops_the_node(tmp_path):
          parameters, '-p', 'max_velocity:=1.0'],
         env=node_environment(74), capture_output=True, text=True, timeout=60)
     assert result.returncode == 2, result.stderr
-    assert "'max_velocity' on the command line ('-p max_velocity:=1.0')" in result.stderr
-    assert "did you mean 'max_linear_velocity'?" in result.stderr
+    assert ('max_velocity: unknown (did you mean max_linear_velocity?); on the command line '
+            "('-p max_velocity:=1.0')") in result.stderr
     assert '/r1/controller_node' in result.stderr
 
 
@@ -311,6 +364,6 @@ def test_an_unknown_key_in_a_shared_section_only_warns(tmp_path):
     stderr = ''.join(lines)
     assert running, stderr
     assert returncode == 0, stderr
-    assert "'camera_rate'" in stderr
+    assert 'camera_rate: unknown' in stderr
     assert "section '/**:'" in stderr
     assert 'WARN' in stderr

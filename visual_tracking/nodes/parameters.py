@@ -21,6 +21,7 @@ from typing import Any, Callable, Optional, Sequence
 import numpy as np
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
+from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -244,15 +245,32 @@ def homography_spec(role: str, required: bool | str = True, **rules: Any) -> Par
                          **rules)
 
 
+class ParameterRefusal(ValueError):
+    """
+    The values a node refused at start, raised out of its constructor by :func:`declare`.
+
+    ``reasons`` has one line per problem, ``missing`` the required parameters not given, and
+    ``node`` is the node that refused, so that the runner can still report the names it was
+    given but does not declare (a misspelt required parameter is both) in the same message.
+    """
+
+    def __init__(self, node: Node, reasons: Sequence[str], missing: Sequence[str] = ()) -> None:
+        super().__init__('\n'.join(reasons))
+        self.node = node
+        self.reasons = list(reasons)
+        self.missing = list(missing)
+
+
 def declare(node: Node, specs: Sequence[ParameterSpec],
             apply: Optional[Callable[[dict], None]] = None,
             combination: Optional[Callable[[dict], object]] = None) -> dict:
     """
     Declare ``specs`` on ``node`` and return their current values by name.
 
-    Values loaded from a parameter file are checked like runtime changes, and a required
-    parameter must have been given: otherwise ``ValueError`` names every such parameter, one
-    per line, so a node never starts misconfigured. A parameter declared without a value
+    Values loaded from a parameter file are checked like runtime changes (a value of the
+    wrong type too), and a required parameter must have been given: otherwise
+    :class:`ParameterRefusal` names every such parameter, one per line, so a node never
+    starts misconfigured. A parameter declared without a value
     reads as None. Later changes go through the same checks (refused with a reason); then
     ``combination``, given all values as they would be, may raise ``ValueError`` to refuse
     a set that is fine value by value but not together (e.g. weights that give no MPC
@@ -260,15 +278,27 @@ def declare(node: Node, specs: Sequence[ParameterSpec],
     ``apply`` as a ``{name: value}`` mapping.
     """
     by_name = {spec.name: spec for spec in specs}
+    mistyped = {}
     for spec in specs:
-        node.declare_parameter(spec.name, spec.parameter_type()
-                               if spec.declared_without_value() else spec.default,
-                               spec.descriptor())
+        initial = spec.parameter_type() if spec.declared_without_value() else spec.default
+        try:
+            node.declare_parameter(spec.name, initial, spec.descriptor())
+        except InvalidParameterTypeException:
+            given = node._parameter_overrides[spec.name]  # private, as in unknown_parameters
+            mistyped[spec.name] = (f'{spec.name} must be of type '
+                                   f'{spec.parameter_type().name.lower()}, got {given.value!r} '
+                                   f'({given.type_.name.lower()})')
+            # Declared all the same, so that the other parameters are still checked and
+            # this name is not reported as unknown.
+            node.declare_parameter(spec.name, initial, spec.descriptor(), ignore_override=True)
     values = {spec.name: node.get_parameter_or(spec.name).value for spec in specs}
-    reasons = [reason for reason in (spec.reason_to_refuse(values[spec.name]) for spec in specs)
-               if reason is not None]
+    reasons = [mistyped.get(spec.name) or spec.reason_to_refuse(values[spec.name])
+               for spec in specs]
+    reasons = [reason for reason in reasons if reason is not None]
     if reasons:
-        raise ValueError('\n'.join(f'parameter {reason}' for reason in reasons))
+        missing = [spec.name for spec in specs if spec.required is True
+                   and values[spec.name] is None and spec.name not in mistyped]
+        raise ParameterRefusal(node, [f'parameter {reason}' for reason in reasons], missing)
 
     def validate(parameters: list[Parameter]) -> SetParametersResult:
         for parameter in parameters:

@@ -23,7 +23,8 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
-from visual_tracking.nodes.parameters import describe_parameters, ParameterSpec
+from visual_tracking.nodes.parameters import (describe_parameters, ParameterRefusal,
+                                              ParameterSpec)
 from visual_tracking.nodes.unknown_parameters import check_node_parameters
 
 HELP_FLAGS = ('-h', '--help')
@@ -83,7 +84,9 @@ def spin_nodes(name: str, create: Callable[[list[Node]], None], args: Optional[l
     publish in its ``on_shutdown`` (the controller sends a zero command), and no exception
     is injected into a call into rclpy halfway. A configuration error (a parameter file
     value out of range, a bad trajectory file, a parameter a node does not declare, a
-    required one not given) ends the process with its reason and exit code 2. Once ROS is
+    required one not given) ends the process with its reason and exit code 2; a node that
+    refuses its values has the names it does not declare reported first, in the same
+    message. Once ROS is
     initialised with ``args`` (an argv; None: ``sys.argv``), ``create(nodes)`` builds the
     nodes and appends each to ``nodes`` as soon as it exists, so that all made before one
     fails are destroyed too. ``executor(nodes)`` makes what spins them (default: one thread).
@@ -103,7 +106,16 @@ def spin_nodes(name: str, create: Callable[[list[Node]], None], args: Optional[l
     nodes: list[Node] = []
     spinner: Optional[Executor] = None
     try:
-        create(nodes)
+        try:
+            create(nodes)
+        except ParameterRefusal as refusal:
+            # Report the names the refusing node was given but does not declare with its
+            # own reasons: a misspelt required parameter is both.
+            try:
+                check_node_parameters(refusal.node, arguments, refused=refusal.reasons,
+                                      missing=refusal.missing)
+            finally:
+                refusal.node.destroy_node()
         spinner = executor(nodes)
         for node in nodes:
             # rclpy drops parameters a node never declared: a misspelt key would become a

@@ -136,8 +136,10 @@ class SimRobotNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__('sim_robot_node', **kwargs)
         names = list(declare(self, [ROBOTS])['robots'])
-        # Accepted runtime changes land in self.parameters and act from the next step.
-        self.parameters = declare(self, [spec for spec in SIM_PARAMETERS if spec is not ROBOTS],
+        # Accepted runtime changes land in self.parameters and act from the next step. The
+        # robots' own are declared in the same call: a refusal then knows every name.
+        self.parameters = declare(self, [spec for spec in SIM_PARAMETERS if spec is not ROBOTS]
+                                  + [spec for name in names for spec in robot_specs(name)],
                                   apply=self._apply)
         values = self.parameters
         values[ROBOTS.name] = names
@@ -174,12 +176,11 @@ class SimRobotNode(Node):
         values = self.parameters
         if not names:
             return [RobotSetup('', tuple(values['initial_pose']), robot_marker(values))]
-        given = declare(self, [spec for name in names for spec in robot_specs(name)])
         setups = []
         for name in names:
             prefix = f'{name}.'
             # What a robot does not set for itself, it inherits from the plain parameter.
-            own = {**values, **{key[len(prefix):]: value for key, value in given.items()
+            own = {**values, **{key[len(prefix):]: value for key, value in values.items()
                                 if key.startswith(prefix) and value is not None}}
             setups.append(RobotSetup(name, tuple(own['initial_pose']), robot_marker(own)))
         return setups

@@ -13,6 +13,7 @@ reason and the current reference is kept.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Optional
 
@@ -29,7 +30,7 @@ from visual_tracking.core.bezier import Reference
 from visual_tracking.core.hermite import knot_times
 from visual_tracking.nodes.messages import path_message, reference_message, seconds_to_stamp
 from visual_tracking.nodes.parameters import (check_homography, declare, homography_spec,
-                                              ParameterSpec)
+                                              ParameterRefusal, ParameterSpec)
 from visual_tracking.nodes.runner import spin_node
 from visual_tracking.paths import config_file
 from visual_tracking.scenario import load_trajectory, ScenarioError
@@ -39,20 +40,32 @@ LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
 
 
 def resolve_trajectory_file(name: str) -> Path:
-    """``name`` as given, or else the shipped ``config/NAME``."""
-    path = Path(name)
-    if path.is_file():
-        return path
-    try:
-        return config_file(path.name)
-    except FileNotFoundError:
-        raise ScenarioError(f'trajectory file {name!r} not found') from None
+    """
+    Find the file ``trajectory_file`` names: a bare name in ``config/``, a path as given.
+
+    A bare name (no directory part) is always the shipped one, whatever the working
+    directory holds, so the same setting loads the same file wherever the node is started
+    (``./NAME`` is the file in the working directory). A path that does not exist is refused:
+    falling back to a shipped file of the same name would run another trajectory.
+    """
+    if not os.path.dirname(name):
+        try:
+            return config_file(name)
+        except FileNotFoundError as error:
+            raise ScenarioError(f'trajectory file {name!r} (a bare name, looked up in the '
+                                f"package's config/): {error}") from None
+    path = Path(name).expanduser()
+    if not path.is_file():
+        raise ScenarioError(f'trajectory file {name!r}: no such file ({path.absolute()}); a '
+                            "bare name is looked up in the package's config/")
+    return path
 
 
 TRAJECTORY_PARAMETERS = [
     ParameterSpec('trajectory_file', 'paper_scenario.yaml',
-                  'YAML with a `trajectory` section (scenario format); a bare name is looked up '
-                  'in the package config folder'),
+                  'YAML with a `trajectory` section (scenario format); a bare name (no '
+                  "directory part) is the package's config/NAME, ./NAME the one in the working "
+                  'directory; a path that does not exist stops the node'),
     homography_spec('used to see a world-frame trajectory in the image (eq 61)',
                     required='when the trajectory is in the world frame', read_only=True,
                     check=check_homography),
@@ -74,13 +87,19 @@ class TrajectoryNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__('trajectory_node', **kwargs)
         self._candidates: dict[str, Reference] = {}
+        #: The file each trajectory_file value was found as, for the log.
+        self._loaded: dict[str, Path] = {}
         self.parameters = declare(self, TRAJECTORY_PARAMETERS, self._apply)
         homography = self.parameters['homography']
         self._homography = None if homography is None else np.reshape(homography, (3, 3))
-        self.reference = self._load(self.parameters['trajectory_file'])
+        try:
+            self.reference = self._load(self.parameters['trajectory_file'])
+        except ScenarioError as error:
+            raise ParameterRefusal(self, [f'parameter trajectory_file: {error}']) from None
         # Registered after the first load: a file set at runtime is loaded (and refused with
         # the reason) before it is accepted.
         self.add_on_set_parameters_callback(self._check_file)
+        self._log_loaded(self.parameters['trajectory_file'])
         self._start: Optional[float] = None
         self.reference_publisher = self.create_publisher(MultiDOFJointTrajectory, 'reference',
                                                          LATCHED)
@@ -93,7 +112,10 @@ class TrajectoryNode(Node):
             self.publish()
 
     def _load(self, name: str) -> Reference:
-        return load_trajectory(resolve_trajectory_file(name), self._homography)
+        path = resolve_trajectory_file(name)
+        reference = load_trajectory(path, self._homography)
+        self._loaded[name] = path
+        return reference
 
     def _check_file(self, parameters: list[Parameter]) -> SetParametersResult:
         for parameter in parameters:
@@ -108,12 +130,15 @@ class TrajectoryNode(Node):
         if 'trajectory_file' in changed:
             name = changed['trajectory_file']
             self.reference = self._candidates.pop(name)
-            self.get_logger().info(f'loaded trajectory {name} '
-                                   f'({self.reference.duration:.2f} s)')
+            self._log_loaded(name)
             if self.parameters['autostart']:
                 self.start()
             else:
                 self.stop()
+
+    def _log_loaded(self, name: str) -> None:
+        self.get_logger().info(f'trajectory_file {name}: loaded {self._loaded[name].resolve()} '
+                               f'({self.reference.duration:.2f} s)')
 
     def start(self) -> None:
         """Run the reference from ``start_delay`` s after now."""

@@ -12,7 +12,15 @@ declared and
   (``-p name:=value``), with the file, the section and the closest declared name;
 * only warns about unknown names from a wildcard section (``/**:``, ``/r1/*:``,
   ``/**/controller_node:``): such a section is shared by several nodes, and a node need not
-  declare every entry.
+  declare every entry;
+* warns about a section that names none of this package's nodes (``controler_node:``): its
+  values reach no node, so a misspelt section name would otherwise leave a node on defaults;
+* warns about a ``-p`` value that a parameter file section overrides (rcl gives ``-p`` the
+  rank of a ``/**:`` value, and a node's own section beats it).
+
+When the node also refused values of its own (out of range, a required one not given), the
+unknown names come first in the one error, so that ``homograpy:`` is reported as the
+misspelt ``homography`` rather than only as a missing one.
 
 :func:`find_unknown_parameters` is the rule itself, free of rclpy so it is testable without
 DDS. Section keys are matched against the node's fully qualified name as rclpy does: a key
@@ -24,7 +32,8 @@ from __future__ import annotations
 
 import difflib
 import re
-from typing import Iterable, Iterator, NamedTuple, Optional, Sequence, TYPE_CHECKING
+from typing import (Any, Iterable, Iterator, Mapping, NamedTuple, Optional, Sequence,
+                    TYPE_CHECKING)
 
 import yaml
 
@@ -36,6 +45,13 @@ ROS_OWN_PARAMETERS = frozenset({'use_sim_time', 'start_type_description_service'
 
 #: The key under which a parameter file section holds a node's parameters.
 PARAMETERS_KEY = 'ros__parameters'
+
+#: This package's nodes: a section naming none of them (and no wildcard) reaches no node.
+NODE_NAMES = ('camera_node', 'controller_node', 'trajectory_node', 'sim_robot_node')
+
+#: ROS's precedence rule, said wherever a value loses to another.
+PRECEDENCE_RULE = ("a -p value counts as a '/**' value: a node's own section of a "
+                   "parameter file beats it, and a later '/**' value replaces it")
 
 #: ROS arguments (inside ``--ros-args``) that take the next argument as their value.
 _VALUE_FLAGS = frozenset({'-p', '--param', '--params-file', '-r', '--remap', '--log-level',
@@ -191,15 +207,30 @@ def _rule_name(rule: str) -> tuple[Optional[str], str]:
     return (node, name) if separator else (None, target)
 
 
-def suggestion(name: str, declared: Iterable[str]) -> str:
-    """Text proposing the declared name closest to ``name``, if any is close enough."""
+def suggestion(name: str, declared: Iterable[str], missing: Iterable[str] = ()) -> str:
+    """
+    Text proposing the declared name closest to ``name``, if any is close enough.
+
+    A required parameter that was not given (in ``missing``) is the likeliest meaning of a
+    near miss, so it is preferred and said to be required.
+    """
+    missing = sorted(set(missing))
+    required = difflib.get_close_matches(name, missing, n=1)
+    if required:
+        return f'did you mean {required[0]}, which is required?'
     matches = difflib.get_close_matches(name, sorted(set(declared)), n=1)
-    return f"did you mean '{matches[0]}'?" if matches else 'no declared parameter is close'
+    return f'did you mean {matches[0]}?' if matches else 'no declared parameter is close'
+
+
+def unknown_line(name: str, hint: str, where: str) -> str:
+    """One report line for an unknown name: ``horizn: unknown (did you mean horizon?); in ...``."""
+    return f'{name}: unknown ({hint}); {where}'
 
 
 def find_unknown_parameters(node_name: str, declared: Iterable[str],
                             overrides: Iterable[str], params_files: Sequence[str],
-                            parameter_rules: Sequence[str] = ()) -> Findings:
+                            parameter_rules: Sequence[str] = (),
+                            missing: Iterable[str] = ()) -> Findings:
     """
     Find the names given for a node that the node does not declare, and where they came from.
 
@@ -209,9 +240,11 @@ def find_unknown_parameters(node_name: str, declared: Iterable[str],
     only serve to say where each unknown name was given. An unknown name given in a section
     that names this node, on the command line, or in no place found (such as the node's
     ``parameter_overrides``) is an error; one given only in wildcard sections is a warning.
-    Each line names the parameter, its place, and the closest declared name.
+    Each line names the parameter, the closest declared name (a required one in ``missing``,
+    not given, first) and its place.
     """
     declared = set(declared)
+    missing = set(missing)
     unknown = [name for name in dict.fromkeys(overrides)
                if name not in declared and name not in ROS_OWN_PARAMETERS]
     if not unknown:
@@ -231,41 +264,128 @@ def find_unknown_parameters(node_name: str, declared: Iterable[str],
             places[name].append(_Place(f"on the command line ('-p {rule}')", False))
     findings = Findings([], [])
     for name in unknown:
-        hint = suggestion(name, declared)
+        hint = suggestion(name, declared, missing)
         own = [place for place in places[name] if not place.shared]
         if own or not places[name]:
             # Given some other way (parameter_overrides, an unreadable file): still unused.
             elsewhere = _Place('given, not in any parameter file or -p rule found', False)
             for place in own or [elsewhere]:
-                findings.errors.append(f"'{name}' {place.where}: {hint}")
+                findings.errors.append(unknown_line(name, hint, place.where))
         else:
             for place in places[name]:
-                findings.warnings.append(f"'{name}' {place.where}: {hint}")
+                findings.warnings.append(unknown_line(name, hint, place.where))
     return findings
 
 
-def check_node_parameters(node: Node, arguments: Optional[Sequence[str]],
-                          cli_args: Optional[Sequence[str]] = None) -> None:
+def find_unmatched_sections(params_files: Sequence[str]) -> list[str]:
     """
-    Refuse the parameters given for ``node`` that it does not declare; warn on shared ones.
+    Describe each section of ``params_files`` that can reach none of this package's nodes.
 
-    Call once the node is constructed. ``arguments`` are the process arguments rclpy was
-    initialised with (``sys.argv`` when it was given None) and ``cli_args`` the node's own, if
-    any: both only serve to locate the parameter files and ``-p`` rules. Raises
-    ``ValueError`` with one line per unknown name; warnings go to the node's logger.
+    A section reaches a node when its last name is one of :data:`NODE_NAMES` (in any
+    namespace) or it holds a wildcard; rcl ignores any other without a word. Each line names
+    the file, the section and the closest node name.
+    """
+    lines = []
+    for path in params_files:
+        for section, _names in read_params_file(path):
+            node = section.rstrip('/').rsplit('/', 1)[-1]
+            if is_shared_section(section) or node in NODE_NAMES:
+                continue
+            matches = difflib.get_close_matches(node, NODE_NAMES, n=1)
+            hint = f'did you mean {matches[0]}?' if matches else (
+                f'the nodes are {", ".join(NODE_NAMES)}')
+            lines.append(f"section '{section}:' in {path} names no node of this package, so "
+                         f'its values reach no node ({hint})')
+    return lines
+
+
+def _rule_value(rule: str) -> Any:
+    """Read the value of a ``-p`` rule as rcl does: YAML (``true``, ``1.0``, ``[1, 2]``)."""
+    text = rule.split(':=', 1)[1] if ':=' in rule else ''
+    try:
+        value = yaml.safe_load(text)
+    except yaml.YAMLError:
+        return text
+    if isinstance(value, str):
+        # YAML 1.1 reads 1e-3 as text, rcl (YAML 1.2 style) as a float.
+        try:
+            return float(value)
+        except ValueError:
+            pass
+    return value
+
+
+def _plain(value: Any) -> Any:
+    """Make a parameter value comparable with ``==``: arrays (array.array, numpy) as lists."""
+    return list(value) if hasattr(value, '__len__') and not isinstance(value, str) else value
+
+
+def find_overridden_rules(node_name: str, values: Mapping[str, Any],
+                          params_files: Sequence[str],
+                          parameter_rules: Sequence[str]) -> list[str]:
+    """
+    Describe each ``-p`` rule for this node whose value the node did not get.
+
+    ``values`` are the values rclpy gave the node by name (its overrides). The last rule for
+    a name counts (rcl's order); when the node holds another value and a section of
+    ``params_files`` for this node sets the name, the line names both values, those sections
+    and the rule.
+    """
+    last: dict[str, str] = {}
+    for rule in parameter_rules:
+        node, name = _rule_name(rule)
+        if node is None or section_matches(node, node_name):
+            last[name] = rule
+    lines = []
+    for name, rule in last.items():
+        if name not in values or _plain(values[name]) == _plain(_rule_value(rule)):
+            continue
+        sections = [f"section '{section}:' of {path}" for path in params_files
+                    for section, names in read_params_file(path)
+                    if name in names and section_matches(section, node_name)]
+        if not sections:
+            continue  # not lost to a parameter file: nothing to explain
+        lines.append(f'-p {rule} is overridden: {name} is {_plain(values[name])!r}, set by '
+                     f'{" and ".join(sections)}, not {_rule_value(rule)!r} ({PRECEDENCE_RULE}); '
+                     'set it in that section instead')
+    return lines
+
+
+def check_node_parameters(node: Node, arguments: Optional[Sequence[str]],
+                          cli_args: Optional[Sequence[str]] = None,
+                          refused: Sequence[str] = (), missing: Iterable[str] = ()) -> list[str]:
+    """
+    Refuse the parameters given for ``node`` that it does not declare; warn on the doubtful.
+
+    Call once the node is constructed, or once it refused its values: ``refused`` are then
+    its reasons (one line each) and ``missing`` the required parameters not given. ``arguments``
+    are the process arguments rclpy was initialised with (``sys.argv`` when it was given None)
+    and ``cli_args`` the node's own, if any: both only serve to locate the parameter files
+    and ``-p`` rules. Raises ``ValueError`` with every problem, one per line, unknown names
+    first, when there is any; logs and returns the warnings (shared unknown names, sections
+    that reach no node, overridden ``-p`` values) otherwise.
     """
     # Private, but present since Foxy: every value rclpy gathered for this node by name.
     overrides = getattr(node, '_parameter_overrides', {})
     sources = [parse_ros_arguments(arguments), parse_ros_arguments(cli_args)]
+    params_files = [path for source in sources for path in source.params_files]
+    rules = [rule for source in sources for rule in source.parameter_rules]
     node_name = node.get_fully_qualified_name()
-    findings = find_unknown_parameters(
-        node_name, node.get_parameters_by_prefix(''), overrides,
-        [path for source in sources for path in source.params_files],
-        [rule for source in sources for rule in source.parameter_rules])
-    for warning in findings.warnings:
-        node.get_logger().warning(
-            f'parameter not declared by {node_name}, ignored (shared section): {warning}')
-    if findings.errors:
-        lines = '\n  '.join(findings.errors)
-        raise ValueError(f'unknown parameter(s) for {node_name}, which would be ignored; '
-                         f'fix or remove them:\n  {lines}')
+    missing = list(missing)
+    findings = find_unknown_parameters(node_name, node.get_parameters_by_prefix(''), overrides,
+                                       params_files, rules, missing)
+    unmatched = find_unmatched_sections(params_files)
+    warnings = ([f'parameter not declared by {node_name}, ignored (shared section): {line}'
+                 for line in findings.warnings] + unmatched
+                + find_overridden_rules(node_name, {name: parameter.value for name, parameter
+                                                    in overrides.items()}, params_files, rules))
+    # A value the node lacks may be in a section that reaches no node: say so beside it.
+    problems = findings.errors + list(refused) + (unmatched if missing else [])
+    warnings = [warning for warning in warnings if warning not in problems]
+    for warning in warnings:
+        node.get_logger().warning(warning)
+    if problems:
+        lines = '\n  '.join(problems)
+        raise ValueError(f'{node_name} cannot start, {len(problems)} problem'
+                         f'{"s" if len(problems) > 1 else ""}:\n  {lines}')
+    return warnings
