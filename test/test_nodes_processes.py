@@ -38,7 +38,9 @@ def test_demo_runs_the_full_loop_in_separate_processes(tmp_path):
 @pytest.mark.parametrize('content, reason', [
     ('controller_node:\n  ros__parameters:\n    horizon: [1, 2\n', "Couldn't parse params file"),
     ('controller_node:\n  ros__parameters:\n    horizon: 0\n', 'horizon'),
-    ('controller_node:\n  ros__parameters:\n    horizon: 2.5\n', 'horizon'),
+    # With the other problems: the homography is not given either.
+    ('controller_node:\n  ros__parameters:\n    horizon: 2.5\n',
+     "simulated rig's\n  parameter horizon must be of type integer, got 2.5 (double)\n"),
     ('controller_node:\n  ros__parameters:\n    homography: [1.0, 0.0]\n', 'homography'),
 ], ids=['malformed_yaml', 'out_of_range', 'wrong_type', 'wrong_length'])
 def test_a_bad_parameter_file_stops_the_node_with_the_reason(tmp_path, content, reason):

@@ -10,7 +10,8 @@ import re
 import pytest
 from ros_harness import discovery_variables, rig_arguments, SIM_RIG
 
-from visual_tracking.nodes import controller_node, sim_robot_node, trajectory_node
+from visual_tracking.nodes import (camera_node, controller_node, sim_robot_node,
+                                   trajectory_node)
 from visual_tracking.nodes.controller_node import ControllerNode
 from visual_tracking.nodes.parameters import ParameterRefusal
 from visual_tracking.nodes.trajectory_node import resolve_trajectory_file, TrajectoryNode
@@ -85,6 +86,13 @@ def test_a_robots_own_parameter_is_known_when_the_shared_ones_are_refused(refusa
                              '-p', 'r1.initial_pose:=[0.1, 0.2, 0.0]'))
     assert len(lines) == 1
     assert lines[0].startswith('parameter homography is required')
+
+
+def test_refused_robots_report_no_name_as_unknown(refusal):
+    # Which N.* parameters there are depends on robots: with robots refused, none is known.
+    lines = problems(refusal(camera_node.main, '-p', 'robots:=[r1, r1]',
+                             '-p', 'r1.hsv_min:=[1, 2, 3]'))
+    assert lines == ['parameter robots: r1 given more than once']
 
 
 def test_a_section_naming_no_node_is_in_the_refusal_of_a_node_that_lacks_a_value(refusal,

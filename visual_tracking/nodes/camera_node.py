@@ -117,7 +117,7 @@ class CameraNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__('camera_node', **kwargs)
         # The robots' names say which N.* parameters there are: declared first, read-only.
-        self.robots = list(declare(self, [ROBOTS])['robots'])
+        self.robots = list(declare(self, [ROBOTS], complete=False)['robots'])
         shared = [spec for spec in CAMERA_PARAMETERS if spec is not ROBOTS]
         self.parameters = declare(self, shared + robot_parameters(self.robots), self._apply,
                                   combination=self._detector_from)

@@ -252,25 +252,30 @@ class ParameterRefusal(ValueError):
     ``reasons`` has one line per problem, ``missing`` the required parameters not given, and
     ``node`` is the node that refused, so that the runner can still report the names it was
     given but does not declare (a misspelt required parameter is both) in the same message.
+    That is only sound when ``complete``: the node had declared all its parameters.
     """
 
-    def __init__(self, node: Node, reasons: Sequence[str], missing: Sequence[str] = ()) -> None:
+    def __init__(self, node: Node, reasons: Sequence[str], missing: Sequence[str] = (),
+                 complete: bool = True) -> None:
         super().__init__('\n'.join(reasons))
         self.node = node
         self.reasons = list(reasons)
         self.missing = list(missing)
+        self.complete = complete
 
 
 def declare(node: Node, specs: Sequence[ParameterSpec],
             apply: Optional[Callable[[dict], None]] = None,
-            combination: Optional[Callable[[dict], object]] = None) -> dict:
+            combination: Optional[Callable[[dict], object]] = None,
+            complete: bool = True) -> dict:
     """
     Declare ``specs`` on ``node`` and return their current values by name.
 
     Values loaded from a parameter file are checked like runtime changes (a value of the
     wrong type too), and a required parameter must have been given: otherwise
     :class:`ParameterRefusal` names every such parameter, one per line, so a node never
-    starts misconfigured. A parameter declared without a value
+    starts misconfigured; ``complete=False`` says the node declares more parameters after
+    these (which ones depends on these values). A parameter declared without a value
     reads as None. Later changes go through the same checks (refused with a reason); then
     ``combination``, given all values as they would be, may raise ``ValueError`` to refuse
     a set that is fine value by value but not together (e.g. weights that give no MPC
@@ -298,7 +303,8 @@ def declare(node: Node, specs: Sequence[ParameterSpec],
     if reasons:
         missing = [spec.name for spec in specs if spec.required is True
                    and values[spec.name] is None and spec.name not in mistyped]
-        raise ParameterRefusal(node, [f'parameter {reason}' for reason in reasons], missing)
+        raise ParameterRefusal(node, [f'parameter {reason}' for reason in reasons], missing,
+                               complete)
 
     def validate(parameters: list[Parameter]) -> SetParametersResult:
         for parameter in parameters:

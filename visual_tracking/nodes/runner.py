@@ -25,7 +25,7 @@ from rclpy.utilities import remove_ros_args
 
 from visual_tracking.nodes.parameters import (describe_parameters, ParameterRefusal,
                                               ParameterSpec)
-from visual_tracking.nodes.unknown_parameters import check_node_parameters
+from visual_tracking.nodes.unknown_parameters import check_node_parameters, refusal_message
 
 HELP_FLAGS = ('-h', '--help')
 #: What rcl refuses in an argument list: malformed and unknown ROS arguments.
@@ -112,10 +112,14 @@ def spin_nodes(name: str, create: Callable[[list[Node]], None], args: Optional[l
             # Report the names the refusing node was given but does not declare with its
             # own reasons: a misspelt required parameter is both.
             try:
-                check_node_parameters(refusal.node, arguments, refused=refusal.reasons,
-                                      missing=refusal.missing)
+                if refusal.complete:  # then it raises: the refusal has its reasons
+                    check_node_parameters(refusal.node, arguments, refused=refusal.reasons,
+                                          missing=refusal.missing)
+                raise ValueError(refusal_message(refusal.node.get_fully_qualified_name(),
+                                                 refusal.reasons)) from None
             finally:
-                refusal.node.destroy_node()
+                # Node's own: the subclass's would meet what its constructor never built.
+                Node.destroy_node(refusal.node)
         spinner = executor(nodes)
         for node in nodes:
             # rclpy drops parameters a node never declared: a misspelt key would become a

@@ -135,7 +135,7 @@ class SimRobotNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('sim_robot_node', **kwargs)
-        names = list(declare(self, [ROBOTS])['robots'])
+        names = list(declare(self, [ROBOTS], complete=False)['robots'])
         # Accepted runtime changes land in self.parameters and act from the next step. The
         # robots' own are declared in the same call: a refusal then knows every name.
         self.parameters = declare(self, [spec for spec in SIM_PARAMETERS if spec is not ROBOTS]

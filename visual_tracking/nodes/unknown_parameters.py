@@ -385,7 +385,12 @@ def check_node_parameters(node: Node, arguments: Optional[Sequence[str]],
     for warning in warnings:
         node.get_logger().warning(warning)
     if problems:
-        lines = '\n  '.join(problems)
-        raise ValueError(f'{node_name} cannot start, {len(problems)} problem'
-                         f'{"s" if len(problems) > 1 else ""}:\n  {lines}')
+        raise ValueError(refusal_message(node_name, problems))
     return warnings
+
+
+def refusal_message(node_name: str, problems: Sequence[str]) -> str:
+    """Return the one message of a node that cannot start: a header, then a problem a line."""
+    lines = '\n  '.join(problems)
+    return (f'{node_name} cannot start, {len(problems)} problem'
+            f'{"s" if len(problems) > 1 else ""}:\n  {lines}')
