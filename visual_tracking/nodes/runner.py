@@ -86,10 +86,10 @@ def spin_nodes(name: str, create: Callable[[list[Node]], None], args: Optional[l
     value out of range, a bad trajectory file, a parameter a node does not declare, a
     required one not given) ends the process with its reason and exit code 2; a node that
     refuses its values has the names it does not declare reported first, in the same
-    message. Once ROS is
-    initialised with ``args`` (an argv; None: ``sys.argv``), ``create(nodes)`` builds the
-    nodes and appends each to ``nodes`` as soon as it exists, so that all made before one
-    fails are destroyed too. ``executor(nodes)`` makes what spins them (default: one thread).
+    message. Once ROS is initialised with ``args`` (an argv; None: ``sys.argv``),
+    ``create(nodes)`` builds the nodes and appends each to ``nodes`` as soon as it exists, so
+    that all made before one fails are destroyed too. ``executor(nodes)`` makes what spins
+    them (default: one thread).
     """
     arguments = sys.argv if args is None else args
     stop = threading.Event()
