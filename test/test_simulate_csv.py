@@ -140,3 +140,28 @@ def test_heading_noise_variance_negative_message():
     with pytest.raises(ScenarioError) as error:
         parse_scenario(document)
     assert str(error.value) == 'camera.heading_noise_variance: must be a number >= 0.0, got -1.5'
+
+
+def test_set_overrides_a_key_as_the_file_would_give_it(short_scenario, tmp_path):
+    """``--set KEY=VALUE`` is the same scenario as a file with that key written in."""
+    document = yaml.safe_load(short_scenario.read_text(encoding='utf-8'))
+    document['camera']['heading_noise_variance'] = 0.01
+    written = tmp_path / 'with_heading.yaml'
+    written.write_text(yaml.safe_dump(document), encoding='utf-8')
+    assert load_scenario(short_scenario, ['camera.heading_noise_variance=0.01']).experiment \
+        .heading_noise_variance == 0.01
+    assert simulate_main([str(short_scenario), '--set', 'camera.heading_noise_variance=0.01',
+                          '--json', str(tmp_path / 'set.json')]) == 0
+    assert simulate_main([str(written), '--json', str(tmp_path / 'file.json')]) == 0
+    assert ((tmp_path / 'set.json').read_text(encoding='utf-8')
+            == (tmp_path / 'file.json').read_text(encoding='utf-8'))
+
+
+@pytest.mark.parametrize('override, reason', [
+    ('camera.heding_noise_variance=0.01', 'unknown key'),
+    ('camera.noise_variance.x=1', 'not a section'),
+    ('repeats', 'KEY=VALUE'),
+    ('camera.noise_variance=[', 'not valid YAML')])
+def test_a_bad_override_is_refused_with_the_reason(short_scenario, override, reason, capsys):
+    assert simulate_main([str(short_scenario), '--set', override]) == 2
+    assert reason in capsys.readouterr().err

@@ -60,7 +60,7 @@ def write_runs_csv(runs: Sequence[SimulationResult], path: str | Path) -> None:
 
 
 def simulate_main(argv: Sequence[str] | None = None) -> int:
-    """``vt-simulate SCENARIO.yaml [--json OUT] [--csv OUT] [--plot OUT.png]``."""
+    """``vt-simulate SCENARIO.yaml [--json OUT] [--csv OUT] [--plot OUT.png] [--set K=V]``."""
     parser = argparse.ArgumentParser(
         prog='vt-simulate', description='Run a scenario file `repeats` times and print the '
         "paper's metrics (eqs 64-65) per run and their mean.")
@@ -71,9 +71,12 @@ def simulate_main(argv: Sequence[str] | None = None) -> int:
             CSV_COLUMNS) + ': run index (0..), t (s), reference and true (noise-free) image '
         'position (px), commands applied to the robot (m/s, rad/s)'))
     parser.add_argument('--plot', metavar='OUT.png', help='draw reference, robot and commands')
+    parser.add_argument('--set', metavar='KEY=VALUE', action='append', default=[],
+                        help='override a scenario key (dotted, e.g. '
+                        'camera.heading_noise_variance=0.01); repeatable')
     args = parser.parse_args(argv)
     try:
-        scenario = load_scenario(args.scenario)
+        scenario = load_scenario(args.scenario, args.set)
         runs = [simulate(scenario.experiment, np.random.default_rng(scenario.seed + repeat))
                 for repeat in range(scenario.repeats)]
     except (ScenarioError, SimulationError) as error:

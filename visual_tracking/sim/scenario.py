@@ -11,7 +11,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
+
+import yaml
 
 from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
 from visual_tracking.core.controller import ControllerConfig
@@ -112,6 +114,30 @@ def parse_scenario(document: Any) -> Scenario:
     return Scenario(experiment, root.integer('repeats', 1, 1), root.integer('seed', 0, 0))
 
 
-def load_scenario(path: str | Path) -> Scenario:
-    """Load and validate a scenario file."""
-    return parse_scenario(load_yaml(path))
+def load_scenario(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
+    """
+    Load and validate a scenario file, with ``overrides`` ``KEY=VALUE`` applied first.
+
+    ``KEY`` is dotted (``camera.heading_noise_variance``), ``VALUE`` is YAML (``0.01``,
+    ``[0.0, -1.2, 2.2]``); the result is validated as the file would be.
+    """
+    document = load_yaml(path)
+    for override in overrides:
+        key, separator, text = override.partition('=')
+        if not separator or not key:
+            raise ScenarioError(f'override {override!r}: expected KEY=VALUE')
+        try:
+            value = yaml.safe_load(text)
+        except yaml.YAMLError as error:
+            raise ScenarioError(f'override {override!r}: not valid YAML ({error})') from None
+        section = document
+        *parents, name = key.split('.')
+        for parent in parents:
+            if not isinstance(section, dict):
+                break
+            section = section.setdefault(parent, {})
+        if not isinstance(section, dict):
+            raise ScenarioError(f'override {override!r}: {key.rsplit(".", 1)[0]} is not a '
+                                'section')
+        section[name] = value
+    return parse_scenario(document)
