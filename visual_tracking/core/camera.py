@@ -176,15 +176,10 @@ class GroundPlaneCamera:
         ``dlambda/dt = h3[:2]^T F^{-1} pdot``, so ``dF/dt = (dM/dt - F dlambda/dt) / lambda``.
         The floor velocity ``F^{-1} pdot`` (m/s) needed on the way is returned too.
         """
-        u, v = float(image_point[0]), float(image_point[1])
         du, dv = float(image_velocity[0]), float(image_velocity[1])
-        (h00, h01, _), (h10, h11, _), (h20, h21, _) = self._rows
-        inverse = self._inverse_rows[2]
-        inverse_depth = inverse[0] * u + inverse[1] * v + inverse[2]
-        if not inverse_depth > 0.0:
-            raise HomographyError('image point looks at or above the horizon of the floor')
-        f00, f01 = (h00 - u * h20) * inverse_depth, (h01 - u * h21) * inverse_depth
-        f10, f11 = (h10 - v * h20) * inverse_depth, (h11 - v * h21) * inverse_depth
+        f00, f01, f10, f11, inverse_depth = self._jacobian_scalars(float(image_point[0]),
+                                                                   float(image_point[1]))
+        h20, h21, _ = self._rows[2]
         determinant = f00 * f11 - f01 * f10
         floor_dx = (f11 * du - f01 * dv) / determinant
         floor_dy = (f00 * dv - f10 * du) / determinant
@@ -195,6 +190,20 @@ class GroundPlaneCamera:
                                (-dv * h20 - f10 * depth_rate) * inverse_depth,
                                (-dv * h21 - f11 * depth_rate) * inverse_depth,
                                floor_dx, floor_dy)
+
+    def jacobian_point(self, u: float, v: float) -> tuple[float, float, float, float]:
+        """Row-major entries of ``F`` (px/m, eq 7) at one image point, in scalars."""
+        return self._jacobian_scalars(u, v)[:4]
+
+    def _jacobian_scalars(self, u: float, v: float) -> tuple[float, ...]:
+        """``F_ij = (h_ij - p_i h_3j) / lambda`` (:meth:`jacobian`), and ``1 / lambda``."""
+        (h00, h01, _), (h10, h11, _), (h20, h21, _) = self._rows
+        inverse = self._inverse_rows[2]
+        inverse_depth = inverse[0] * u + inverse[1] * v + inverse[2]
+        if not inverse_depth > 0.0:
+            raise HomographyError('image point looks at or above the horizon of the floor')
+        return ((h00 - u * h20) * inverse_depth, (h01 - u * h21) * inverse_depth,
+                (h10 - v * h20) * inverse_depth, (h11 - v * h21) * inverse_depth, inverse_depth)
 
     def floor_velocity(self, image_point: np.ndarray, image_velocity: np.ndarray) -> np.ndarray:
         """Floor velocity ``[xdot, ydot]`` in m/s of an image motion: ``F^{-1} pdot`` (eq 7)."""

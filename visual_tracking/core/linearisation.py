@@ -24,7 +24,7 @@ import math
 import numpy as np
 
 from visual_tracking.core.camera import GroundPlaneCamera
-from visual_tracking.core.robot import integrate_unicycle
+from visual_tracking.core.robot import unicycle_arc
 
 
 @dataclass(frozen=True)
@@ -166,9 +166,9 @@ class DynamicCompensator:
         start_u = self.zeta * (f00 * cos_phi + f01 * sin_phi)
         start_v = self.zeta * (f10 * cos_phi + f11 * sin_phi)
         x0, y0 = self.camera.back_project_point(*self._position)
-        x1, y1, heading = integrate_unicycle((x0, y0, self.heading), speed, omega, sample_time)
+        x1, y1, heading = unicycle_arc(x0, y0, self.heading, speed, omega, sample_time)
         end_position = self.camera.project_point(x1, y1)
-        g00, g01, g10, g11 = self.camera.jacobian_entries(end_position, (0.0, 0.0))[:4]
+        g00, g01, g10, g11 = self.camera.jacobian_point(*end_position)
         cos_end, sin_end = math.cos(heading), math.sin(heading)
         end_u = next_zeta * (g00 * cos_end + g01 * sin_end)
         end_v = next_zeta * (g10 * cos_end + g11 * sin_end)
