@@ -5,7 +5,9 @@ Copy config/real_rig_template.yaml, fill it in (vt-calibrate for the homographie
 for the HSV bounds) and pass the copy; with the template itself the nodes refuse its
 placeholder homographies. camera_node reads frames itself (``source:`` a device, file or URL
 in the params file) or, with ``source: topic``, subscribes a camera driver's images
-(``image_topic``). The robot's base takes ``cmd_vel_topic``.
+(``image_topic``; with ``image_transport: compressed`` in the file, ``<image_topic>/compressed``,
+as image_transport names it: camera_node adds ``/compressed`` to its remapped image topic). The
+robot's base takes ``cmd_vel_topic``.
 
     ros2 launch visual_tracking real_rig.launch.py params_file:=/path/to/my_rig.yaml
 
@@ -32,7 +34,8 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument('params_file', default_value=template,
                               description='your filled-in copy of real_rig_template.yaml'),
         DeclareLaunchArgument('image_topic', default_value='image_raw',
-                              description="a camera driver's image topic (source: topic)"),
+                              description="a camera driver's image topic (source: topic); "
+                                          'compressed input is this topic + /compressed'),
         DeclareLaunchArgument('cmd_vel_topic', default_value='cmd_vel',
                               description='velocity command topic of the robot base'),
         Node(package='visual_tracking', executable='camera_node', name='camera_node',

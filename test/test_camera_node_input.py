@@ -67,10 +67,11 @@ def _fields(image, encoding):
 class _Rig:
     """A camera_node, a publisher of frames and the poses and status it sends back."""
 
-    def __init__(self, session, overrides=()):
+    def __init__(self, session, overrides=(), homography=HOMOGRAPHY):
         self.session = session
+        given = [] if homography is None else [Parameter('homography', value=homography)]
         self.camera = session.add(CameraNode(context=session.context, parameter_overrides=[
-            Parameter('homography', value=HOMOGRAPHY), *overrides]))
+            *given, *overrides]))
         self.probe = session.add(session_node(session, 'probe'))
         self.images = self.probe.create_publisher(Image, 'image_raw', 10)
         self.compressed = self.probe.create_publisher(CompressedImage, 'image_raw/compressed', 10)
@@ -229,3 +230,54 @@ def test_own_capture_of_a_video_file(ros_session, tmp_path):
     assert indices == sorted(indices) and len(set(indices)) == len(indices)
     assert all(np.hypot(*(np.array(point) - truths[index])) < 0.8
                for point, index in zip(found, indices))
+
+
+def test_compressed_input_follows_the_remapped_image_topic(ros_session):
+    """image_transport's convention: the remapped base topic plus /compressed."""
+    from test_launch_files import launched
+    camera_remap, = [node.remappings for node in launched('real_rig.launch.py').nodes
+                     if node.name == 'camera_node']
+    # The launch file's remapping, with a driver's topic for its image_topic argument.
+    rules = [f"{source}:={target.replace('$(image_topic)', '/camera/image_raw')}"
+             for source, target in camera_remap]
+    camera = ros_session.add(CameraNode(
+        context=ros_session.context, cli_args=['--ros-args', *[
+            item for rule in rules for item in ('-r', rule)]],
+        parameter_overrides=[Parameter('homography', value=HOMOGRAPHY),
+                             Parameter('image_transport', value='compressed')]))
+    assert [item.topic_name for item in camera.subscriptions
+            if item.msg_type is CompressedImage] == ['/camera/image_raw/compressed']
+    probe = ros_session.add(session_node(ros_session, 'probe'))
+    frames = probe.create_publisher(CompressedImage, '/camera/image_raw/compressed', 10)
+    poses = []
+    probe.create_subscription(PoseWithCovarianceStamped, 'marker_pose', poses.append, 10)
+    image, truth = _render()
+    message = CompressedImage(format='png', data=array.array(
+        'B', cv2.imencode('.png', image)[1].tobytes()))
+    assert ros_session.spin_until(lambda: frames.publish(message) or poses, timeout=5.0)
+    found = np.array([poses[-1].pose.pose.position.x, poses[-1].pose.pose.position.y])
+    assert np.linalg.norm(found - truth) < 0.3
+
+
+def _floor_point(floor):
+    return np.array([floor.pose.pose.position.x, floor.pose.pose.position.y])
+
+
+def test_floor_pose_starts_and_follows_a_runtime_homography(ros_session):
+    rig = _Rig(ros_session, homography=None)
+    image, _ = _render()
+    frame = _image_message(_fields(image, 'bgr8'), 2.0)
+    rig.send(frame, rig.images)
+    rig.session.spin_until(lambda: rig.floor, timeout=0.3)
+    assert not rig.floor  # no homography: no floor pose
+    assert rig.camera.set_parameters([Parameter('homography', value=HOMOGRAPHY)])[0].successful
+    rig.send(frame, rig.images)
+    assert rig.session.spin_until(lambda: rig.floor, timeout=2.0)
+    assert np.linalg.norm(_floor_point(rig.floor[-1]) - POSE[:2]) < 0.003
+    # Half the pixels per metre: the same image point is twice as far on the floor.
+    halved = (np.reshape(HOMOGRAPHY, (3, 3)) @ np.diag([0.5, 0.5, 1.0])).ravel().tolist()
+    assert rig.camera.set_parameters([Parameter('homography', value=halved)])[0].successful
+    count = len(rig.floor)
+    rig.send(frame, rig.images)
+    assert rig.session.spin_until(lambda: len(rig.floor) > count, timeout=2.0)
+    assert np.linalg.norm(_floor_point(rig.floor[-1]) - 2.0 * np.array(POSE[:2])) < 0.006

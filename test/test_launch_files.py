@@ -66,6 +66,8 @@ class LaunchedNode:
     namespace: Optional[str]
     has_parameters: bool
     line: int
+    #: ``remappings=[(from, to), ...]``: a ``to`` given as LaunchConfiguration('x') is ``'$(x)'``.
+    remappings: tuple = ()
 
 
 @dataclass
@@ -113,6 +115,23 @@ def gives_parameters(call: ast.Call) -> bool:
         text(item) == '--params-file' for item in ast.walk(ros_arguments))
 
 
+def remapping_rules(call: ast.Call) -> tuple:
+    """Return a ``Node(...)``'s ``remappings`` as (from, to) texts (None: not written out)."""
+    written = argument(call, 'remappings')
+    if not isinstance(written, (ast.List, ast.Tuple)):
+        return ()
+    rules = []
+    for rule in written.elts:
+        if isinstance(rule, ast.Tuple) and len(rule.elts) == 2:
+            source, target = rule.elts
+            if isinstance(target, ast.Call) and called(target) == 'LaunchConfiguration':
+                target = f'$({text(argument(target, "variable_name", 0))})'
+            else:
+                target = text(target)
+            rules.append((text(source), target))
+    return tuple(rules)
+
+
 def read_launch(source: str) -> LaunchSource:
     """Collect the nodes, arguments and file names of a launch file's source."""
     tree = ast.parse(source)
@@ -135,7 +154,7 @@ def read_launch(source: str) -> LaunchSource:
                 text(argument(node, 'package')), text(argument(node, 'executable')),
                 text(argument(node, 'name')),
                 None if namespace is None else text(namespace) or PER_ROBOT,
-                gives_parameters(node), node.lineno))
+                gives_parameters(node), node.lineno, remapping_rules(node)))
         elif kind == 'DeclareLaunchArgument':
             found.arguments[text(argument(node, 'name', 0))] = text(
                 argument(node, 'default_value', 1))
@@ -259,6 +278,14 @@ def test_a_launch_file_starts_its_nodes_where_its_parameter_file_has_their_secti
             full_name = f'{namespace}/{node.name}'
             assert any(section_matches(section, full_name) for section in sections), (
                 f'{params_file} has no section for {full_name}')
+
+
+def test_the_real_rig_gives_camera_node_the_drivers_image_topic():
+    """The one remapping covers compressed input too: camera_node appends /compressed."""
+    launch = launched('real_rig.launch.py')
+    camera, = [node for node in launch.nodes if node.name == 'camera_node']
+    assert camera.remappings == (('image_raw', '$(image_topic)'),)
+    assert launch.arguments['image_topic'] == 'image_raw'
 
 
 def test_the_soccer_rig_controls_the_robots_its_camera_and_simulator_serve():

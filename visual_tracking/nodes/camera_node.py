@@ -36,12 +36,12 @@ import cv2
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseWithCovarianceStamped
 import numpy as np
-from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CompressedImage, Image
 
 from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
 from visual_tracking.core.floor_pose import floor_pose
+from visual_tracking.nodes.health import HealthyNode
 from visual_tracking.nodes.image_messages import image_message
 from visual_tracking.nodes.messages import (floor_pose_message,
                                             marker_pose_message, seconds_to_stamp,
@@ -111,7 +111,7 @@ def robot_parameters(names: list[str]) -> list[ParameterSpec]:
             for name in names for setting in ROBOT_SETTINGS]
 
 
-class CameraNode(Node):
+class CameraNode(HealthyNode):
     """Detects every robot's marker per frame and publishes its ``marker_pose``."""
 
     def __init__(self, **kwargs) -> None:
@@ -132,7 +132,6 @@ class CameraNode(Node):
             prefix: self.create_publisher(PoseWithCovarianceStamped, f'{prefix}floor_pose', 10)
             for prefix in prefixes}
         self.debug_publisher = self.create_publisher(Image, 'debug_image', NEWEST_FRAME)
-        self.status_publisher = self.create_publisher(DiagnosticArray, '~/status', 10)
         self.statistics = FrameStatistics(STATUS_PERIOD)
         self.frames = 0
         self.misses: dict[str, int] = {}
@@ -145,8 +144,11 @@ class CameraNode(Node):
                 rate_limit=self.parameters['capture_rate'], on_frame=self._frame_ready.trigger)
             self.capture.start()
         elif self.parameters['image_transport'] == 'compressed':
-            self.create_subscription(CompressedImage, 'image_raw/compressed', self._on_compressed,
-                                     NEWEST_FRAME)
+            # image_transport's convention: the base topic as remapped, plus /compressed, so
+            # that -r image_raw:=/camera/image_raw takes /camera/image_raw/compressed.
+            self.create_subscription(CompressedImage,
+                                     f"{self.resolve_topic_name('image_raw')}/compressed",
+                                     self._on_compressed, NEWEST_FRAME)
         else:
             self.create_subscription(Image, 'image_raw', self._on_image, NEWEST_FRAME)
         self.create_timer(STATUS_PERIOD, self._publish_status)
@@ -181,6 +183,8 @@ class CameraNode(Node):
 
     def _apply(self, changed: dict) -> None:
         self.pipeline = self._detector_from(self.parameters)
+        if 'homography' in changed:
+            self.floor_camera = self._floor_camera(self.parameters)
 
     def _on_image(self, message: Image) -> None:
         try:
@@ -265,6 +269,7 @@ class CameraNode(Node):
         status.values = [KeyValue(key=key, value=f'{value:g}') for key, value in summary.items()]
         status.values += [KeyValue(key=f'missed {reason}', value=str(count))
                           for reason, count in sorted(self.misses.items())]
+        status.values += self.health_values()
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
         self.status_publisher.publish(array)

@@ -30,7 +30,6 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseWithCovarianceStamped, Twist, TwistStamped, Vector3Stamped
 from nav_msgs.msg import Path
 import numpy as np
-from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
@@ -41,6 +40,7 @@ from visual_tracking.core.rejoin import RejoinConfig
 from visual_tracking.core.supervisor import (CommandLimits, Output, SafetyConfig, State,
                                              TrackingSupervisor)
 from visual_tracking.core.timing import CONTROL_TRIGGERS, FrameTiming, WATCHDOG_SAMPLES
+from visual_tracking.nodes.health import HealthyNode
 from visual_tracking.nodes.messages import (heading_from_pose, path_message,
                                             reference_from_message, seconds_to_stamp,
                                             stamp_to_seconds)
@@ -78,7 +78,7 @@ CONTROLLER_PARAMETERS = [
 ]
 
 
-class ControllerNode(Node):
+class ControllerNode(HealthyNode):
     """Runs :class:`TrackingSupervisor` on a timer and publishes its commands."""
 
     def __init__(self, **kwargs) -> None:
@@ -94,7 +94,6 @@ class ControllerNode(Node):
         self.command_publisher = self.create_publisher(
             TwistStamped if stamped else Twist, 'cmd_vel', 10)
         self.error_publisher = self.create_publisher(Vector3Stamped, 'tracking_error', 10)
-        self.status_publisher = self.create_publisher(DiagnosticArray, '~/status', 10)
         self.rejoin_publisher = self.create_publisher(Path, 'rejoin_path', LATCHED)
         self._frame_id = 'camera'
         self.create_subscription(PoseWithCovarianceStamped, 'marker_pose', self._on_marker, 10)
@@ -205,6 +204,11 @@ class ControllerNode(Node):
                                              or self.last_output.angular_velocity):
             self._publish_command(Output(0.0, 0.0, State.SHUTDOWN))
 
+    def on_callback_fault(self) -> None:
+        """Stop the robot: after a failed callback, the last command is no longer vouched for."""
+        self.last_output = Output(0.0, 0.0, self.supervisor.state)
+        self._publish_command(self.last_output)
+
     def _publish_command(self, output: Output) -> None:
         twist = Twist()
         twist.linear.x = output.linear_velocity if math.isfinite(output.linear_velocity) else 0.0
@@ -249,6 +253,7 @@ class ControllerNode(Node):
             status.values += [KeyValue(key='linear_velocity', value=f'{output.linear_velocity}'),
                               KeyValue(key='angular_velocity',
                                        value=f'{output.angular_velocity}')]
+        status.values += self.health_values()
         status.values.append(KeyValue(key='sample_time',
                                       value=f"{self.parameters['sample_time']}"))
         for key, value in (('frame_interval', self.timing.frame_interval),

@@ -26,7 +26,7 @@ from rclpy.utilities import remove_ros_args
 
 from visual_tracking.nodes.camera_node import CameraNode
 from visual_tracking.nodes.controller_node import ControllerNode
-from visual_tracking.nodes.runner import spin_nodes
+from visual_tracking.nodes.runner import end_process, spin_nodes
 from visual_tracking.nodes.sim_robot_node import SimRobotNode
 from visual_tracking.nodes.trajectory_node import TrajectoryNode
 
@@ -51,3 +51,4 @@ def main(argv: Optional[Sequence[str]] = None) -> None:
     options = parser.parse_args(remove_ros_args(arguments)[1:])
     spin_nodes('vt-rig', lambda nodes: team_nodes(nodes, options.sim), arguments,
                lambda nodes: MultiThreadedExecutor(num_threads=len(nodes)))
+    end_process()

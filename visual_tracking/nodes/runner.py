@@ -13,7 +13,8 @@ import signal
 import sys
 import textwrap
 import threading
-from typing import Callable, Optional, Sequence
+import traceback
+from typing import Callable, NoReturn, Optional, Sequence
 
 import rclpy
 from rclpy.exceptions import ParameterException
@@ -70,6 +71,7 @@ def spin_node(node_class: Callable[[], Node], args: Optional[list] = None,
         return
     spin_nodes(getattr(node_class, '__name__', 'node'),
                lambda nodes: nodes.append(node_class()), args)
+    end_process()
 
 
 def spin_nodes(name: str, create: Callable[[list[Node]], None], args: Optional[list] = None,
@@ -110,8 +112,7 @@ def spin_nodes(name: str, create: Callable[[list[Node]], None], args: Optional[l
             # default without a word, so refuse it here.
             check_node_parameters(node, arguments)
             spinner.add_node(node)
-        while rclpy.ok() and not stop.is_set():
-            spinner.spin_once(timeout_sec=0.1)
+        _spin_until(stop, spinner, name)
     except ExternalShutdownException:
         pass
     except (ValueError, ParameterException) as error:
@@ -128,6 +129,39 @@ def spin_nodes(name: str, create: Callable[[list[Node]], None], args: Optional[l
         rclpy.try_shutdown()
         for number, handler in previous.items():
             signal.signal(number, handler)
+
+
+def _spin_until(stop: threading.Event, spinner: Executor, name: str) -> None:
+    """
+    Spin ``spinner`` until ``stop`` is set, in waits of at most 0.1 s.
+
+    The nodes guard their own callbacks (nodes/health.py); an error that still escapes one
+    (a callback of a node that is not a HealthyNode) is reported with its traceback and the
+    nodes keep running: it is no configuration error, and stopping would leave the robot on
+    its last command.
+    """
+    while rclpy.ok() and not stop.is_set():
+        try:
+            spinner.spin_once(timeout_sec=0.1)
+        except ExternalShutdownException:
+            raise
+        except Exception:  # noqa: B902 - one failed callback is not the end of the nodes
+            print(f'{name}: a callback failed, still running:\n{traceback.format_exc()}',
+                  file=sys.stderr, flush=True)
+
+
+def end_process() -> NoReturn:
+    """
+    End the process at once, after :func:`spin_nodes` has destroyed the nodes and shut ROS down.
+
+    What is left is the interpreter's own finalisation (every module torn down, a full
+    garbage collection, OpenCV's pool threads still spinning): CPU work that took 85 % of
+    the time from SIGINT to exit, and grew with the machine's load, with nothing left to
+    save. Output is flushed first; rcl's log files are closed by the ROS shutdown.
+    """
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)
 
 
 def _stop_executor(spinner: Executor) -> None:

@@ -46,12 +46,12 @@ from geometry_msgs.msg import (PointStamped, PoseStamped, PoseWithCovarianceStam
                                TwistStamped)
 import numpy as np
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock as ClockMessage
 from sensor_msgs.msg import Image
 
 from visual_tracking.core.camera import GroundPlaneCamera
+from visual_tracking.nodes.health import HealthyNode
 from visual_tracking.nodes.image_messages import image_message
 from visual_tracking.nodes.messages import (marker_pose_message,
                                             seconds_to_stamp, yaw_quaternion)
@@ -130,7 +130,7 @@ def robot_marker(values: dict) -> Marker:
     return DiscMarker(radius, tuple(values[MARKER_COLOUR.name]))
 
 
-class SimRobotNode(Node):
+class SimRobotNode(HealthyNode):
     """The simulated rig: robot kinematics, rendered camera frames and ground truth."""
 
     def __init__(self, **kwargs) -> None:

@@ -19,7 +19,6 @@ from typing import Optional
 from nav_msgs.msg import Path as PathMessage
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
@@ -27,6 +26,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from visual_tracking.core.bezier import Reference
 from visual_tracking.core.hermite import knot_times
+from visual_tracking.nodes.health import HealthyNode
 from visual_tracking.nodes.messages import path_message, reference_message, seconds_to_stamp
 from visual_tracking.nodes.parameters import (check_homography, declare, homography_spec,
                                               ParameterSpec)
@@ -68,7 +68,7 @@ TRAJECTORY_PARAMETERS = [
 ]
 
 
-class TrajectoryNode(Node):
+class TrajectoryNode(HealthyNode):
     """Loads a trajectory file and publishes it as a latched, restartable reference."""
 
     def __init__(self, **kwargs) -> None:

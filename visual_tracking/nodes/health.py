@@ -1,0 +1,134 @@
+"""
+What every node of this package reports about itself: failed callbacks and a missing clock.
+
+:class:`HealthyNode` is the base class of the nodes. Every callback it is given (timers,
+subscriptions, services, guard conditions, and rclpy's own parameter services and ``/clock``
+subscription, which are made through the same methods) runs guarded: an unexpected exception
+is logged with its traceback, counted (``callback_faults`` on ``~/status``) and handed to
+:meth:`HealthyNode.on_callback_fault` (the controller commands zero there), and the node
+keeps running. An error in one message or one timer tick is not a reason to stop a robot's
+whole control loop, nor a configuration error.
+
+With ``use_sim_time`` true, a node whose clock has not moved from zero (no ``/clock``
+received: rclpy's "uninitialised" time) for :data:`CLOCK_GRACE` s warns in its log and on
+``~/status``, and again every :data:`CLOCK_REPEAT` s until the clock comes. Its ROS timers
+do not fire without a clock, so the check runs on a steady-clock timer.
+"""
+
+from __future__ import annotations
+
+import functools
+import traceback
+from typing import Any, Callable, Optional
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+
+#: Seconds without ``/clock`` before the first warning.
+CLOCK_GRACE = 2.0
+#: Seconds between two warnings while the clock is still missing.
+CLOCK_REPEAT = 10.0
+#: How often (steady s) the clock is looked at while it is missing.
+_CLOCK_CHECK_PERIOD = 0.5
+
+
+class HealthyNode(Node):
+    """A node whose callbacks cannot stop it, and that says when its simulated clock is missing."""
+
+    def __init__(self, node_name: str, **kwargs: Any) -> None:
+        # Node.__init__ already creates guarded callbacks (parameter services): count from 0.
+        self.callback_faults = 0
+        super().__init__(node_name, **kwargs)
+        self.status_publisher = self.create_publisher(DiagnosticArray, '~/status', 10)
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._clock_watch = None
+        if self.get_parameter('use_sim_time').value:
+            self._watch_started = self._steady_seconds()
+            self._next_clock_warning = self._watch_started + CLOCK_GRACE
+            self._clock_watch = self.create_timer(_CLOCK_CHECK_PERIOD, self._check_clock,
+                                                  clock=self._steady)
+
+    # --- guarded callbacks ---------------------------------------------------------------------
+
+    def create_subscription(self, msg_type, topic, callback, *args, **kwargs):
+        """Create a subscription whose ``callback`` runs guarded (see the module)."""
+        return super().create_subscription(msg_type, topic, self._guarded(callback), *args,
+                                           **kwargs)
+
+    def create_timer(self, timer_period_sec, callback, *args, **kwargs):
+        """Create a timer whose ``callback`` runs guarded (see the module)."""
+        return super().create_timer(timer_period_sec, self._guarded(callback), *args, **kwargs)
+
+    def create_service(self, srv_type, srv_name, callback, *args, **kwargs):
+        """Create a service whose ``callback`` runs guarded; a failed call gets the default reply."""
+        return super().create_service(srv_type, srv_name, self._guarded(
+            callback, lambda _request, response: response), *args, **kwargs)
+
+    def create_guard_condition(self, callback, *args, **kwargs):
+        """Create a guard condition whose ``callback`` runs guarded (see the module)."""
+        return super().create_guard_condition(self._guarded(callback), *args, **kwargs)
+
+    def _guarded(self, callback: Callable,
+                 fallback: Optional[Callable] = None) -> Callable:
+        # wraps: rclpy reads the callback's signature (a subscription's message info).
+        @functools.wraps(callback)
+        def guarded(*args):
+            try:
+                return callback(*args)
+            except Exception:  # noqa: B902 - any error of one callback, not of the node
+                self._callback_failed(callback)
+                return None if fallback is None else fallback(*args)
+        return guarded
+
+    def _callback_failed(self, callback: Callable) -> None:
+        self.callback_faults += 1
+        name = getattr(callback, '__qualname__', repr(callback))
+        self.get_logger().error(f'callback {name} failed (fault {self.callback_faults}); the '
+                                f'node keeps running:\n{traceback.format_exc().rstrip()}')
+        try:
+            self.on_callback_fault()
+        except Exception:  # noqa: B902 - the safe action itself failed: say so, keep going
+            self.get_logger().error('on_callback_fault failed:\n'
+                                    f'{traceback.format_exc().rstrip()}')
+        self.publish_health(DiagnosticStatus.ERROR, f'callback {name} failed')
+
+    def on_callback_fault(self) -> None:
+        """Take the safe action after a failed callback (nothing by default)."""
+
+    # --- ~/status ------------------------------------------------------------------------------
+
+    def health_values(self) -> list[KeyValue]:
+        """Return what this module adds to the node's ``~/status`` values."""
+        return [KeyValue(key='callback_faults', value=str(self.callback_faults))]
+
+    def publish_health(self, level: bytes, message: str) -> None:
+        """Publish ``~/status`` with ``level``, ``message`` and :meth:`health_values`."""
+        status = DiagnosticStatus(name=self.get_fully_qualified_name(),
+                                  hardware_id='visual_tracking', level=level, message=message,
+                                  values=self.health_values())
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self.status_publisher.publish(array)
+
+    # --- the simulated clock -------------------------------------------------------------------
+
+    def _steady_seconds(self) -> float:
+        return self._steady.now().nanoseconds * 1e-9
+
+    def _check_clock(self) -> None:
+        now = self._steady_seconds()
+        if self.get_clock().now().nanoseconds != 0:
+            self.destroy_timer(self._clock_watch)
+            self._clock_watch = None
+            if now >= self._watch_started + CLOCK_GRACE:
+                self.get_logger().info(f'/clock received after {now - self._watch_started:.1f} s')
+            return
+        if now < self._next_clock_warning:
+            return
+        self._next_clock_warning = now + CLOCK_REPEAT
+        message = (f'no /clock for {now - self._watch_started:.0f} s: use_sim_time is true, '
+                   'so this node waits for simulated time (is the simulator or a bag with '
+                   '/clock running?)')
+        self.get_logger().warning(message)
+        self.publish_health(DiagnosticStatus.WARN, message)
