@@ -61,7 +61,7 @@ class HealthyNode(Node):
         return super().create_timer(timer_period_sec, self._guarded(callback), *args, **kwargs)
 
     def create_service(self, srv_type, srv_name, callback, *args, **kwargs):
-        """Create a service whose ``callback`` runs guarded; a failed call gets the default reply."""
+        """Create a service whose ``callback`` runs guarded; a failed call gets an empty reply."""
         return super().create_service(srv_type, srv_name, self._guarded(
             callback, lambda _request, response: response), *args, **kwargs)
 

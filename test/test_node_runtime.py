@@ -1,0 +1,209 @@
+"""
+The nodes at run time: a missing simulated clock, a failing callback, and stopping on SIGINT.
+
+Every node warns (log and ``~/status``) while it runs on ``use_sim_time`` and no ``/clock``
+has come, and again at intervals until it comes; an exception in a callback is logged with
+its traceback, counted on ``~/status`` and, in controller_node, answered with a zero command,
+and the node keeps running (exit code 2 is for configuration errors at start only); a node
+process ends as soon as its nodes are destroyed and ROS is shut down, also beside a CPU hog.
+"""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PoseWithCovarianceStamped, Twist
+import pytest
+import rclpy
+from rclpy.parameter import Parameter
+from ros_harness import discovery_variables, rig_arguments, SIM_RIG
+from rosgraph_msgs.msg import Clock as ClockMessage
+
+from visual_tracking.core.supervisor import Output, State
+from visual_tracking.demo.processes import start_nodes
+from visual_tracking.nodes import health, runner, trajectory_node
+from visual_tracking.nodes.camera_node import CameraNode
+from visual_tracking.nodes.controller_node import ControllerNode
+from visual_tracking.nodes.messages import seconds_to_stamp
+from visual_tracking.nodes.sim_robot_node import SimRobotNode
+from visual_tracking.nodes.trajectory_node import TrajectoryNode
+from visual_tracking.paths import config_file
+
+DOMAIN_ID = 181
+pytestmark = pytest.mark.ros(domain_id=DOMAIN_ID)
+
+#: The simulated rig's camera (config/sim_rig.yaml).
+HOMOGRAPHY = Parameter('homography', value=[249.5670992, 94.11764706, 320.0, 0.0,
+                                            -105.8823529, 416.4705882, 0.0, 0.2941176471, 1.0])
+#: The requirement: every node exits within 2 s of SIGINT; the rest is the noisy machine's.
+EXIT_SECONDS = 2.0 + 2.0
+
+
+def _statuses(session, name):
+    """Collect what ``/<name>/status`` publishes."""
+    received = []
+    probe = session.add(rclpy.create_node(f'{name}_status_probe', context=session.context))
+    probe.create_subscription(DiagnosticArray, f'/{name}/status',
+                              lambda message: received.append(message.status[0]), 10)
+    return probe, received
+
+
+# --- no /clock -----------------------------------------------------------------------------------
+
+@pytest.mark.parametrize('node_class, overrides', [
+    (CameraNode, []), (ControllerNode, [HOMOGRAPHY]), (TrajectoryNode, []),
+    (SimRobotNode, [HOMOGRAPHY])], ids=['camera', 'controller', 'trajectory', 'sim_robot'])
+def test_a_node_on_sim_time_warns_until_the_clock_comes(ros_session, monkeypatch, capfd,
+                                                        node_class, overrides):
+    # The same rule on a shorter scale: first warning after 0.3 s, then every 0.6 s.
+    monkeypatch.setattr(health, 'CLOCK_GRACE', 0.3)
+    monkeypatch.setattr(health, 'CLOCK_REPEAT', 0.6)
+    monkeypatch.setattr(health, '_CLOCK_CHECK_PERIOD', 0.05)
+    node = ros_session.add(node_class(context=ros_session.context, parameter_overrides=[
+        Parameter('use_sim_time', value=True), *overrides]))
+    probe, statuses = _statuses(ros_session, node.get_name())
+
+    def warnings():
+        return [status for status in statuses if status.level == DiagnosticStatus.WARN
+                and 'no /clock' in status.message]
+    assert ros_session.spin_until(lambda: len(warnings()) >= 2, timeout=5.0), statuses
+    assert 'no /clock' in capfd.readouterr().err
+    clock = probe.create_publisher(ClockMessage, '/clock', 10)
+    assert ros_session.spin_until(
+        lambda: clock.publish(ClockMessage(clock=seconds_to_stamp(5.0)))
+        or node.get_clock().now().nanoseconds > 0, timeout=5.0)
+    ros_session.spin_until(lambda: False, timeout=0.3)
+    count = len(warnings())
+    # Longer than the repeat interval: no warning once the clock has come.
+    ros_session.spin_until(lambda: False, timeout=1.0)
+    assert len(warnings()) == count
+
+
+# --- a failing callback --------------------------------------------------------------------------
+
+def test_a_failing_control_step_stops_the_robot_and_the_node_keeps_running(
+        ros_session, monkeypatch, capfd):
+    controller = ros_session.add(ControllerNode(
+        context=ros_session.context, cli_args=rig_arguments(),
+        parameter_overrides=[Parameter('use_sim_time', value=False)]))
+    probe, statuses = _statuses(ros_session, 'controller_node')
+    commands = []
+    probe.create_subscription(Twist, 'cmd_vel', commands.append, 10)
+    ticks = []
+
+    def tick(now):
+        ticks.append(now)
+        if len(ticks) == 4:
+            raise ValueError('a defect in one control step')
+        return Output(0.2, 0.1, State.TRACKING)
+    monkeypatch.setattr(controller.supervisor, 'tick', tick)
+    assert ros_session.spin_until(lambda: len(commands) >= 7, timeout=10.0)
+    moving = [(command.linear.x, command.angular.z) != (0.0, 0.0) for command in commands]
+    # Three steps moving, the failed one answered with a zero command, then moving again.
+    assert moving[:7] == [True, True, True, False, True, True, True]
+    assert controller.callback_faults == 1
+    assert ros_session.spin_until(lambda: any(
+        status.level == DiagnosticStatus.ERROR for status in statuses), timeout=2.0)
+    faults = [value.value for status in statuses for value in status.values
+              if value.key == 'callback_faults']
+    assert faults and faults[-1] == '1'
+    log = capfd.readouterr().err
+    assert 'Traceback' in log and 'a defect in one control step' in log
+
+
+def test_a_callback_error_that_escapes_is_reported_and_spinning_goes_on(monkeypatch, capfd):
+    """The runner's own net, for a node that does not guard its callbacks: no exit 2."""
+    for name, value in discovery_variables(DOMAIN_ID).items():
+        monkeypatch.setenv(name, value)
+    ticks = []
+
+    def tick():
+        ticks.append(len(ticks))
+        if len(ticks) == 1:
+            raise ValueError('a defect, not a configuration error')
+        if len(ticks) == 3:
+            os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C: spin_nodes' handler stops it
+
+    def create(nodes):
+        node = rclpy.create_node('unguarded')
+        nodes.append(node)
+        node.create_timer(0.01, tick)
+    runner.spin_nodes('unguarded', create, ['unguarded'])
+    assert len(ticks) >= 3
+    log = capfd.readouterr().err
+    assert 'Traceback' in log and 'a defect, not a configuration error' in log
+
+
+# --- stopping ------------------------------------------------------------------------------------
+
+class _Ended(Exception):
+    """Raised by the stand-in for os._exit."""
+
+
+def test_a_node_process_ends_once_its_node_is_down(monkeypatch):
+    """
+    After SIGINT the node's shutdown is all that runs: then the process ends.
+
+    The interpreter's own teardown (every module, a full garbage collection) was 85 % of the
+    time from SIGINT to exit, and grew with the machine's load.
+    """
+    for name, value in discovery_variables(DOMAIN_ID).items():
+        monkeypatch.setenv(name, value)
+    ended = []
+
+    def end(code):
+        ended.append((code, rclpy.ok()))
+        raise _Ended
+
+    class Interrupted(TrajectoryNode):
+        def __init__(self, **kwargs):
+            super().__init__(**kwargs)
+            self.create_timer(0.05, lambda: os.kill(os.getpid(), signal.SIGINT))
+    monkeypatch.setattr(runner.os, '_exit', end)
+    monkeypatch.setattr(trajectory_node, 'TrajectoryNode', Interrupted)
+    with pytest.raises(_Ended):
+        trajectory_node.main(['trajectory_node'])
+    assert ended == [(0, False)]  # exit code 0, after ROS was shut down
+
+
+@pytest.mark.ros(domain_id=182, discovery='LOCALHOST')
+def test_every_node_exits_soon_after_sigint_beside_a_cpu_hog(ros_session, tmp_path):
+    probe = ros_session.add(rclpy.create_node('exit_probe', context=ros_session.context))
+    seen = set()
+    for kind, topic in ((ClockMessage, '/clock'), (PoseWithCovarianceStamped, 'marker_pose'),
+                        (DiagnosticArray, '/controller_node/status')):
+        probe.create_subscription(kind, topic, lambda _message, topic=topic: seen.add(topic), 10)
+    environment = dict(os.environ, FASTRTPS_DEFAULT_PROFILES_FILE=str(
+        config_file('fastdds_large_data.xml')))
+    processes = start_nodes(SIM_RIG, environment, tmp_path, 1.0)
+    hogs = []
+    try:
+        assert ros_session.spin_until(lambda: len(seen) == 3, timeout=30.0,
+                                      processes=list(processes.values())), seen
+        hogs = [subprocess.Popen([sys.executable, '-c', 'while True: pass'])
+                for _ in range(os.cpu_count() or 2)]
+        ros_session.spin_until(lambda: False, timeout=1.0)  # the nodes now share the cores
+        for process in processes.values():
+            process.send_signal(signal.SIGINT)
+        stopping = time.monotonic()
+        exits = {}
+        for name, process in processes.items():
+            try:
+                process.wait(timeout=max(0.0, stopping + EXIT_SECONDS - time.monotonic()))
+                exits[name] = round(time.monotonic() - stopping, 2)
+            except subprocess.TimeoutExpired:
+                exits[name] = None
+    finally:
+        for process in [*hogs, *processes.values()]:
+            if process.poll() is None:
+                process.kill()
+            process.wait()
+    print(f'seconds from SIGINT to exit beside {len(hogs)} CPU hogs: {exits}')
+    logs = {name: (tmp_path / f'{name}.log').read_text() for name in processes}
+    assert all(seconds is not None for seconds in exits.values()), (exits, logs)
+    assert {name: process.returncode for name, process in processes.items()} == dict.fromkeys(
+        processes, 0), logs
+    assert not any('Traceback' in log for log in logs.values()), logs
