@@ -2,8 +2,8 @@
 camera_node: finds each robot's marker in each image and publishes its pixel pose.
 
 Input, with ``source: topic``: ``image_raw`` (sensor_msgs/Image in any encoding of
-``vision/image_conversion.py``) or, with ``image_transport: compressed``,
-``image_raw/compressed`` (sensor_msgs/CompressedImage, jpeg or png, as image_transport's
+``vision/image_conversion.py``) or, with ``image_transport: compressed``, that topic as
+remapped plus ``/compressed`` (sensor_msgs/CompressedImage, jpeg or png, as image_transport's
 compressed plugin publishes it). Both keep only the newest frame (best effort, keep last 1):
 a frame that waits while one is processed is replaced by the next, never queued. Otherwise
 ``source`` is an OpenCV capture (a device index such as ``0``, a video file or a URL) read by
@@ -13,7 +13,8 @@ buffer time on V4L2, else the time the grab returned).
 Output, per robot: ``marker_pose`` (geometry_msgs/PoseWithCovarianceStamped; position in px,
 stamped with the image's capture stamp, frame_id the camera frame; the image heading when
 the marker measures it, else a yaw variance of 1e9 rad^2) and, with ``homography`` given,
-``floor_pose`` (the same on the floor: m and floor heading, frame ``floor_frame_id``).
+``floor_pose`` (the same on the floor: m and floor heading, frame ``floor_frame_id``; a
+runtime change of ``homography`` applies from the next frame).
 With ``robots`` empty these are ``marker_pose`` and ``floor_pose``; for each name ``N`` of
 ``robots`` they are ``N/marker_pose`` and ``N/floor_pose``, and the robot's marker is set by
 ``N.marker_type``, ``N.hsv_min`` ... (``N.<name>`` overrides the shared ``<name>`` for that

@@ -59,7 +59,7 @@ def spin_node(node_class: Callable[[], Node], args: Optional[list] = None,
     """
     Create and spin one node; SIGINT or SIGTERM stop it after its ``on_shutdown`` (if any).
 
-    ``args`` is an argv (program name first; None: ``sys.argv``); with ``-h`` or ``--help``
+    Then the process ends at once (:func:`end_process`). ``args`` is an argv (program name first; None: ``sys.argv``); with ``-h`` or ``--help``
     in it, the node's help and ``specs`` (the parameters it declares) are printed instead
     and ROS is never initialised. Everything else is :func:`spin_nodes`'.
     """
@@ -155,9 +155,10 @@ def end_process() -> NoReturn:
     End the process at once, after :func:`spin_nodes` has destroyed the nodes and shut ROS down.
 
     What is left is the interpreter's own finalisation (every module torn down, a full
-    garbage collection, OpenCV's pool threads still spinning): CPU work that took 85 % of
-    the time from SIGINT to exit, and grew with the machine's load, with nothing left to
-    save. Output is flushed first; rcl's log files are closed by the ROS shutdown.
+    garbage collection, OpenCV's pool threads still spinning): CPU work with nothing left to
+    save that was most of the time from SIGINT to exit and the only part of it that grew
+    with the machine's load (README, "At run time"). Output is flushed first; rcl's log
+    files are closed by the ROS shutdown.
     """
     sys.stdout.flush()
     sys.stderr.flush()
