@@ -59,9 +59,10 @@ def spin_node(node_class: Callable[[], Node], args: Optional[list] = None,
     """
     Create and spin one node; SIGINT or SIGTERM stop it after its ``on_shutdown`` (if any).
 
-    Then the process ends at once (:func:`end_process`). ``args`` is an argv (program name first; None: ``sys.argv``); with ``-h`` or ``--help``
-    in it, the node's help and ``specs`` (the parameters it declares) are printed instead
-    and ROS is never initialised. Everything else is :func:`spin_nodes`'.
+    Then the process ends at once (:func:`end_process`). ``args`` is an argv (program name
+    first; None: ``sys.argv``); with ``-h`` or ``--help`` in it, the node's help and
+    ``specs`` (the parameters it declares) are printed instead and ROS is never initialised.
+    Everything else is :func:`spin_nodes`'.
     """
     arguments = sys.argv if args is None else args
     if wants_help(arguments):
