@@ -23,7 +23,11 @@ from typing import Any, Callable, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
+from rclpy.guard_condition import GuardCondition
 from rclpy.node import Node
+from rclpy.service import Service
+from rclpy.subscription import Subscription
+from rclpy.timer import Timer
 
 #: Seconds without ``/clock`` before the first warning.
 CLOCK_GRACE = 2.0
@@ -51,21 +55,25 @@ class HealthyNode(Node):
 
     # --- guarded callbacks ---------------------------------------------------------------------
 
-    def create_subscription(self, msg_type, topic, callback, *args, **kwargs):
+    def create_subscription(self, msg_type: type, topic: str, callback: Callable,
+                            *args: Any, **kwargs: Any) -> Subscription:
         """Create a subscription whose ``callback`` runs guarded (see the module)."""
         return super().create_subscription(msg_type, topic, self._guarded(callback), *args,
                                            **kwargs)
 
-    def create_timer(self, timer_period_sec, callback, *args, **kwargs):
+    def create_timer(self, timer_period_sec: float, callback: Callable, *args: Any,
+                     **kwargs: Any) -> Timer:
         """Create a timer whose ``callback`` runs guarded (see the module)."""
         return super().create_timer(timer_period_sec, self._guarded(callback), *args, **kwargs)
 
-    def create_service(self, srv_type, srv_name, callback, *args, **kwargs):
+    def create_service(self, srv_type: type, srv_name: str, callback: Callable, *args: Any,
+                       **kwargs: Any) -> Service:
         """Create a service whose ``callback`` runs guarded; a failed call gets an empty reply."""
         return super().create_service(srv_type, srv_name, self._guarded(
             callback, lambda _request, response: response), *args, **kwargs)
 
-    def create_guard_condition(self, callback, *args, **kwargs):
+    def create_guard_condition(self, callback: Callable, *args: Any,
+                               **kwargs: Any) -> GuardCondition:
         """Create a guard condition whose ``callback`` runs guarded (see the module)."""
         return super().create_guard_condition(self._guarded(callback), *args, **kwargs)
 
