@@ -145,28 +145,36 @@ class _Ended(Exception):
 
 def test_a_node_process_ends_once_its_node_is_down(monkeypatch):
     """
-    After SIGINT the node's shutdown is all that runs: then the process ends.
+    After SIGINT the callback in progress and the node's shutdown are all that run.
 
-    The interpreter's own teardown (every module, a full garbage collection) was 85 % of the
-    time from SIGINT to exit, and grew with the machine's load.
+    Beside a CPU hog a timer is always due, so no callback runs after the one that was
+    running at SIGINT; then the process ends without the interpreter's own teardown (every
+    module, a full garbage collection), which was most of the time from SIGINT to exit and
+    grew with the machine's load.
     """
     for name, value in discovery_variables(DOMAIN_ID).items():
         monkeypatch.setenv(name, value)
-    ended = []
+    ended, ticks = [], []
 
     def end(code):
-        ended.append((code, rclpy.ok()))
+        ended.append((code, rclpy.ok(), len(ticks)))
         raise _Ended
+
+    def tick():
+        ticks.append(len(ticks))
+        if len(ticks) == 3:
+            os.kill(os.getpid(), signal.SIGINT)
 
     class Interrupted(TrajectoryNode):
         def __init__(self, **kwargs):
             super().__init__(**kwargs)
-            self.create_timer(0.05, lambda: os.kill(os.getpid(), signal.SIGINT))
+            self.create_timer(1e-4, tick)  # always due, as under load
     monkeypatch.setattr(runner.os, '_exit', end)
     monkeypatch.setattr(trajectory_node, 'TrajectoryNode', Interrupted)
     with pytest.raises(_Ended):
         trajectory_node.main(['trajectory_node'])
-    assert ended == [(0, False)]  # exit code 0, after ROS was shut down
+    # Exit code 0, after ROS was shut down, and no tick after the one that sent SIGINT.
+    assert ended == [(0, False, 3)]
 
 
 @pytest.mark.ros(domain_id=182, discovery='LOCALHOST')
