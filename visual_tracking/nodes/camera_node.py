@@ -2,8 +2,8 @@
 camera_node: finds each robot's marker in each image and publishes its pixel pose.
 
 Input, with ``source: topic``: ``image_raw`` (sensor_msgs/Image in any encoding of
-``vision/image_conversion.py``) or, with ``image_transport: compressed``,
-``image_raw/compressed`` (sensor_msgs/CompressedImage, jpeg or png, as image_transport's
+``vision/image_conversion.py``) or, with ``image_transport: compressed``, that topic as
+remapped plus ``/compressed`` (sensor_msgs/CompressedImage, jpeg or png, as image_transport's
 compressed plugin publishes it). Both keep only the newest frame (best effort, keep last 1):
 a frame that waits while one is processed is replaced by the next, never queued. Otherwise
 ``source`` is an OpenCV capture (a device index such as ``0``, a video file or a URL) read by
@@ -13,7 +13,8 @@ buffer time on V4L2, else the time the grab returned).
 Output, per robot: ``marker_pose`` (geometry_msgs/PoseWithCovarianceStamped; position in px,
 stamped with the image's capture stamp, frame_id the camera frame; the image heading when
 the marker measures it, else a yaw variance of 1e9 rad^2) and, with ``homography`` given,
-``floor_pose`` (the same on the floor: m and floor heading, frame ``floor_frame_id``).
+``floor_pose`` (the same on the floor: m and floor heading, frame ``floor_frame_id``; a
+runtime change of ``homography`` applies from the next frame).
 With ``robots`` empty these are ``marker_pose`` and ``floor_pose``; for each name ``N`` of
 ``robots`` they are ``N/marker_pose`` and ``N/floor_pose``, and the robot's marker is set by
 ``N.marker_type``, ``N.hsv_min`` ... (``N.<name>`` overrides the shared ``<name>`` for that
@@ -36,12 +37,12 @@ import cv2
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseWithCovarianceStamped
 import numpy as np
-from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CompressedImage, Image
 
 from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
 from visual_tracking.core.floor_pose import floor_pose
+from visual_tracking.nodes.health import HealthyNode
 from visual_tracking.nodes.image_messages import image_message
 from visual_tracking.nodes.messages import (floor_pose_message,
                                             marker_pose_message, seconds_to_stamp,
@@ -111,7 +112,7 @@ def robot_parameters(names: list[str]) -> list[ParameterSpec]:
             for name in names for setting in ROBOT_SETTINGS]
 
 
-class CameraNode(Node):
+class CameraNode(HealthyNode):
     """Detects every robot's marker per frame and publishes its ``marker_pose``."""
 
     def __init__(self, **kwargs) -> None:
@@ -132,7 +133,6 @@ class CameraNode(Node):
             prefix: self.create_publisher(PoseWithCovarianceStamped, f'{prefix}floor_pose', 10)
             for prefix in prefixes}
         self.debug_publisher = self.create_publisher(Image, 'debug_image', NEWEST_FRAME)
-        self.status_publisher = self.create_publisher(DiagnosticArray, '~/status', 10)
         self.statistics = FrameStatistics(STATUS_PERIOD)
         self.frames = 0
         self.misses: dict[str, int] = {}
@@ -145,8 +145,11 @@ class CameraNode(Node):
                 rate_limit=self.parameters['capture_rate'], on_frame=self._frame_ready.trigger)
             self.capture.start()
         elif self.parameters['image_transport'] == 'compressed':
-            self.create_subscription(CompressedImage, 'image_raw/compressed', self._on_compressed,
-                                     NEWEST_FRAME)
+            # image_transport's convention: the base topic as remapped, plus /compressed, so
+            # that -r image_raw:=/camera/image_raw takes /camera/image_raw/compressed.
+            self.create_subscription(CompressedImage,
+                                     f"{self.resolve_topic_name('image_raw')}/compressed",
+                                     self._on_compressed, NEWEST_FRAME)
         else:
             self.create_subscription(Image, 'image_raw', self._on_image, NEWEST_FRAME)
         self.create_timer(STATUS_PERIOD, self._publish_status)
@@ -181,6 +184,8 @@ class CameraNode(Node):
 
     def _apply(self, changed: dict) -> None:
         self.pipeline = self._detector_from(self.parameters)
+        if 'homography' in changed:
+            self.floor_camera = self._floor_camera(self.parameters)
 
     def _on_image(self, message: Image) -> None:
         try:
@@ -265,6 +270,7 @@ class CameraNode(Node):
         status.values = [KeyValue(key=key, value=f'{value:g}') for key, value in summary.items()]
         status.values += [KeyValue(key=f'missed {reason}', value=str(count))
                           for reason, count in sorted(self.misses.items())]
+        status.values += self.health_values()
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
         self.status_publisher.publish(array)

@@ -9,7 +9,9 @@ later, stamped with the capture time; frames can be dropped at random. With
 ``publish_marker_pose`` it also publishes ``marker_pose`` directly (the true image point plus
 Gaussian noise: vision bypassed). ``ground_truth`` (geometry_msgs/PoseStamped, floor pose in
 m) and ``ground_truth_image`` (geometry_msgs/PointStamped, px) give the truth at every
-capture. The simulation itself is :mod:`visual_tracking.sim.rig`; this node packs messages.
+capture. ``~/status`` (diagnostic_msgs/DiagnosticArray) reports a failed callback, and a
+missing ``/clock`` while it follows one (nodes/health.py). The simulation itself is
+:mod:`visual_tracking.sim.rig`; this node packs messages.
 
 Robots: ``robots`` (string array, read-only) names them. Empty (the default): one robot, set
 by ``initial_pose``, ``marker_radius`` and ``marker_colour_bgr``, on the topics ``cmd_vel``,
@@ -46,12 +48,12 @@ from geometry_msgs.msg import (PointStamped, PoseStamped, PoseWithCovarianceStam
                                TwistStamped)
 import numpy as np
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock as ClockMessage
 from sensor_msgs.msg import Image
 
 from visual_tracking.core.camera import GroundPlaneCamera
+from visual_tracking.nodes.health import HealthyNode
 from visual_tracking.nodes.image_messages import image_message
 from visual_tracking.nodes.messages import (marker_pose_message,
                                             seconds_to_stamp, yaw_quaternion)
@@ -130,7 +132,7 @@ def robot_marker(values: dict) -> Marker:
     return DiscMarker(radius, tuple(values[MARKER_COLOUR.name]))
 
 
-class SimRobotNode(Node):
+class SimRobotNode(HealthyNode):
     """The simulated rig: robot kinematics, rendered camera frames and ground truth."""
 
     def __init__(self, **kwargs) -> None:

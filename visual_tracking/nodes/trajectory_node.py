@@ -6,6 +6,8 @@ Publishes (latched, TRANSIENT_LOCAL depth 1, as nav2 does for maps and plans):
                       (px, px/s, px/s^2 in ``translation``/``velocities``/``accelerations``);
                       ``header.stamp`` is when its ``t = 0`` is, zero while stopped.
   ``reference_path``  nav_msgs/Path of the same curve, for viewing (px).
+and ``~/status`` (diagnostic_msgs/DiagnosticArray) on a failed callback or while
+``use_sim_time`` has no ``/clock`` (nodes/health.py).
 Services: ``~/start`` (re)starts the reference ``start_delay`` s from now; ``~/stop`` stops it.
 Setting ``trajectory_file`` at runtime loads that file; a bad file is refused with the
 reason and the current reference is kept.
@@ -20,7 +22,6 @@ from typing import Optional
 from nav_msgs.msg import Path as PathMessage
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
@@ -28,6 +29,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from visual_tracking.core.bezier import Reference
 from visual_tracking.core.hermite import knot_times
+from visual_tracking.nodes.health import HealthyNode
 from visual_tracking.nodes.messages import path_message, reference_message, seconds_to_stamp
 from visual_tracking.nodes.parameters import (check_homography, declare, homography_spec,
                                               ParameterRefusal, ParameterSpec)
@@ -81,7 +83,7 @@ TRAJECTORY_PARAMETERS = [
 ]
 
 
-class TrajectoryNode(Node):
+class TrajectoryNode(HealthyNode):
     """Loads a trajectory file and publishes it as a latched, restartable reference."""
 
     def __init__(self, **kwargs) -> None:
