@@ -32,7 +32,7 @@ def unicycle_after(x, y, phi, v, omega, duration):
 
 
 def image_velocity(camera, x, y, phi, v):
-    """The image velocity ``F(p) v [cos phi, sin phi]`` of eq 7 at floor point (x, y)."""
+    """Return the image velocity ``F(p) v [cos phi, sin phi]`` (eq 7) at floor point (x, y)."""
     point = camera.project(np.array([x, y]))
     return camera.jacobian(point) @ (v * np.array([math.cos(phi), math.sin(phi)]))
 

@@ -13,8 +13,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
-import yaml
-
 from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
 from visual_tracking.core.controller import ControllerConfig
 from visual_tracking.core.limits import CommandLimits, UNLIMITED
@@ -22,6 +20,7 @@ from visual_tracking.core.rejoin import RejoinConfig
 from visual_tracking.scenario import (load_yaml, parse_homography, parse_trajectory,
                                       ScenarioError, Section, setting_keys, TRAJECTORY_KEYS)
 from visual_tracking.sim.simulator import Experiment
+import yaml
 
 CAMERA_KEYS = ('homography', 'intrinsics', 'pose', 'noise_variance', 'delay_steps',
                'heading_noise_variance')
