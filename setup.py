@@ -17,7 +17,7 @@ setup(
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
     ],
     install_requires=['setuptools', 'numpy', 'scipy', 'opencv-python-headless', 'PyYAML',
-                      'matplotlib', 'mcap'],
+                      'matplotlib', 'mcap', 'ruamel.yaml'],
     extras_require={
         'ros': ['ros-jazzy-rclpy[fastrtps]', 'ros-jazzy-common-interfaces'],
         'test': ['pytest', 'hypothesis', 'filterpy', 'flake8', 'flake8-builtins',

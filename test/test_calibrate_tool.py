@@ -45,7 +45,7 @@ def test_csv_points_recover_h_and_keep_other_keys(tmp_path, capsys):
     points = _points_csv(tmp_path)
     rig = tmp_path / 'rig.yaml'
     rig.write_text(yaml.safe_dump({'camera': {'rate_hz': 30.0}, 'robot': {'wheel_m': 0.3}}))
-    assert main(['--points', str(points), '--output', str(rig)]) == 0
+    assert main(['--points', str(points), '--scenario', str(rig)]) == 0
     output = capsys.readouterr().out
     assert 'RMS reprojection error: 0.0000 px over 5 points' in output
     content = yaml.safe_load(rig.read_text())
@@ -60,7 +60,7 @@ def test_yaml_points_to_new_file(tmp_path):
              for (u, v), (x, y) in zip(_image_points(FLOOR), FLOOR)]
     points.write_text(yaml.safe_dump(pairs))
     rig = tmp_path / 'new_rig.yaml'
-    assert main(['--points', str(points), '--output', str(rig)]) == 0
+    assert main(['--points', str(points), '--scenario', str(rig)]) == 0
     assert _same_up_to_scale(yaml.safe_load(rig.read_text())['camera']['homography'])
 
 
@@ -103,14 +103,14 @@ def test_aruco_tags_at_known_floor_positions(tmp_path, capsys):
     markers.write_text(yaml.safe_dump({'dictionary': 'DICT_4X4_50',
                                        'markers': {k: list(v) for k, v in positions.items()}}))
     rig = tmp_path / 'rig.yaml'
-    assert main(['--aruco', str(markers), '--image', str(photo), '--output', str(rig)]) == 0
+    assert main(['--aruco', str(markers), '--image', str(photo), '--scenario', str(rig)]) == 0
     estimate = np.array(yaml.safe_load(rig.read_text())['camera']['homography'])
     # Tag centres are found to ~0.2 px: compare the mapped points, not the matrices.
     probe = np.array([[0.0, 0.0, 1.0], [0.3, 0.2, 1.0]])
     mapped = probe @ estimate.T
     np.testing.assert_allclose(mapped[:, :2] / mapped[:, 2:], _image_points(probe[:, :2]),
                                atol=1.0)
-    assert 'RMS reprojection error' in capsys.readouterr().out
+    assert 'not a check with 4 points' in capsys.readouterr().out
 
 
 def _homographies(parameters):
@@ -118,13 +118,14 @@ def _homographies(parameters):
             for node, section in parameters.items()}
 
 
-def test_ros_params_file_holds_the_row_major_homography_as_floats(tmp_path, capsys):
+def test_output_file_holds_the_row_major_homography_as_floats(tmp_path, capsys):
     points, params = _points_csv(tmp_path), tmp_path / 'homography.yaml'
     scenario = tmp_path / 'scenario.yaml'
-    assert main(['--points', str(points), '--ros-params', str(params),
-                 '--output', str(scenario)]) == 0
+    assert main(['--points', str(points), '--output', str(params),
+                 '--scenario', str(scenario)]) == 0
     written = _homographies(yaml.safe_load(params.read_text()))
-    assert list(written) == list(HOMOGRAPHY_NODES)
+    # In any namespace: a later file's section for the node beats the rig file's.
+    assert list(written) == [f'/**/{node}' for node in HOMOGRAPHY_NODES]
     estimate = estimate_homography(_image_points(FLOOR), FLOOR).homography
     row_major = (estimate / estimate[2, 2]).ravel()
     matrix = np.ravel(yaml.safe_load(scenario.read_text())['camera']['homography'])
@@ -139,22 +140,134 @@ def test_ros_params_file_holds_the_row_major_homography_as_floats(tmp_path, caps
     assert _homographies(yaml.safe_load(snippet.split('\n', 1)[1])) == written
 
 
-def test_ros_params_replace_only_the_homographies_of_an_existing_file(tmp_path, capsys):
+def test_output_refuses_to_overwrite_a_rig_or_scenario_file(tmp_path, capsys):
     rig = tmp_path / 'rig.yaml'
     shutil.copy(config_file('real_rig_template.yaml'), rig)
+    scenario = tmp_path / 'scenario.yaml'
+    scenario.write_text('camera: {rate_hz: 30.0}\n')
+    for path in (rig, scenario):
+        before = path.read_text()
+        assert main(['--points', str(_points_csv(tmp_path)), '--output', str(path)]) == 2
+        assert 'not overwritten' in capsys.readouterr().err
+        assert path.read_text() == before
+    # An earlier output (homographies only) is replaced.
+    params = tmp_path / 'homography.yaml'
+    params.write_text("/**/controller_node:\n  ros__parameters:\n    homography: [1.0]\n")
+    assert main(['--points', str(_points_csv(tmp_path)), '--output', str(params)]) == 0
+    assert len(_homographies(yaml.safe_load(params.read_text()))) == len(HOMOGRAPHY_NODES)
+
+
+def _comments(text):
+    """Every comment of a YAML text, in order (none of these files has '#' in a value)."""
+    return [line[line.index('#'):] for line in text.splitlines() if '#' in line]
+
+
+def _without_homographies(content):
+    return {section: {key: value for key, value in body['ros__parameters'].items()
+                      if key != 'homography'} for section, body in content.items()}
+
+
+def test_ros_params_edit_keeps_every_comment_and_changes_only_the_homographies(
+        tmp_path, capsys):
+    rig = tmp_path / 'my_rig.yaml'
+    shutil.copy(config_file('real_rig_template.yaml'), rig)
+    before_text = rig.read_text()
+    assert main(['--points', str(_points_csv(tmp_path)), '--ros-params', str(rig)]) == 0
+    after_text = rig.read_text()
+    assert _comments(after_text) == _comments(before_text)
+    assert sum('CHANGE' in comment for comment in _comments(after_text)) == 11
+    assert len(after_text.splitlines()) == len(before_text.splitlines())
+    # Line by line: only the homography lines differ.
+    changed = [(old, new) for old, new in zip(before_text.splitlines(), after_text.splitlines())
+               if old != new]
+    assert [old.split(':')[0].strip() for old, _ in changed] == ['homography'] * 3
+    before, after = yaml.safe_load(before_text), yaml.safe_load(after_text)
+    assert list(after) == list(before)
+    for section in before:
+        assert list(after[section]['ros__parameters']) == list(before[section]['ros__parameters'])
+        assert _same_up_to_scale(np.reshape(after[section]['ros__parameters']['homography'],
+                                            (3, 3)))
+    assert _without_homographies(after) == _without_homographies(before)
+    output = capsys.readouterr().out
+    for section in ('camera_node', 'trajectory_node', 'controller_node'):
+        assert f"homography written to {rig}, section '{section}:'" in output
+
+
+def test_ros_params_write_where_the_file_sets_the_homography(tmp_path, capsys):
+    """soccer_rig_3.yaml sets it under '/**:' only: written there, no section added."""
+    rig = tmp_path / 'soccer.yaml'
+    shutil.copy(config_file('soccer_rig_3.yaml'), rig)
     before = yaml.safe_load(rig.read_text())
     assert main(['--points', str(_points_csv(tmp_path)), '--ros-params', str(rig)]) == 0
     after = yaml.safe_load(rig.read_text())
     assert list(after) == list(before)
-    for node in before:
-        old, new = before[node]['ros__parameters'], after[node]['ros__parameters']
-        assert list(new) == list(old)
-        assert {k: v for k, v in new.items() if k != 'homography'} == {
-            k: v for k, v in old.items() if k != 'homography'}
-        assert _same_up_to_scale(np.reshape(new['homography'], (3, 3)))
-    rig.write_text('controller_node: [1, 2]\n')
-    assert main(['--points', str(_points_csv(tmp_path)), '--ros-params', str(rig)]) == 2
-    assert 'controller_node must map ros__parameters' in capsys.readouterr().err
+    assert _same_up_to_scale(np.reshape(after['/**']['ros__parameters']['homography'], (3, 3)))
+    assert _without_homographies(after) == _without_homographies(before)
+    output = capsys.readouterr().out
+    assert [line for line in output.splitlines() if 'section' in line] == [
+        f"homography written to {rig}, section '/**:'"]
+    # A namespaced node's own value is written too (it beats '/**'); the simulated camera's
+    # truth is not a calibration and stays.
+    rig.write_text('/**:\n  ros__parameters:\n    homography: [0.0]\n'
+                   '/r2/controller_node:\n  ros__parameters:\n    homography: [0.0]  # r2\n'
+                   'sim_robot_node:\n  ros__parameters:\n    homography: [2.0]\n')
+    assert main(['--points', str(_points_csv(tmp_path)), '--ros-params', str(rig)]) == 0
+    after = yaml.safe_load(rig.read_text())
+    for section in ('/**', '/r2/controller_node'):
+        assert _same_up_to_scale(np.reshape(after[section]['ros__parameters']['homography'],
+                                            (3, 3)))
+    assert after['sim_robot_node']['ros__parameters']['homography'] == [2.0]
+    assert '# r2' in rig.read_text()
+    output = capsys.readouterr().out
+    assert "section '/**:'" in output and "section '/r2/controller_node:'" in output
+    assert "left section 'sim_robot_node:' alone" in output
+
+
+def test_ros_params_without_a_homography_write_it_under_the_wildcard(tmp_path, capsys):
+    rig = tmp_path / 'rig.yaml'
+    rig.write_text('# my rig\ncontroller_node:\n  ros__parameters:\n    horizon: 5  # keep\n')
+    assert main(['--points', str(_points_csv(tmp_path)), '--ros-params', str(rig)]) == 0
+    after = yaml.safe_load(rig.read_text())
+    assert list(after) == ['/**', 'controller_node']
+    assert after['controller_node'] == {'ros__parameters': {'horizon': 5}}
+    assert _same_up_to_scale(np.reshape(after['/**']['ros__parameters']['homography'], (3, 3)))
+    assert _comments(rig.read_text()) == ['# my rig', '# keep']
+    assert "section '/**:' (no section set one" in capsys.readouterr().out
+    assert main(['--points', str(_points_csv(tmp_path)), '--ros-params',
+                 str(tmp_path / 'missing.yaml')]) == 2
+    assert 'edits a rig file in place' in capsys.readouterr().err
+
+
+def _points_file(tmp_path, floor, image):
+    points = tmp_path / 'points.yaml'
+    points.write_text(yaml.safe_dump([[*map(float, uv), *map(float, xy)]
+                                      for uv, xy in zip(image, floor)]))
+    return str(points)
+
+
+def test_four_points_say_the_error_checks_nothing(tmp_path, capsys):
+    floor = FLOOR[:4]
+    assert main(['--points', _points_file(tmp_path, floor, _image_points(floor) + [
+        [0.0, 0.0], [3.0, 0.0], [0.0, -2.0], [1.0, 1.0]])]) == 0
+    output = capsys.readouterr().out
+    assert 'RMS reprojection error' not in output
+    assert 'not a check with 4 points' in output and 'measure 6 or more' in output
+
+
+def test_leave_one_out_finds_the_displaced_point(tmp_path, capsys):
+    """Six exact points, one moved by (3, 4) px: the fit to the other five is the true H."""
+    floor = np.vstack([FLOOR, [[0.3, -0.2]]])
+    image = _image_points(floor)
+    image[2] += [3.0, 4.0]
+    assert main(['--points', _points_file(tmp_path, floor, image)]) == 0
+    output = capsys.readouterr().out
+    header, *rows = output.split('RMS reprojection error')[0].strip().splitlines()
+    assert header.split()[-3:] == ['left', 'out', 'px']
+    left_out = [float(row.split()[-1]) for row in rows]
+    assert left_out[2] == pytest.approx(5.0, abs=1e-6)
+    rms = float(output.split('leave-one-out RMS error: ')[1].split()[0])
+    assert rms == pytest.approx(np.sqrt(np.mean(np.square(left_out))), abs=1e-3)
+    assert 'over 6 points' in output and 'measure 6 or more' not in output
 
 
 @pytest.mark.ros
@@ -168,15 +281,22 @@ def test_homography_parameter_specs_match_the_nodes():
 
 @pytest.mark.ros(domain_id=78)
 def test_nodes_started_with_the_file_take_its_homography(tmp_path, ros_session):
+    """Loaded after the rig file, the output beats its '/**' and a node's own section."""
     from visual_tracking.nodes.camera_node import CameraNode
     from visual_tracking.nodes.controller_node import ControllerNode
     from visual_tracking.nodes.trajectory_node import TrajectoryNode
-    params = tmp_path / 'homography.yaml'
-    assert main(['--points', str(_points_csv(tmp_path)), '--ros-params', str(params)]) == 0
+    params, own = tmp_path / 'homography.yaml', tmp_path / 'own.yaml'
+    assert main(['--points', str(_points_csv(tmp_path)), '--output', str(params)]) == 0
     written = _homographies(yaml.safe_load(params.read_text()))
-    cli_args = ['--ros-args', '--params-file', str(params)]
-    for node_class in (ControllerNode, TrajectoryNode, CameraNode):
-        node = ros_session.add(node_class(context=ros_session.context, cli_args=cli_args))
+    own.write_text('/r1/controller_node:\n  ros__parameters:\n    homography: '
+                   f'{[float(value) for value in np.eye(3).ravel()]}\n')
+    cli_args = ['--ros-args', '--params-file', str(config_file('soccer_rig_3.yaml')),
+                '--params-file', str(own), '--params-file', str(params)]
+    for node_class, namespace in ((ControllerNode, '/r1'), (TrajectoryNode, '/r1'),
+                                  (CameraNode, '/')):
+        node = ros_session.add(node_class(context=ros_session.context, cli_args=cli_args,
+                                          namespace=namespace))
         check_node_parameters(node, [], cli_args)  # raises on an undeclared name
-        assert list(node.get_parameter('homography').value) == written[node.get_name()]
+        assert list(node.get_parameter('homography').value) == written[
+            f'/**/{node.get_name()}']
     assert {node.get_name() for node in ros_session.nodes} == set(HOMOGRAPHY_NODES)

@@ -84,3 +84,61 @@ def test_bad_input_exits_nonzero(tmp_path, capsys):
     assert 'not inside' in capsys.readouterr().err
     assert main([str(tmp_path / 'none.png'), '--roi', '0', '0', '5', '5']) == 2
     assert 'cannot read image' in capsys.readouterr().err
+
+
+#: Known patches on a grey floor (BGR, centre u, v, radius px): red wraps through hue 0.
+PATCHES = {'red': ((40, 40, 210), (80, 60), 14), 'green': ((40, 200, 40), (200, 60), 14),
+           'blue': ((210, 80, 40), (140, 150), 14)}
+
+
+def _patches_photo(tmp_path):
+    """A 240 x 200 photo: the patches with noise of 3 grey levels; their true masks."""
+    rng = np.random.default_rng(3)
+    image = np.full((200, 240, 3), 128.0)
+    truth = {}
+    rows, columns = np.mgrid[0:200, 0:240]
+    for name, (bgr, (u, v), radius) in PATCHES.items():
+        truth[name] = (columns - u) ** 2 + (rows - v) ** 2 <= radius ** 2
+        image[truth[name]] = bgr
+    image = np.clip(image + rng.normal(0.0, 3.0, image.shape), 0, 255).astype(np.uint8)
+    path = tmp_path / 'patches.png'
+    cv2.imwrite(str(path), image)
+    return path, truth
+
+
+@pytest.mark.parametrize('name', list(PATCHES))
+def test_at_pixel_picks_that_patch_for_the_named_robot(tmp_path, capsys, name):
+    photo, truth = _patches_photo(tmp_path)
+    mask_path = tmp_path / 'mask.png'
+    u, v = PATCHES[name][1]
+    assert main([str(photo), '--at', f'{u + 3},{v - 2}', '--robot', 'r2',
+                 '--mask', str(mask_path)]) == 0
+    parameters = yaml.safe_load(capsys.readouterr().out)['camera_node']['ros__parameters']
+    assert list(parameters) == ['r2.hsv_min', 'r2.hsv_max']
+    mask = cv2.imread(str(mask_path), cv2.IMREAD_GRAYSCALE) > 0
+    # The thresholds select this patch (its rim may blend with the floor) and nothing else.
+    assert np.count_nonzero(mask & truth[name]) > 0.9 * np.count_nonzero(truth[name])
+    assert np.count_nonzero(mask & ~truth[name]) == 0
+    hue_min, hue_max = parameters['r2.hsv_min'][0], parameters['r2.hsv_max'][0]
+    assert (hue_min > hue_max) == (name == 'red')
+
+
+def test_at_pixel_refuses_the_floor_and_outside_the_image(tmp_path, capsys):
+    photo, _ = _patches_photo(tmp_path)
+    assert main([str(photo), '--at', '5,190']) == 2
+    assert 'is grey' in capsys.readouterr().err
+    assert main([str(photo), '--at', '240,10']) == 2
+    assert 'not inside the 240 x 200 image' in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main([str(photo), '--at', '12'])
+
+
+@pytest.mark.ros
+def test_robot_names_parameters_camera_node_declares_for_that_robot(tmp_path, capsys):
+    from visual_tracking.nodes.camera_node import robot_parameters
+    photo, _ = _patches_photo(tmp_path)
+    declared = {spec.name for spec in robot_parameters(['r1', 'r3'])}
+    for extra in ([], ['--rear']):
+        assert main([str(photo), '--at', '80,60', '--robot', 'r3', *extra]) == 0
+        printed = yaml.safe_load(capsys.readouterr().out)['camera_node']['ros__parameters']
+        assert set(printed) <= declared and all(name.startswith('r3.') for name in printed)

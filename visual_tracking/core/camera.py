@@ -328,6 +328,28 @@ def estimate_homography(image_points: np.ndarray, floor_points: np.ndarray) -> H
     return HomographyEstimate(camera.homography, errors)
 
 
+def leave_one_out_errors(image_points: np.ndarray, floor_points: np.ndarray) -> np.ndarray:
+    """
+    Each pair's reprojection error (px) under the homography fitted to all the other pairs.
+
+    The fit's own reprojection error is 0 for 4 pairs and flatters any small set: a point
+    left out of the fit tests it. Needs >= 5 pairs; NaN where the others are degenerate.
+    """
+    image = _as_points(image_points, 'image_points')
+    floor = _as_points(floor_points, 'floor_points')
+    if len(image) < 5:
+        raise ValueError(f'leaving one out needs at least 5 point pairs, got {len(image)}')
+    errors = np.full(len(image), np.nan)
+    for index in range(len(image)):
+        others = np.arange(len(image)) != index
+        try:
+            fit = GroundPlaneCamera(estimate_homography(image[others], floor[others]).homography)
+            errors[index] = np.linalg.norm(fit.project(floor[index]) - image[index])
+        except ValueError:  # a HomographyError too
+            continue  # the others determine no homography, or put this point past the horizon
+    return errors
+
+
 def _normalising_transform(points: np.ndarray) -> np.ndarray:
     """Hartley normalisation: centroid to the origin, mean distance sqrt(2)."""
     centroid = points.mean(axis=0)
