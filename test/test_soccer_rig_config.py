@@ -188,7 +188,10 @@ def node_specs() -> dict:
 def refusal(spec, value) -> str | None:
     """Why the node would refuse ``value`` for ``spec``: wrong ROS type or its own rules."""
     from rclpy.parameter import Parameter
-    given = Parameter.Type.from_parameter_value(value)
+
+    from visual_tracking.nodes.parameters import as_declared_float
+    # An integer for a float is that float (nodes/parameters.py).
+    given = as_declared_float(Parameter(spec.name, value=value), spec.parameter_type()).type_
     if given != spec.parameter_type():
         return f'{spec.name} is {spec.parameter_type().name}, given {given.name} {value!r}'
     return spec.reason_to_refuse(value)
@@ -235,7 +238,7 @@ def test_the_checker_catches_an_unknown_key_a_wrong_type_and_a_stray_robot(robot
     assert unknown_or_refused('controller_node', {'sample_tme': 0.1}, specs['controller_node'],
                               robots) == ["controller_node: 'sample_tme' is not a parameter "
                                           'it declares']
-    assert 'DOUBLE' in unknown_or_refused('controller_node', {'sample_time': 1},
+    assert 'DOUBLE' in unknown_or_refused('controller_node', {'sample_time': 'fast'},
                                           specs['controller_node'], robots)[0]
     assert unknown_or_refused('camera_node', {'r4.hsv_min': [0, 0, 0]}, specs['camera_node'],
                               robots)

@@ -17,6 +17,7 @@ import math
 import re
 import textwrap
 from typing import Any, Callable, Optional, Sequence
+import weakref
 
 import numpy as np
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
@@ -245,6 +246,47 @@ def homography_spec(role: str, required: bool | str = True, **rules: Any) -> Par
                          **rules)
 
 
+#: An integer given for a float parameter (YAML's ``1`` for ``1.0``): the float it means.
+_FLOAT_OF_INTEGER = {Parameter.Type.INTEGER: Parameter.Type.DOUBLE,
+                     Parameter.Type.INTEGER_ARRAY: Parameter.Type.DOUBLE_ARRAY}
+
+
+def as_declared_float(parameter: Parameter, declared: Parameter.Type) -> Parameter:
+    """
+    Return ``parameter`` as a float (array) when ``declared`` is one and it holds integers.
+
+    People write ``sample_time: 1`` and ``state_weight: [1, 0]`` in YAML; rcl types them
+    INTEGER and refuses them for a DOUBLE parameter. The value is the same number, so it is
+    taken as the declared type (which ``ros2 param describe`` still shows); anything else
+    is returned as it is, to be refused with its type.
+    """
+    if _FLOAT_OF_INTEGER.get(parameter.type_) is not declared:
+        return parameter
+    value = parameter.value
+    number = [float(item) for item in value] if declared is Parameter.Type.DOUBLE_ARRAY else (
+        float(value))
+    return Parameter(parameter.name, declared, number)
+
+
+#: Nodes whose runtime changes already go through :func:`_accept_integers_for_floats`.
+_WIDENED_NODES: weakref.WeakSet = weakref.WeakSet()
+
+
+def _accept_integers_for_floats(node: Node) -> None:
+    """Take a runtime integer for a float parameter as that float (``ros2 param set ... 1``)."""
+    if node in _WIDENED_NODES:
+        # rclpy joins the lists that several pre-set callbacks return: one per node.
+        return
+    _WIDENED_NODES.add(node)
+
+    def widen(parameters: list[Parameter]) -> list[Parameter]:
+        return [as_declared_float(parameter, Parameter.Type(
+            node.describe_parameter(parameter.name).type))
+            if node.has_parameter(parameter.name) else parameter for parameter in parameters]
+
+    node.add_pre_set_parameters_callback(widen)
+
+
 class ParameterRefusal(ValueError):
     """
     The values a node refused at start, raised out of its constructor by :func:`declare`.
@@ -272,7 +314,8 @@ def declare(node: Node, specs: Sequence[ParameterSpec],
     Declare ``specs`` on ``node`` and return their current values by name.
 
     Values loaded from a parameter file are checked like runtime changes (a value of the
-    wrong type too), and a required parameter must have been given: otherwise
+    wrong type too; an integer for a float is that float, at start and at runtime), and a
+    required parameter must have been given: otherwise
     :class:`ParameterRefusal` names every such parameter, one per line, so a node never
     starts misconfigured; ``complete=False`` says the node declares more parameters after
     these (which ones depends on these values). A parameter declared without a value
@@ -284,12 +327,16 @@ def declare(node: Node, specs: Sequence[ParameterSpec],
     """
     by_name = {spec.name: spec for spec in specs}
     mistyped = {}
+    overrides = node._parameter_overrides  # private, as in unknown_parameters
     for spec in specs:
         initial = spec.parameter_type() if spec.declared_without_value() else spec.default
+        if spec.name in overrides and not spec.names_list():
+            overrides[spec.name] = as_declared_float(overrides[spec.name],
+                                                     spec.parameter_type())
         try:
             node.declare_parameter(spec.name, initial, spec.descriptor())
         except InvalidParameterTypeException:
-            given = node._parameter_overrides[spec.name]  # private, as in unknown_parameters
+            given = overrides[spec.name]
             mistyped[spec.name] = (f'{spec.name} must be of type '
                                    f'{spec.parameter_type().name.lower()}, got {given.value!r} '
                                    f'({given.type_.name.lower()})')
@@ -329,6 +376,7 @@ def declare(node: Node, specs: Sequence[ParameterSpec],
         if changed and apply is not None:
             apply(changed)
 
+    _accept_integers_for_floats(node)
     node.add_on_set_parameters_callback(validate)
     node.add_post_set_parameters_callback(post_set)
     return values

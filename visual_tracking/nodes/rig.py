@@ -1,11 +1,22 @@
 """
 vt-rig: a whole team in one process, as ROS 2 composition would run it.
 
-One ``camera_node`` in the root namespace and, for each name ``N`` of its ``robots``
-parameter, a ``controller_node`` and a ``trajectory_node`` in namespace ``/N`` (their
-parameters under ``/N/controller_node:`` and ``/N/trajectory_node:`` of the parameter
-file); with ``--sim`` also the ``sim_robot_node`` that renders the team. With ``robots``
-empty, one controller and one trajectory node in the root namespace: today's single rig.
+    vt-rig [--sim] --ros-args --params-file RIG.yaml [--params-file MORE.yaml ...]
+
+The nodes it starts, and the sections of the parameter files each reads (every node also
+reads the shared ``/**:``; config/soccer_rig_3.yaml is an example of such a file):
+
+    node             namespace              section
+    camera_node      /                      camera_node:       its robots: [N, ...] is the team
+    sim_robot_node   /  (only with --sim)   sim_robot_node:
+    for each name N of camera_node's robots:
+    trajectory_node  /N                     /N/trajectory_node:
+    controller_node  /N                     /N/controller_node:
+
+With ``robots`` empty (or not given): one trajectory_node and one controller_node in the root
+namespace, reading ``trajectory_node:`` and ``controller_node:``, today's single rig. Each
+node's parameters: ``camera_node --help`` and so on. A section for a node vt-rig does not
+start (``/r4/controller_node:`` with robots [r1, r2, r3]) reaches no node.
 
 The nodes share one process and one multi-threaded executor with a thread per node. Each
 node keeps its default mutually exclusive callback group, so a node's own callbacks never
@@ -45,7 +56,10 @@ def team_nodes(nodes: list[Node], simulate: bool) -> None:
 def main(argv: Optional[Sequence[str]] = None) -> None:
     """Entry point of ``vt-rig [--sim] --ros-args --params-file FILE``."""
     arguments = list(sys.argv if argv is None else argv)
-    parser = argparse.ArgumentParser(prog='vt-rig', description=__doc__.strip().splitlines()[0])
+    # The docstring is the help: its usage line, the nodes and the sections they read.
+    parser = argparse.ArgumentParser(prog='vt-rig', usage=argparse.SUPPRESS,
+                                     description=__doc__.strip(),
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--sim', action='store_true',
                         help='also run sim_robot_node (the simulated camera and robots)')
     options = parser.parse_args(remove_ros_args(arguments)[1:])

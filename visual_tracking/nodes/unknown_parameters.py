@@ -222,6 +222,25 @@ def suggestion(name: str, declared: Iterable[str], missing: Iterable[str] = ()) 
     return f'did you mean {matches[0]}?' if matches else 'no declared parameter is close'
 
 
+def robot_hint(name: str, declared: Iterable[str],
+               robots: Optional[Sequence[str]]) -> Optional[str]:
+    """
+    Text for a per-robot name ``N.<setting>`` whose ``N`` is not in ``robots``, or None.
+
+    ``robots`` is the node's ``robots`` parameter (None: the node has none). The closest
+    declared name would be another robot's ``r3.<setting>``; what is wrong is ``N`` itself.
+    A prefix that is a group of declared names (``rejoin.``) is no robot name.
+    """
+    robot, dot, setting = name.partition('.')
+    if robots is None or not dot or robot in robots or any(
+            other.startswith(f'{robot}.') for other in declared):
+        return None
+    if not robots:
+        return (f"{robot} is not in robots, which is empty (one robot): list the robots "
+                f'in robots to give each its own {setting}')
+    return f'{robot} is not in robots [{", ".join(robots)}]'
+
+
 def unknown_line(name: str, hint: str, where: str) -> str:
     """One report line for an unknown name: ``horizn: unknown (did you mean horizon?); in ...``."""
     return f'{name}: unknown ({hint}); {where}'
@@ -230,7 +249,8 @@ def unknown_line(name: str, hint: str, where: str) -> str:
 def find_unknown_parameters(node_name: str, declared: Iterable[str],
                             overrides: Iterable[str], params_files: Sequence[str],
                             parameter_rules: Sequence[str] = (),
-                            missing: Iterable[str] = ()) -> Findings:
+                            missing: Iterable[str] = (),
+                            robots: Optional[Sequence[str]] = None) -> Findings:
     """
     Find the names given for a node that the node does not declare, and where they came from.
 
@@ -241,7 +261,8 @@ def find_unknown_parameters(node_name: str, declared: Iterable[str],
     that names this node, on the command line, or in no place found (such as the node's
     ``parameter_overrides``) is an error; one given only in wildcard sections is a warning.
     Each line names the parameter, the closest declared name (a required one in ``missing``,
-    not given, first) and its place.
+    not given, first) and its place; for ``N.<setting>`` of a robot ``N`` not in ``robots``
+    (the node's, None when it has none), that ``N`` is not in ``robots`` instead.
     """
     declared = set(declared)
     missing = set(missing)
@@ -264,7 +285,7 @@ def find_unknown_parameters(node_name: str, declared: Iterable[str],
             places[name].append(_Place(f"on the command line ('-p {rule}')", False))
     findings = Findings([], [])
     for name in unknown:
-        hint = suggestion(name, declared, missing)
+        hint = robot_hint(name, declared, robots) or suggestion(name, declared, missing)
         own = [place for place in places[name] if not place.shared]
         if own or not places[name]:
             # Given some other way (parameter_overrides, an unreadable file): still unused.
@@ -372,8 +393,10 @@ def check_node_parameters(node: Node, arguments: Optional[Sequence[str]],
     rules = [rule for source in sources for rule in source.parameter_rules]
     node_name = node.get_fully_qualified_name()
     missing = list(missing)
-    findings = find_unknown_parameters(node_name, node.get_parameters_by_prefix(''), overrides,
-                                       params_files, rules, missing)
+    declared = node.get_parameters_by_prefix('')
+    robots = list(declared['robots'].value) if declared.get('robots') is not None else None
+    findings = find_unknown_parameters(node_name, declared, overrides, params_files, rules,
+                                       missing, robots)
     unmatched = find_unmatched_sections(params_files)
     warnings = ([f'parameter not declared by {node_name}, ignored (shared section): {line}'
                  for line in findings.warnings] + unmatched
