@@ -152,7 +152,7 @@ def test_output_refuses_to_overwrite_a_rig_or_scenario_file(tmp_path, capsys):
         assert path.read_text() == before
     # An earlier output (homographies only) is replaced.
     params = tmp_path / 'homography.yaml'
-    params.write_text("/**/controller_node:\n  ros__parameters:\n    homography: [1.0]\n")
+    params.write_text('/**/controller_node:\n  ros__parameters:\n    homography: [1.0]\n')
     assert main(['--points', str(_points_csv(tmp_path)), '--output', str(params)]) == 0
     assert len(_homographies(yaml.safe_load(params.read_text()))) == len(HOMOGRAPHY_NODES)
 

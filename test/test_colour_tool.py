@@ -92,7 +92,7 @@ PATCHES = {'red': ((40, 40, 210), (80, 60), 14), 'green': ((40, 200, 40), (200, 
 
 
 def _patches_photo(tmp_path):
-    """A 240 x 200 photo: the patches with noise of 3 grey levels; their true masks."""
+    """Write a 240 x 200 photo of the patches, noise 3 grey levels; return it, true masks."""
     rng = np.random.default_rng(3)
     image = np.full((200, 240, 3), 128.0)
     truth = {}

@@ -236,7 +236,7 @@ def robot_hint(name: str, declared: Iterable[str],
             other.startswith(f'{robot}.') for other in declared):
         return None
     if not robots:
-        return (f"{robot} is not in robots, which is empty (one robot): list the robots "
+        return (f'{robot} is not in robots, which is empty (one robot): list the robots '
                 f'in robots to give each its own {setting}')
     return f'{robot} is not in robots [{", ".join(robots)}]'
 

@@ -209,7 +209,7 @@ def write_homography_file(path: str, homography: np.ndarray) -> None:
 
 
 def _round_trip() -> YAML:
-    """A ruamel.yaml round trip that keeps comments, order and quotes of the file."""
+    """Return a ruamel.yaml round trip that keeps comments, order and quotes of the file."""
     round_trip = YAML()
     round_trip.preserve_quotes = True
     round_trip.width = 4096  # a wrapped flow list would leave trailing spaces
