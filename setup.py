@@ -48,6 +48,8 @@ setup(
             'vt-bench-camera-rate = visual_tracking.demo.camera_rate_bench:main',
             'vt-bench-rig = visual_tracking.demo.rig_bench:main',
             'vt-rig = visual_tracking.nodes.rig:main',
+            'vt-record = visual_tracking.demo.record:main',
+            'vt-report = visual_tracking.demo.report:main',
         ],
     },
 )

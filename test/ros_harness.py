@@ -1,6 +1,7 @@
 """Shared pieces of the tests that start DDS: isolation, contexts, node stepping, sim time."""
 
 from contextlib import contextmanager
+from pathlib import Path
 import subprocess
 import time
 from typing import Iterator, Sequence
@@ -10,7 +11,9 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
+from visual_tracking.nodes.unknown_parameters import PARAMETERS_KEY
 from visual_tracking.paths import config_file
+import yaml
 
 #: The simulated rig's parameter file.
 SIM_RIG = str(config_file('sim_rig.yaml'))
@@ -32,6 +35,28 @@ def rig_arguments(*overrides: str, rig: str = SIM_RIG) -> list:
     for override in overrides:
         arguments += ['-p', override]
     return arguments
+
+
+def short_rig(rig_name: str, sections: Sequence[str], segments: int, folder: Path) -> Path:
+    """
+    Write the shipped rig ``rig_name`` with each reference cut to its first ``segments``.
+
+    ``sections`` are the rig file's trajectory_node sections (``/r1/trajectory_node``); each
+    one's scenario file is copied to ``folder`` with the shorter trajectory.
+    """
+    rig = yaml.safe_load(config_file(rig_name).read_text())
+    for section in sections:
+        parameters = rig[section][PARAMETERS_KEY]
+        scenario = yaml.safe_load(config_file(parameters['trajectory_file']).read_text())
+        trajectory = scenario['trajectory']
+        trajectory['waypoints'] = trajectory['waypoints'][:segments + 1]
+        trajectory['segment_durations'] = trajectory['segment_durations'][:segments]
+        short = folder / f'short_{section.strip("/").replace("/", "_")}.yaml'
+        short.write_text(yaml.safe_dump(scenario))
+        parameters['trajectory_file'] = str(short)
+    path = folder / f'short_{rig_name}'
+    path.write_text(yaml.safe_dump(rig))
+    return path
 
 
 class RosSession:

@@ -27,7 +27,8 @@ def _simulated_run(points):
 def _recorded_run(points):
     instants = 0.1 * np.arange(1, len(points) + 1)
     return SimpleNamespace(at_samples=lambda: (points, points - 2.0, np.zeros((len(points), 2))),
-                           sample_instants=lambda: 5.0 + instants, start_time=5.0)
+                           sample_instants=lambda: 5.0 + instants, start_time=5.0,
+                           source='ground truth')
 
 
 @pytest.fixture

@@ -8,17 +8,13 @@ The rig is config/soccer_rig_3.yaml with each robot's reference cut to its first
 
 import json
 import os
-from pathlib import Path
 import subprocess
 import sys
 
 from mcap.reader import make_reader
 import numpy as np
 import pytest
-
-from visual_tracking.nodes.unknown_parameters import PARAMETERS_KEY
-from visual_tracking.paths import config_file
-import yaml
+from ros_harness import short_rig
 
 pytestmark = pytest.mark.ros
 
@@ -27,25 +23,10 @@ ROBOTS = ('r1', 'r2', 'r3')
 SEGMENTS = 2
 
 
-def short_team_rig(folder: Path) -> Path:
-    """Write soccer_rig_3.yaml with each reference cut to its first SEGMENTS segments."""
-    rig = yaml.safe_load(config_file('soccer_rig_3.yaml').read_text())
-    for robot in ROBOTS:
-        parameters = rig[f'/{robot}/trajectory_node'][PARAMETERS_KEY]
-        scenario = yaml.safe_load(config_file(parameters['trajectory_file']).read_text())
-        trajectory = scenario['trajectory']
-        trajectory['waypoints'] = trajectory['waypoints'][:SEGMENTS + 1]
-        trajectory['segment_durations'] = trajectory['segment_durations'][:SEGMENTS]
-        short = folder / f'short_{robot}.yaml'
-        short.write_text(yaml.safe_dump(scenario))
-        parameters['trajectory_file'] = str(short)
-    path = folder / 'short_team_rig.yaml'
-    path.write_text(yaml.safe_dump(rig))
-    return path
-
-
 def test_demo_runs_the_team_loop_in_separate_processes(tmp_path):
-    demo = [sys.executable, '-m', 'visual_tracking.demo', '--rig', str(short_team_rig(tmp_path)),
+    rig = short_rig('soccer_rig_3.yaml', [f'/{robot}/trajectory_node' for robot in ROBOTS],
+                    SEGMENTS, tmp_path)
+    demo = [sys.executable, '-m', 'visual_tracking.demo', '--rig', str(rig),
             '--output', str(tmp_path / 'out'), '--domain-id', '112', '--timeout', '150']
     environment = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     result = subprocess.run(demo, env=environment, capture_output=True, text=True, timeout=200)

@@ -1,5 +1,6 @@
 """
-Recording topics to an MCAP file that Foxglove and rosbag2 open (ros2msg schemas, CDR).
+Recording topics to an MCAP file that Foxglove and rosbag2 open (ros2msg schemas, CDR), and
+reading them back.
 
 rosbag2's own writer is not available from PyPI; this writes the same layout with the
 ``mcap`` library: one ``ros2msg`` schema per message type (its ``.msg`` text with the
@@ -8,13 +9,16 @@ definitions it depends on appended, as rosbag2 does) and CDR-serialised messages
 
 from __future__ import annotations
 
+import importlib
 import os
 from pathlib import Path
 import re
 import sys
+from typing import Any, Iterator
 
+from mcap.reader import make_reader
 from mcap.writer import Writer
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 
 _PRIMITIVES = {'bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'int16', 'uint16',
                'int32', 'uint32', 'int64', 'uint64', 'string', 'wstring'}
@@ -78,6 +82,35 @@ def message_definition(type_name: str) -> str:
 def _type_name(message) -> str:
     module = type(message).__module__.split('.')[0]
     return f'{module}/msg/{type(message).__name__}'
+
+
+def message_class(type_name: str) -> type:
+    """Return the Python class of ``pkg/msg/Type``; ``ValueError`` when it is not installed."""
+    package, _, name = type_name.partition('/msg/')
+    try:
+        return getattr(importlib.import_module(f'{package}.msg'), name)
+    except (ImportError, AttributeError):
+        raise ValueError(f'message type {type_name} is not installed') from None
+
+
+def read_messages(path: str | Path) -> Iterator[tuple[str, Any, int]]:
+    """
+    Yield ``(topic, message, log_time_ns)`` of an MCAP file in log-time order.
+
+    Channels whose type is not installed here are skipped: a recording may hold messages of
+    packages this machine lacks.
+    """
+    classes: dict[str, type | None] = {}
+    with open(path, 'rb') as stream:
+        for schema, channel, message in make_reader(stream).iter_messages(log_time_order=True):
+            if schema.name not in classes:
+                try:
+                    classes[schema.name] = message_class(schema.name)
+                except ValueError:
+                    classes[schema.name] = None
+            if classes[schema.name] is not None:
+                yield (channel.topic, deserialize_message(message.data, classes[schema.name]),
+                       message.log_time)
 
 
 class McapRecorder:

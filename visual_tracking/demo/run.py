@@ -4,9 +4,10 @@
 It starts ``sim_robot_node``, ``camera_node``, ``trajectory_node`` and ``controller_node`` as
 ``ros2 run`` would (their console scripts, with ``--ros-args --params-file``), records the run
 to an MCAP file (opens in Foxglove), waits for one full trajectory, stops the nodes with
-SIGINT, and prints the paper's metrics (eqs 64-65) computed from the robot's ground truth at
-the control sample instants. Discovery stays on this machine (``LOCALHOST``) on a domain of
-its own.
+SIGINT, and prints the paper's metrics (eqs 64-65) at the control sample instants, computed
+from the robot's ground truth and from its measured poses, both read back from the recording
+as ``vt-report`` reads it. Discovery stays on this machine (``LOCALHOST``) on a domain of its
+own.
 
 A team rig (``--robots 3``: config/soccer_rig_3.yaml; or ``--rig FILE`` whose camera_node
 names ``robots``) runs the camera and the simulator once and a controller and a trajectory
@@ -17,7 +18,6 @@ metrics, samples and node logs go to ``OUTPUT/N/``, beside one figure and one MC
 from __future__ import annotations
 
 import argparse
-import json
 import os
 from pathlib import Path
 import signal
@@ -85,32 +85,29 @@ def main(argv: Sequence[str] | None = None) -> int:
           f'(logs in {output}/)')
     processes = start_nodes(rig, dict(os.environ), output, args.real_time_factor, prefixes)
     try:
-        runs = observe(output / 'run.mcap', processes, args.timeout, sample_times)
+        wall_seconds = observe(output / 'run.mcap', processes, args.timeout, prefixes)
     finally:
         codes = stop_nodes(processes)
     failed = {name: code for name, code in codes.items() if code not in (0, -signal.SIGINT)}
-    if failed or runs is None:
+    from visual_tracking.demo.recorded import GROUND_TRUTH, MEASURED
+    from visual_tracking.demo.report import read_runs, write_run
+    robots = {} if wall_seconds is None else read_runs(output / 'run.mcap', sample_times)
+    if (failed or set(robots) != set(prefixes)
+            or any(set(runs) != {GROUND_TRUTH, MEASURED} for runs in robots.values())):
         print(f'vt-demo: the loop did not complete (exit codes {codes}); see {output}/*.log',
               file=sys.stderr)
         return 1
     from visual_tracking.sim.plots import plot_recorded_run
-    plot_recorded_run(runs, output / 'demo.png', image_size=_image_size(rig))
-    for prefix, run in runs.items():
-        _report(run, output / prefix, prefix.rstrip('/'))
-    print(f'vt-demo: wrote {output / "demo.png"}, {output / "run.mcap"} (Foxglove), '
-          + ', '.join(f'{output / prefix / "metrics.json"}, {output / prefix / "samples.csv"}'
-                      for prefix in runs))
+    plot_recorded_run({prefix: runs[GROUND_TRUTH] for prefix, runs in robots.items()},
+                      output / 'demo.png', image_size=_image_size(rig))
+    for prefix, runs in robots.items():
+        robot = prefix.rstrip('/')
+        truth = runs[GROUND_TRUTH]
+        print(f'vt-demo: {robot + ": " if robot else ""}tracked {truth.duration:.1f} s of '
+              f'reference in {wall_seconds:.1f} s wall time, {len(truth.command_times)} commands')
+        write_run(truth, output / prefix, robot, 'vt-demo')
+        write_run(runs[MEASURED], output / prefix, robot, 'vt-demo', '_measured')
+    print(f'vt-demo: wrote {output / "demo.png"}, {output / "run.mcap"} (Foxglove, vt-report), '
+          + ', '.join(f'{output / prefix}/metrics[_measured].json, samples[_measured].csv'
+                      for prefix in robots))
     return 0
-
-
-def _report(run, folder: Path, robot: str) -> None:
-    """Print the run's metrics (of ``robot``, unless single); write them and its samples."""
-    metrics = run.metrics()
-    (folder / 'metrics.json').write_text(json.dumps(metrics, indent=2))
-    run.write_csv(folder / 'samples.csv')
-    whose, of = (f'{robot}: ', f' of {robot}') if robot else ('', '')
-    print(f'vt-demo: {whose}tracked {run.duration:.1f} s of reference in '
-          f'{run.wall_seconds:.1f} s wall time, {len(run.command_times)} commands')
-    print(f'metrics{of} (eqs 64-65, true robot vs reference at the sample instants):')
-    for name, value in metrics.items():
-        print(f'  {name:>20}: {value:.4g}')

@@ -98,6 +98,9 @@ def plot_recorded_run(run, path: str | Path, image_size: tuple[int, int] | None 
     """
     Plot reference vs robot in the image and the commands of a recorded run (see plot_runs).
 
+    The robot is drawn where the run's positions put it, labelled by their source (ground
+    truth or measured).
+
     ``run`` is one recorded run, or a team's runs by robot prefix (``{'r1/': run, ...}``):
     then all references and robots share the image panel, each robot in its own colour, and
     its commands are drawn in that colour (v solid, omega dotted).
@@ -105,12 +108,12 @@ def plot_recorded_run(run, path: str | Path, image_size: tuple[int, int] | None 
     runs = run if isinstance(run, Mapping) else {'': run}
     figure, (image_axes, command_axes) = plt.subplots(1, 2, figsize=(11, 4.2))
     for index, (prefix, recorded) in enumerate(runs.items()):
-        reference, truth, commands = recorded.at_samples()
+        reference, positions, commands = recorded.at_samples()
         robot, colour = prefix.rstrip('/'), f'C{index}'
         image_axes.plot(*reference.T, 'k--', linewidth=1.5,
                         label='reference' if index == 0 else None)
-        image_axes.plot(*truth.T, colour, linewidth=1.0,
-                        label=f'{robot or "robot"} (ground truth)')
+        image_axes.plot(*positions.T, colour, linewidth=1.0,
+                        label=f'{robot or "robot"} ({recorded.source})')
         time = recorded.sample_instants() - recorded.start_time
         # A single robot keeps the colours it always had: v C2, omega C3.
         linear, angular = (colour, f'{colour}:') if robot else ('C2', 'C3')
