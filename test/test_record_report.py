@@ -197,11 +197,39 @@ def test_vt_report_of_a_vt_record_recording_agrees_with_vt_demo(tmp_path):
     reported = json.loads((tmp_path / 'report' / 'metrics.json').read_text())
     demo_measured = json.loads((tmp_path / 'demo' / 'metrics_measured.json').read_text())
     assert reported.keys() == demo_measured.keys()
-    for name, value in demo_measured.items():
-        assert reported[name] == pytest.approx(value, rel=1e-6), name
+    # The same poses at the same stamps: the same tracking error.
+    for name in ('SSE', 'SAE'):
+        assert reported[name] == pytest.approx(demo_measured[name], rel=1e-9), name
+    # A Twist has no stamp: each recorder places a command where it received it, so now and
+    # then the two disagree on which command was in force at a sample (a few per mille here).
+    for name in ('SSdU_v', 'SAdU_v', 'SSdU_w', 'SAdU_w'):
+        assert reported[name] == pytest.approx(demo_measured[name], rel=0.05), name
     # Independent of both: the measured poses, aligned by their stamps, lie on the true robot.
     # The simulated camera is 0.2 s late; aligned by arrival they would be ~8 px behind.
     measured = np.loadtxt(tmp_path / 'report' / 'samples.csv', delimiter=',', skiprows=1)
     truth = np.loadtxt(tmp_path / 'demo' / 'samples.csv', delimiter=',', skiprows=1)
     assert len(measured) == len(truth) == 100
     assert np.hypot(*(measured[:, 3:5] - truth[:, 3:5]).T).mean() < 1.0
+
+
+def test_a_stamped_command_is_placed_at_its_stamp(tmp_path, reference):
+    path = tmp_path / 'run.mcap'
+    recorder = McapRecorder(path)
+    recorder.record('/reference', reference_message(
+        reference, np.linspace(0.0, reference.duration, 251), seconds_to_stamp(START),
+        'image'), 0)
+    for k in range(101):
+        seconds = START + 0.1 * k
+        point, _, _ = reference.evaluate(np.array([0.1 * k]))
+        recorder.record('/marker_pose', marker_pose_message(
+            seconds_to_stamp(seconds), 'image', tuple(point[0]), 1.0, None, 0.0),
+            int(seconds * 1e9))
+        command = TwistStamped()
+        command.header.stamp = seconds_to_stamp(seconds)
+        command.twist.angular.z = float(k % 2)
+        # Received most of a sample late: by arrival it would be the previous sample's.
+        recorder.record('/cmd_vel', command, int((seconds + 0.08) * 1e9))
+    recorder.close()
+    run = read_runs(path, 0.1)[''][MEASURED]
+    _, _, commands = run.at_samples()
+    assert commands[:, 1].tolist() == [float(k % 2) for k in range(1, 101)]

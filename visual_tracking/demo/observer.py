@@ -17,6 +17,7 @@ from typing import Sequence
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.logging import LoggingSeverity
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
@@ -59,6 +60,8 @@ def observe(mcap_path: Path, processes: dict[str, subprocess.Popen], timeout: fl
             ends[references[topic]] = (stamp_to_seconds(message.header.stamp)
                                        + reference_from_message(message).duration)
 
+    # The demo's output is its metrics, not the topics it finds.
+    node.get_logger().set_level(LoggingSeverity.WARN)
     recorder = TopicRecorder(node, mcap_path, prefixes, note_end)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)

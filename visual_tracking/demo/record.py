@@ -111,7 +111,7 @@ def _arguments(argv: Sequence[str]) -> argparse.Namespace:
         epilog='ROS arguments follow --ros-args, e.g. --ros-args -p use_sim_time:=true')
     parser.add_argument('--output', required=True, help='folder for run.mcap (created)')
     parser.add_argument('--robots', nargs='*', default=[],
-                        help="robot names (their topics under N/); none: one robot, root "
+                        help='robot names (their topics under N/); none: one robot, root '
                         'namespace')
     return parser.parse_args(argv)
 

@@ -24,8 +24,10 @@ _COLUMNS = {GROUND_TRUTH: 'true', MEASURED: 'measured'}
 @dataclass
 class RecordedRun:
     """
-    What a run left behind: the robot's image positions (px) at their stamps (clock s), the
-    commands with their times, and the running reference with its start (clock s).
+    What a run left behind, for its metrics.
+
+    The robot's image positions (px) at their stamps (clock s), the commands with their
+    times, and the running reference with its start (clock s).
     """
 
     reference: Reference

@@ -1,6 +1,5 @@
 """
-Recording topics to an MCAP file that Foxglove and rosbag2 open (ros2msg schemas, CDR), and
-reading them back.
+Recording topics to an MCAP file that Foxglove and rosbag2 open, and reading them back.
 
 rosbag2's own writer is not available from PyPI; this writes the same layout with the
 ``mcap`` library: one ``ros2msg`` schema per message type (its ``.msg`` text with the

@@ -18,6 +18,7 @@ from pathlib import Path
 import sys
 from typing import Mapping, Sequence
 
+from mcap.exceptions import McapError
 import numpy as np
 
 from visual_tracking.demo.recorded import GROUND_TRUTH, MEASURED, RecordedRun
@@ -169,8 +170,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         robots = read_runs(recording, args.sample_time)
-    except (OSError, ValueError) as error:
-        print(f'vt-report: cannot read {recording}: {error}', file=sys.stderr)
+    except (OSError, ValueError, McapError) as error:
+        # A recorder killed before it closed the file leaves it without its end.
+        print(f'vt-report: cannot read {recording} (a complete MCAP file, as vt-record '
+              f'writes on Ctrl-C): {error}', file=sys.stderr)
         return 2
     measured = {prefix: runs[MEASURED] for prefix, runs in robots.items() if MEASURED in runs}
     if not measured:
