@@ -22,7 +22,7 @@ from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
 from visual_tracking.demo.record import TopicRecorder
-from visual_tracking.nodes.messages import reference_from_message, stamp_to_seconds
+from visual_tracking.nodes.messages import reference_from_message, reference_start
 
 #: (topic, publishers, subscribers incl. this observer) that mean a robot's nodes are
 #: connected, under its prefix; and the same for the rig's shared camera images.
@@ -55,10 +55,9 @@ def observe(mcap_path: Path, processes: dict[str, subprocess.Popen], timeout: fl
     ends: dict[str, float | None] = dict.fromkeys(prefixes)
 
     def note_end(topic, message) -> None:
-        # A zero stamp is a reference that is not running.
-        if topic in references and (message.header.stamp.sec or message.header.stamp.nanosec):
-            ends[references[topic]] = (stamp_to_seconds(message.header.stamp)
-                                       + reference_from_message(message).duration)
+        start = reference_start(message) if topic in references else None
+        if start is not None:
+            ends[references[topic]] = start + reference_from_message(message).duration
 
     # The demo's output is its metrics, not the topics it finds.
     node.get_logger().set_level(LoggingSeverity.WARN)

@@ -23,7 +23,8 @@ import numpy as np
 
 from visual_tracking.demo.recorded import GROUND_TRUTH, MEASURED, RecordedRun
 from visual_tracking.demo.recording import read_messages
-from visual_tracking.nodes.messages import reference_from_message, stamp_to_seconds
+from visual_tracking.nodes.messages import (reference_from_message, reference_start,
+                                            stamp_to_seconds)
 
 #: Each robot's position topics (under its prefix) and the source they give.
 POSITION_TOPICS = {'marker_pose': MEASURED, 'ground_truth_image': GROUND_TRUTH}
@@ -45,10 +46,10 @@ class _RobotRecording:
 
     def add(self, name: str, message, log_time: float) -> None:
         """Keep what the metrics need of ``message`` on the robot's topic ``name``."""
-        if name == 'reference' and (message.header.stamp.sec or message.header.stamp.nanosec):
-            # A zero stamp is a reference that is not running; a restart replaces the run.
-            self.reference = reference_from_message(message)
-            self.start = stamp_to_seconds(message.header.stamp)
+        if name == 'reference':
+            start = reference_start(message)
+            if start is not None:  # a restart replaces the run
+                self.reference, self.start = reference_from_message(message), start
         elif name in POSITION_TOPICS:
             point = message.pose.pose.position if name == 'marker_pose' else message.point
             if math.isfinite(point.x) and math.isfinite(point.y):
@@ -62,21 +63,30 @@ class _RobotRecording:
             self.commands.append((time, twist.linear.x, twist.angular.z))
 
     def runs(self, sample_time: float | None) -> dict[str, RecordedRun]:
-        """Return a run per source with at least two positions; none without reference."""
-        if self.reference is None or not self.commands:
+        """
+        Return a run per source whose positions cover a sample of the reference.
+
+        None without a running reference, or without commands to tell Ts by when it is
+        neither given nor recorded.
+        """
+        if sample_time is None:
+            sample_time = self.sample_time
+        if self.reference is None or len(self.commands) < (1 if sample_time else 2):
             return {}
         commands = np.array(sorted(self.commands))
         if sample_time is None:
-            sample_time = self.sample_time
-        if sample_time is None:
             sample_time = float(np.median(np.diff(commands[:, 0])))
+        if not (math.isfinite(sample_time) and sample_time > 0.0):
+            raise ValueError(f'Ts is {sample_time} s by the recording (no controller status, '
+                             'commands not apart in time); give --sample-time')
         runs = {}
         for source, positions in self.positions.items():
             if len(positions) >= 2:
                 positions = np.array(sorted(positions))
-                runs[source] = RecordedRun(self.reference, self.start, sample_time,
-                                           positions[:, 0], positions[:, 1:], commands[:, 0],
-                                           commands[:, 1:], source)
+                run = RecordedRun(self.reference, self.start, sample_time, positions[:, 0],
+                                  positions[:, 1:], commands[:, 0], commands[:, 1:], source)
+                if len(run.sample_instants()):
+                    runs[source] = run
         return runs
 
 
@@ -96,7 +106,7 @@ def read_runs(path: str | Path, sample_time: float | Mapping[str, float] | None 
 
     ``sample_time`` is Ts (s), for every robot or by prefix; without it, each robot's
     controller's ``sample_time`` from its recorded status, else the median interval between
-    its commands.
+    its commands (``ValueError`` when that is not positive).
     """
     robots: dict[str, _RobotRecording] = {}
     for topic, message, log_time in read_messages(path):

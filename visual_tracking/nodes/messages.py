@@ -150,6 +150,12 @@ def reference_from_message(message: MultiDOFJointTrajectory) -> HermiteReference
     return HermiteReference(table[:, 0], table[:, 1:3], table[:, 3:5], table[:, 5:7])
 
 
+def reference_start(message: MultiDOFJointTrajectory) -> Optional[float]:
+    """Return the clock time (s) of the reference's ``t = 0``; None when it is not running."""
+    stamp = message.header.stamp
+    return stamp_to_seconds(stamp) if stamp.sec or stamp.nanosec else None
+
+
 def path_message(reference, times: np.ndarray, stamp: Time, frame_id: str) -> Path:
     """``nav_msgs/Path`` of the reference for viewing (px in ``x, y``, heading in yaw)."""
     positions, velocities, _ = reference.evaluate(times)
