@@ -8,7 +8,17 @@ compressed plugin publishes it). Both keep only the newest frame (best effort, k
 a frame that waits while one is processed is replaced by the next, never queued. Otherwise
 ``source`` is an OpenCV capture (a device index such as ``0``, a video file or a URL) read by
 a grab thread that keeps only the newest frame, stamped with its capture time (the driver's
-buffer time on V4L2, else the time the grab returned).
+buffer time on V4L2, else the time the grab returned); ``image_width``, ``image_height``,
+``pixel_format`` and ``framerate`` are asked of the camera as usb_cam asks them, what it
+delivers is logged and on ``~/status``, and ``loop`` starts a video file over at its end.
+
+Intrinsics: with ``source: topic``, ``camera_info`` (sensor_msgs/CameraInfo) beside the
+image topic as remapped (``/camera/camera_info`` for ``-r image_raw:=/camera/image_raw``,
+unless ``camera_info`` is remapped itself); with an own capture, the camera_calibration
+file at ``camera_info_url``, published on ``camera_info`` with each frame's stamp as usb_cam
+does. Either wins over ``camera_matrix``/``distortion``/``distortion_model`` when
+``undistort`` is true (``plumb_bob``, ``rational_polynomial``, ``equidistant``); any other
+model is refused with the reason, logged once and counted on ``~/status``.
 
 Output, per robot: ``marker_pose`` (geometry_msgs/PoseWithCovarianceStamped; position in px,
 stamped with the image's capture stamp, frame_id the camera frame; the image heading when
@@ -38,20 +48,23 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseWithCovarianceStamped
 import numpy as np
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import CompressedImage, Image
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 
 from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
 from visual_tracking.core.floor_pose import floor_pose
 from visual_tracking.nodes.health import HealthyNode
 from visual_tracking.nodes.image_messages import image_message
-from visual_tracking.nodes.messages import (floor_pose_message,
+from visual_tracking.nodes.messages import (camera_info_message, floor_pose_message,
+                                            intrinsics_from_camera_info,
                                             marker_pose_message, seconds_to_stamp,
                                             stamp_to_seconds)
 from visual_tracking.nodes.parameters import (check_homography, declare, homography_spec,
-                                              ParameterSpec, robots_spec, settings_from,
-                                              settings_specs)
+                                              ParameterRefusal, ParameterSpec, robots_spec,
+                                              settings_from, settings_specs)
 from visual_tracking.nodes.runner import spin_node
-from visual_tracking.vision.capture import LatestFrameCapture
+from visual_tracking.vision.camera_info import (CameraInfoError, CameraIntrinsics,
+                                                read_camera_info_url)
+from visual_tracking.vision.capture import CaptureRequest, LatestFrameCapture, PIXEL_FORMATS
 from visual_tracking.vision.frame_statistics import FrameStatistics
 from visual_tracking.vision.image_conversion import (compressed_to_bgr, image_fields_to_bgr,
                                                      ImageFormatError)
@@ -90,7 +103,29 @@ CAMERA_PARAMETERS = [
                       f'image_transport must be one of {", ".join(IMAGE_TRANSPORTS)}, '
                       f'got {value!r}')),
     ParameterSpec('capture_rate', 30.0, 'frames per second read from an OpenCV source (a '
-                  'video file is paced to it; a camera delivers its own rate)', 0.1, 1000.0,
+                  'video file is paced to it; a camera delivers its own rate: see framerate)',
+                  0.1, 1000.0, read_only=True),
+    ParameterSpec('image_width', 0, "own capture: frame width (px) asked of the camera, as "
+                  "usb_cam's image_width (CAP_PROP_FRAME_WIDTH); 0: the camera's own", 0,
+                  100000, read_only=True),
+    ParameterSpec('image_height', 0, 'own capture: frame height (px) asked of the camera, as '
+                  "usb_cam's image_height (CAP_PROP_FRAME_HEIGHT); 0: the camera's own", 0,
+                  100000, read_only=True),
+    ParameterSpec('pixel_format', '', "own capture: what the camera sends, usb_cam's names: "
+                  + ', '.join(PIXEL_FORMATS) + " (mjpeg asks for MJPG; CAP_PROP_FOURCC); '': "
+                  "the camera's own; frames are BGR whichever", read_only=True,
+                  check=lambda value: None if value in ('', *PIXEL_FORMATS) else (
+                      f'pixel_format must be one of {", ".join(PIXEL_FORMATS)} or empty, got '
+                      f'{value!r}')),
+    ParameterSpec('framerate', 0.0, 'own capture: frames per second (Hz) asked of the camera, '
+                  "as usb_cam's framerate (CAP_PROP_FPS); 0: the camera's own; a video file "
+                  'is paced by capture_rate', 0.0, 1000.0, read_only=True),
+    ParameterSpec('loop', False, 'own capture of a video file: start it over at its end '
+                  '(refused for other sources)', read_only=True),
+    ParameterSpec('camera_info_url', '', 'own capture: camera_calibration YAML of the camera '
+                  '(file:///path or a path, as usb_cam takes it): undistorts instead of '
+                  'camera_matrix/distortion and is published on camera_info with each frame; '
+                  "'': none (with source topic the driver's camera_info is used)",
                   read_only=True),
     ParameterSpec('frame_id', 'camera', 'frame_id of marker_pose (and of captured frames)',
                   read_only=True),
@@ -117,12 +152,27 @@ class CameraNode(HealthyNode):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('camera_node', **kwargs)
+        #: The intrinsics of camera_info (or camera_info_url): over the parameters' ones.
+        self.camera_info: Optional[CameraIntrinsics] = None
+        #: Each reason a camera_info was refused, with how many were.
+        self.camera_info_refusals: dict[str, int] = {}
         # The robots' names say which N.* parameters there are: declared first, read-only.
         self.robots = list(declare(self, [ROBOTS], complete=False)['robots'])
         shared = [spec for spec in CAMERA_PARAMETERS if spec is not ROBOTS]
         self.parameters = declare(self, shared + robot_parameters(self.robots), self._apply,
                                   combination=self._detector_from)
         self.parameters['robots'] = self.robots
+        source = self.parameters['source']
+        if self.parameters['camera_info_url']:
+            if source == 'topic':
+                raise ParameterRefusal(self, [
+                    'parameter camera_info_url: read with an own capture only (source: a '
+                    "device or file); with source topic the driver's camera_info is used"])
+            try:
+                self.camera_info = read_camera_info_url(self.parameters['camera_info_url'])
+            except CameraInfoError as error:
+                raise ParameterRefusal(self, [f'parameter camera_info_url: {error}']) from None
+            self._log_camera_info()
         self.pipeline = self._detector_from(self.parameters)
         self.floor_camera = self._floor_camera(self.parameters)
         prefixes = [f'{name}/' for name in self.robots] or ['']
@@ -137,12 +187,12 @@ class CameraNode(HealthyNode):
         self.frames = 0
         self.misses: dict[str, int] = {}
         self.capture: Optional[LatestFrameCapture] = None
-        source = self.parameters['source']
+        #: Set once the own capture's source gave its last frame: a state, not per frame.
+        self.source_ended = False
         if source != 'topic':
+            self.camera_info_publisher = self.create_publisher(CameraInfo, 'camera_info', 10)
             self._frame_ready = self.create_guard_condition(self._on_captured)
-            self.capture = LatestFrameCapture(
-                int(source) if source.isdigit() else source, self._now,
-                rate_limit=self.parameters['capture_rate'], on_frame=self._frame_ready.trigger)
+            self.capture = self._open_capture(source)
             self.capture.start()
         elif self.parameters['image_transport'] == 'compressed':
             # image_transport's convention: the base topic as remapped, plus /compressed, so
@@ -152,7 +202,82 @@ class CameraNode(HealthyNode):
                                      self._on_compressed, NEWEST_FRAME)
         else:
             self.create_subscription(Image, 'image_raw', self._on_image, NEWEST_FRAME)
+        if source == 'topic':
+            # Best effort: it matches a driver's reliable and best-effort publishers alike.
+            self.create_subscription(CameraInfo, self._camera_info_topic(),
+                                     self._on_camera_info, NEWEST_FRAME)
         self.create_timer(STATUS_PERIOD, self._publish_status)
+
+    def _open_capture(self, source: str) -> LatestFrameCapture:
+        """Open the own capture with what is asked of it; say what it delivers."""
+        values = self.parameters
+        try:
+            request = CaptureRequest(values['image_width'], values['image_height'],
+                                     values['pixel_format'], values['framerate'])
+            capture = LatestFrameCapture(source, self._now, rate_limit=values['capture_rate'],
+                                         on_frame=self._frame_ready.trigger, request=request,
+                                         loop=values['loop'])
+        except ValueError as error:
+            raise ParameterRefusal(self, [f'parameter source: {error}']) from None
+        delivered = capture.delivered
+        self.get_logger().info(
+            f'capture {source!r} ({capture.backend}) delivers {delivered.width}x'
+            f'{delivered.height} px, {delivered.fourcc.strip() or "unknown format"}, '
+            f'{delivered.framerate:g} Hz')
+        for difference in capture.differences():
+            self.get_logger().warning(f'capture {source!r}: {difference} (OpenCV keeps what '
+                                      'a camera cannot do without saying so)')
+        size = (delivered.width, delivered.height)
+        if self.camera_info is not None and self.camera_info.width and size != (
+                self.camera_info.width, self.camera_info.height):
+            self.get_logger().warning(
+                f'camera_info_url is calibrated for {self.camera_info.width}x'
+                f'{self.camera_info.height} px, the capture delivers {size[0]}x{size[1]}: its '
+                'K does not fit these frames')
+        return capture
+
+    def _camera_info_topic(self) -> str:
+        """
+        Return ``camera_info`` beside the image topic as remapped (image_transport's rule).
+
+        A remapping of ``camera_info`` itself wins: it is the name the user chose.
+        """
+        remapped = self.resolve_topic_name('camera_info')
+        if remapped != self.resolve_topic_name('camera_info', only_expand=True):
+            return remapped
+        image_topic = self.resolve_topic_name('image_raw')
+        return f"{image_topic.rsplit('/', 1)[0]}/camera_info"
+
+    def _on_camera_info(self, message: CameraInfo) -> None:
+        try:
+            intrinsics = intrinsics_from_camera_info(message)
+        except CameraInfoError as error:
+            self._refuse_camera_info(str(error))
+            return
+        if intrinsics == self.camera_info:
+            return  # drivers repeat it with every frame
+        previous, self.camera_info = self.camera_info, intrinsics
+        try:
+            self.pipeline = self._detector_from(self.parameters)
+        except ValueError as error:
+            self.camera_info = previous
+            self._refuse_camera_info(str(error))
+            return
+        self._log_camera_info()
+
+    def _refuse_camera_info(self, reason: str) -> None:
+        """Count a refused camera_info; log each reason once (a driver sends it per frame)."""
+        if reason not in self.camera_info_refusals:
+            kept = ('the previous camera_info' if self.camera_info is not None
+                    else 'camera_matrix/distortion')
+            self.get_logger().error(f'camera_info refused: {reason}; undistorting with {kept}')
+        self.camera_info_refusals[reason] = self.camera_info_refusals.get(reason, 0) + 1
+
+    def _log_camera_info(self) -> None:
+        switch = ('' if self.parameters['undistort'] else
+                  ' (undistort is false: points are not undistorted until it is true)')
+        self.get_logger().info(f'camera_info takes over from camera_matrix/distortion: '
+                               f'{self.camera_info.summary()}{switch}')
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -165,6 +290,10 @@ class CameraNode(HealthyNode):
     def _robot_configs(self, values: dict) -> dict[str, PipelineConfig]:
         """Each robot's pipeline settings: its own ``N.*`` values over the shared ones."""
         shared = self._pipeline_config(values)
+        if self.camera_info is not None:
+            shared = replace(shared, camera_matrix=self.camera_info.camera_matrix,
+                             distortion=self.camera_info.distortion,
+                             distortion_model=self.camera_info.distortion_model)
         return {name: replace(shared, **{
             setting: values[f'{name}.{setting}'] for setting in ROBOT_SETTINGS
             if values.get(f'{name}.{setting}') is not None})
@@ -211,10 +340,18 @@ class CameraNode(HealthyNode):
             self._missed(f'capture failed: {error}')
             return
         if frame is None:
-            if self.capture.finished:
-                self._missed('capture source ended')
+            if self.capture.finished and not self.source_ended:
+                self.source_ended = True
+                log = (self.get_logger().info if self.capture.is_file
+                       else self.get_logger().error)
+                log(f'capture source {self.parameters["source"]!r} ended after '
+                    f'{self.capture.counts()["frames"]} frames')
             return
-        self.process_frame(frame.image, seconds_to_stamp(frame.stamp))
+        stamp = seconds_to_stamp(frame.stamp)
+        if self.camera_info is not None:
+            self.camera_info_publisher.publish(camera_info_message(
+                self.camera_info, stamp, self.parameters['frame_id']))
+        self.process_frame(frame.image, stamp)
 
     def process_frame(self, image: np.ndarray, stamp: Time) -> None:
         """Detect the markers in a BGR frame captured at ``stamp`` and publish their poses."""
@@ -267,13 +404,35 @@ class CameraNode(HealthyNode):
                                   hardware_id='visual_tracking')
         status.level = DiagnosticStatus.OK if summary['frames'] else DiagnosticStatus.WARN
         status.message = 'receiving frames' if summary['frames'] else 'no frames'
+        if self.source_ended and not summary['frames']:
+            # The end of a file is expected; a camera that stops giving frames is a fault.
+            status.level = DiagnosticStatus.OK if self.capture.is_file else DiagnosticStatus.ERROR
+            status.message = 'source ended'
         status.values = [KeyValue(key=key, value=f'{value:g}') for key, value in summary.items()]
         status.values += [KeyValue(key=f'missed {reason}', value=str(count))
                           for reason, count in sorted(self.misses.items())]
+        status.values += self._camera_values()
         status.values += self.health_values()
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
         self.status_publisher.publish(array)
+
+    def _camera_values(self) -> list[KeyValue]:
+        """What the camera delivers and which intrinsics undistort, for ``~/status``."""
+        values = [KeyValue(key='intrinsics', value=(
+            'camera_info' if self.camera_info is not None else 'parameters'))]
+        values += [KeyValue(key=f'camera_info refused: {reason}', value=str(count))
+                   for reason, count in sorted(self.camera_info_refusals.items())]
+        if self.capture is None:
+            return values
+        delivered = self.capture.delivered
+        values += [KeyValue(key='delivered_image_width', value=str(delivered.width)),
+                   KeyValue(key='delivered_image_height', value=str(delivered.height)),
+                   KeyValue(key='delivered_pixel_format', value=delivered.fourcc.strip()),
+                   KeyValue(key='delivered_framerate', value=f'{delivered.framerate:g}'),
+                   KeyValue(key='not_delivered', value='; '.join(self.capture.differences())),
+                   KeyValue(key='loops', value=str(self.capture.counts()['loops']))]
+        return values
 
     def _publish_debug(self, image: np.ndarray, detections: dict[str, Detection],
                        stamp: Time) -> None:

@@ -17,10 +17,12 @@ from geometry_msgs.msg import (PoseStamped, PoseWithCovarianceStamped, Quaternio
                                Twist)
 from nav_msgs.msg import Path
 import numpy as np
+from sensor_msgs.msg import CameraInfo
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
 from visual_tracking.core.floor_pose import FloorPose
 from visual_tracking.core.hermite import HermiteReference
+from visual_tracking.vision.camera_info import camera_intrinsics, CameraIntrinsics
 
 #: Variance (rad^2) reported for a heading the marker does not measure: "unknown".
 UNKNOWN_VARIANCE = 1e9
@@ -162,4 +164,23 @@ def path_message(reference, times: np.ndarray, stamp: Time, frame_id: str) -> Pa
         pose.pose.position.x, pose.pose.position.y = float(position[0]), float(position[1])
         pose.pose.orientation = yaw_quaternion(math.atan2(velocity[1], velocity[0]))
         message.poses.append(pose)
+    return message
+
+
+def intrinsics_from_camera_info(message: CameraInfo) -> CameraIntrinsics:
+    """Return the checked intrinsics of a ``camera_info``; CameraInfoError says why not."""
+    return camera_intrinsics(message.k, message.d, message.distortion_model, message.width,
+                             message.height, message.r, message.p)
+
+
+def camera_info_message(intrinsics: CameraIntrinsics, stamp: Time, frame_id: str) -> CameraInfo:
+    """Return ``intrinsics`` as the ``camera_info`` of the frame captured at ``stamp``."""
+    message = CameraInfo(width=intrinsics.width, height=intrinsics.height,
+                         distortion_model=intrinsics.distortion_model,
+                         d=list(intrinsics.distortion), k=list(intrinsics.camera_matrix),
+                         r=list(intrinsics.rectification))
+    if intrinsics.projection:
+        message.p = list(intrinsics.projection)
+    message.header.stamp = stamp
+    message.header.frame_id = frame_id
     return message

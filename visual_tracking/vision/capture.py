@@ -21,6 +21,11 @@ caller's clock (seconds):
 
 ``grab()`` and ``retrieve()`` are separate calls so that the stamp belongs to the grab and
 not to the decoding after it.
+
+What the camera is asked for (:class:`CaptureRequest`: width, height, pixel format and
+frame rate, named as usb_cam names them) is set before the first grab, then read back
+(:attr:`LatestFrameCapture.delivered`): OpenCV's ``set()`` silently keeps whatever a camera
+cannot do, so :meth:`CaptureRequest.differences` says what was asked and not delivered.
 """
 
 from __future__ import annotations
@@ -28,6 +33,7 @@ from __future__ import annotations
 import os
 import threading
 import time
+from dataclasses import dataclass
 from typing import Any, Callable, NamedTuple, Optional, Union
 
 import cv2
@@ -36,6 +42,75 @@ import numpy as np
 #: Oldest driver buffer time (s) believed: OpenCV's queue holds at most 10 frames, so a
 #: larger age means the buffer time is on another clock (or not set yet).
 MAX_BUFFER_AGE_S = 2.0
+
+
+#: usb_cam's ``pixel_format`` values and the V4L2 FOURCC each asks the camera for: the
+#: ``*2rgb`` modes differ from the plain ones only in what usb_cam publishes, and OpenCV
+#: converts every format to BGR itself.
+PIXEL_FORMATS = {'yuyv': 'YUYV', 'yuyv2rgb': 'YUYV', 'uyvy': 'UYVY', 'uyvy2rgb': 'UYVY',
+                 'mjpeg': 'MJPG', 'mjpeg2rgb': 'MJPG', 'raw_mjpeg': 'MJPG', 'rgb8': 'RGB3',
+                 'mono8': 'GREY', 'mono16': 'Y16 ', 'y102mono8': 'Y10 ', 'm4202rgb': 'M420'}
+#: A delivered frame rate within this of the one asked for is the one asked for (Hz):
+#: V4L2 reports the driver's frame interval as a fraction, e.g. 1001/30000 s.
+FRAMERATE_TOLERANCE = 0.05
+
+
+def fourcc_text(code: float) -> str:
+    """Return the four characters of an OpenCV FOURCC code (``CAP_PROP_FOURCC``), '' for 0."""
+    number = int(code)
+    return '' if number <= 0 else ''.join(chr((number >> (8 * i)) & 0xFF) for i in range(4))
+
+
+@dataclass(frozen=True)
+class CaptureFormat:
+    """Frame size (px), FOURCC and frame rate (Hz) of a capture; 0 and '' are "any"."""
+
+    width: int = 0
+    height: int = 0
+    fourcc: str = ''
+    framerate: float = 0.0
+
+
+@dataclass(frozen=True)
+class CaptureRequest:
+    """
+    What to ask the camera for, with usb_cam's names; 0 and '' leave the camera's own.
+
+    ``pixel_format`` is one of :data:`PIXEL_FORMATS`' names (``mjpeg`` asks for MJPG),
+    ``framerate`` is in Hz.
+    """
+
+    image_width: int = 0
+    image_height: int = 0
+    pixel_format: str = ''
+    framerate: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.pixel_format and self.pixel_format not in PIXEL_FORMATS:
+            raise ValueError(f'pixel_format must be one of {", ".join(PIXEL_FORMATS)} (or '
+                             f'empty: the camera\'s own), got {self.pixel_format!r}')
+
+    @property
+    def asked(self) -> CaptureFormat:
+        """Return the request as a :class:`CaptureFormat` (FOURCC, not usb_cam's name)."""
+        return CaptureFormat(self.image_width, self.image_height,
+                             PIXEL_FORMATS.get(self.pixel_format, ''), self.framerate)
+
+    def differences(self, delivered: CaptureFormat) -> list[str]:
+        """Return, in words, each thing asked for that ``delivered`` is not."""
+        asked = self.asked
+        found = []
+        if asked.width and asked.width != delivered.width:
+            found.append(f'image_width {asked.width} asked, {delivered.width} delivered')
+        if asked.height and asked.height != delivered.height:
+            found.append(f'image_height {asked.height} asked, {delivered.height} delivered')
+        if asked.fourcc and asked.fourcc != delivered.fourcc:
+            found.append(f'pixel_format {self.pixel_format} ({asked.fourcc.strip()}) asked, '
+                         f'{delivered.fourcc.strip() or "unknown"} delivered')
+        if asked.framerate and abs(asked.framerate - delivered.framerate) > FRAMERATE_TOLERANCE:
+            found.append(f'framerate {asked.framerate:g} Hz asked, {delivered.framerate:g} Hz '
+                         'delivered')
+        return found
 
 
 class CapturedFrame(NamedTuple):
@@ -74,10 +149,13 @@ class LatestFrameCapture:
     frames age in the driver's queue. ``open_capture`` opens the source (tests inject
     instrumented captures). ``on_frame`` is called from the grab thread whenever a frame is
     ready and when the thread ends, so a node can wake its executor instead of polling.
-    Open failure: ValueError naming the source.
+    ``request`` is applied to the capture before the first grab (the FOURCC first: V4L2
+    offers sizes and rates per format), and :attr:`delivered` is what the capture then
+    reports. Open failure: ValueError naming the source.
 
-    A source whose ``grab()`` fails (the end of a file, a camera unplugged) ends the
-    thread: :attr:`finished` becomes True and, once its last frame was taken,
+    ``loop`` starts a video file over at its end (``CAP_PROP_POS_FRAMES`` 0; counted in
+    ``loops``); it is refused for a source that is not a file. Otherwise a source whose
+    ``grab()`` fails (the end of a file, a camera unplugged) ends the thread: :attr:`finished` becomes True and, once its last frame was taken,
     :meth:`latest` returns None. An exception in the thread also finishes it and is
     re-raised by every :meth:`latest` as :class:`CaptureError`.
     """
@@ -85,10 +163,16 @@ class LatestFrameCapture:
     def __init__(self, source: Union[int, str], now: Callable[[], float],
                  rate_limit: Optional[float] = None, buffers: int = 2,
                  open_capture: Callable[[Union[int, str]], Any] = cv2.VideoCapture,
-                 on_frame: Optional[Callable[[], None]] = None) -> None:
+                 on_frame: Optional[Callable[[], None]] = None,
+                 request: CaptureRequest = CaptureRequest(), loop: bool = False) -> None:
         if rate_limit is not None and not rate_limit > 0.0:
             raise ValueError(f'rate_limit must be positive (frames/s), got {rate_limit!r}')
         self.source = capture_source(source)
+        #: Whether the source is a video file (it ends; a camera ending is a fault).
+        self.is_file = isinstance(self.source, str) and os.path.isfile(self.source)
+        if loop and not self.is_file:
+            raise ValueError(f'loop starts a video file over at its end; {source!r} is not a '
+                             'file')
         self._capture = open_capture(self.source)
         if not self._capture.isOpened():
             self._capture.release()
@@ -101,9 +185,17 @@ class LatestFrameCapture:
         self.buffer_size_set = bool(self._capture.set(cv2.CAP_PROP_BUFFERSIZE, buffers))
         #: Whether stamps come from the driver's buffer time (V4L2), else from the grab time.
         self.buffer_stamps = self.backend == 'V4L2'
-        is_file = isinstance(self.source, str) and os.path.isfile(self.source)
+        self.request = request
+        self._ask(request.asked)
+        #: What the capture reports after the request: what frames will really be.
+        self.delivered = CaptureFormat(
+            int(self._capture.get(cv2.CAP_PROP_FRAME_WIDTH)),
+            int(self._capture.get(cv2.CAP_PROP_FRAME_HEIGHT)),
+            fourcc_text(self._capture.get(cv2.CAP_PROP_FOURCC)),
+            float(self._capture.get(cv2.CAP_PROP_FPS)))
+        self.loop = loop
         #: Wall-clock interval (s) between grabs, None when the source is not paced.
-        self.period = 1.0 / rate_limit if rate_limit is not None and is_file else None
+        self.period = 1.0 / rate_limit if rate_limit is not None and self.is_file else None
         self._next_grab = 0.0
         self._ready = threading.Condition()
         self._stopping = threading.Event()
@@ -113,7 +205,21 @@ class LatestFrameCapture:
         self._finished = False
         self._sequence = 0
         self._counts = {'frames': 0, 'overwritten': 0, 'retrieve_failures': 0,
-                        'implausible_stamps': 0}
+                        'implausible_stamps': 0, 'loops': 0}
+
+    def _ask(self, asked: CaptureFormat) -> None:
+        if asked.fourcc:
+            self._capture.set(cv2.CAP_PROP_FOURCC, cv2.VideoWriter_fourcc(*asked.fourcc))
+        if asked.width:
+            self._capture.set(cv2.CAP_PROP_FRAME_WIDTH, asked.width)
+        if asked.height:
+            self._capture.set(cv2.CAP_PROP_FRAME_HEIGHT, asked.height)
+        if asked.framerate:
+            self._capture.set(cv2.CAP_PROP_FPS, asked.framerate)
+
+    def differences(self) -> list[str]:
+        """Return, in words, what was asked of the capture and not delivered."""
+        return self.request.differences(self.delivered)
 
     def start(self) -> None:
         """Start the grab thread (once)."""
@@ -168,7 +274,7 @@ class LatestFrameCapture:
         return self._error
 
     def counts(self) -> dict[str, int]:
-        """Return the frames put in the slot, those overwritten, retrieve and stamp failures."""
+        """Return the frames put in the slot, those overwritten, failures and loops made."""
         with self._ready:
             return dict(self._counts)
 
@@ -187,7 +293,7 @@ class LatestFrameCapture:
         exhausted = False
         try:
             while self._wait_turn():
-                if not self._capture.grab():
+                if not (self._capture.grab() or self._rewound()):
                     exhausted = True
                     break
                 stamp = self._stamp()
@@ -216,6 +322,16 @@ class LatestFrameCapture:
             # From the later of plan and now: a late grab is not followed by a burst.
             self._next_grab = max(self._next_grab, time.monotonic()) + self.period
         return not self._stopping.is_set()
+
+    def _rewound(self) -> bool:
+        """With ``loop``, start the file over and grab its first frame; whether that worked."""
+        if not self.loop or not self._capture.set(cv2.CAP_PROP_POS_FRAMES, 0):
+            return False
+        grabbed = self._capture.grab()
+        if grabbed:  # an empty file would otherwise loop for ever
+            with self._ready:
+                self._counts['loops'] += 1
+        return grabbed
 
     def _stamp(self) -> float:
         """Return the capture time in the caller's clock of the frame just grabbed (s)."""

@@ -28,21 +28,40 @@ from visual_tracking.core.validation import require_finite
 from visual_tracking.vision.result import Detection
 
 
+#: The lens models of sensor_msgs/CameraInfo (``distortion_model``) that are undistorted:
+#: ``plumb_bob`` (k1 k2 t1 t2 k3) and ``rational_polynomial`` (k1 k2 t1 t2 k3 k4 k5 k6) are
+#: OpenCV's standard model (``cv2.undistortPoints``), ``equidistant`` its fisheye model
+#: (k1 k2 k3 k4, ``cv2.fisheye.undistortPoints``).
+DISTORTION_MODELS = ('plumb_bob', 'rational_polynomial', 'equidistant')
+
+
 def undistort_image_point(image_point: np.ndarray, camera_matrix: np.ndarray,
-                          distortion: np.ndarray) -> np.ndarray:
+                          distortion: np.ndarray,
+                          distortion_model: str = 'plumb_bob') -> np.ndarray:
     """
     Ideal (undistorted) pixel(s) of distorted pixel(s) (..., 2), same camera matrix (px).
 
-    ``distortion`` is OpenCV's coefficient vector ``(k1, k2, p1, p2[, k3, ...])``. Only the
-    point is undistorted, not the image (``cv2.undistortPoints`` with ``P = camera_matrix``).
+    ``distortion`` is the coefficient vector of ``distortion_model`` (one of
+    :data:`DISTORTION_MODELS`): OpenCV's ``(k1, k2, p1, p2[, k3, ...])``, or the fisheye
+    ``(k1, k2, k3, k4)`` for ``equidistant``. Only the point is undistorted, not the image
+    (``cv2.undistortPoints`` or ``cv2.fisheye.undistortPoints`` with ``P = camera_matrix``).
     """
     points = require_finite(np.asarray(image_point, dtype=float), 'image_point')
     matrix = require_finite(np.asarray(camera_matrix, dtype=float), 'camera_matrix')
     coefficients = require_finite(np.asarray(distortion, dtype=float).ravel(), 'distortion')
     if matrix.shape != (3, 3) or points.shape[-1] != 2:
         raise ValueError('camera_matrix must be 3x3 and image_point (..., 2)')
+    if distortion_model not in DISTORTION_MODELS:
+        raise ValueError(f'distortion model {distortion_model!r} is not one of '
+                         f'{", ".join(DISTORTION_MODELS)}')
     flat = points.reshape(-1, 1, 2)
-    ideal = cv2.undistortPoints(flat, matrix, coefficients, P=matrix)
+    if distortion_model == 'equidistant':
+        if coefficients.size != 4:
+            raise ValueError('the equidistant (fisheye) model has 4 coefficients k1 k2 k3 k4, '
+                             f'got {coefficients.size}')
+        ideal = cv2.fisheye.undistortPoints(flat, matrix, coefficients, P=matrix)
+    else:
+        ideal = cv2.undistortPoints(flat, matrix, coefficients, P=matrix)
     return ideal.reshape(points.shape)
 
 
@@ -100,13 +119,15 @@ class PointCorrection:
                  distortion: np.ndarray | None = None,
                  homography: np.ndarray | None = None,
                  camera_centre: np.ndarray | None = None,
-                 marker_height_m: float = 0.0, step_px: float = 5.0) -> None:
+                 marker_height_m: float = 0.0, step_px: float = 5.0,
+                 distortion_model: str = 'plumb_bob') -> None:
         if (camera_matrix is None) != (distortion is None):
             raise ValueError('camera_matrix and distortion must be given together')
         if marker_height_m != 0.0 and (homography is None or camera_centre is None):
             raise ValueError('a marker height needs the homography and the camera centre')
         self.camera_matrix = camera_matrix
         self.distortion = distortion
+        self.distortion_model = distortion_model
         self.homography = homography
         self.camera_centre = camera_centre
         self.marker_height_m = float(marker_height_m)
@@ -116,7 +137,8 @@ class PointCorrection:
         """Corrected image point(s) (px)."""
         points = np.asarray(image_point, dtype=float)
         if self.camera_matrix is not None:
-            points = undistort_image_point(points, self.camera_matrix, self.distortion)
+            points = undistort_image_point(points, self.camera_matrix, self.distortion,
+                                           self.distortion_model)
         if self.marker_height_m != 0.0:
             points = floor_image_point(points, self.homography, self.camera_centre,
                                        self.marker_height_m)

@@ -18,7 +18,7 @@ from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
 from visual_tracking.core.settings import setting
 from visual_tracking.vision.aruco import ArucoMarkerDetector
 from visual_tracking.vision.detection import ColourPatchDetector, ColourPatchParameters
-from visual_tracking.vision.geometry import PointCorrection
+from visual_tracking.vision.geometry import DISTORTION_MODELS, PointCorrection
 from visual_tracking.vision.hsv import Frame, HsvRange
 from visual_tracking.vision.patch import PatchGate
 from visual_tracking.vision.result import Detection, not_found
@@ -77,12 +77,16 @@ class PipelineConfig:
     motion_margin_px: float = setting(24.0, 'tracking window margin for motion between frames',
                                       'px', 0.0, 1e4)
     undistort: bool = setting(False, 'undistort detected points with camera_matrix and '
-                              'distortion')
+                              'distortion (or those of camera_info, which win)')
     camera_matrix: tuple[float, ...] = setting((1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0),
                                                'intrinsic matrix, row-major', 'px')
     distortion: tuple[float, ...] = setting(
         (0.0, 0.0, 0.0, 0.0, 0.0), 'OpenCV distortion coefficients k1 k2 p1 p2 k3 ...; '
-        f'count one of {_DISTORTION_LENGTHS}')
+        f'count one of {_DISTORTION_LENGTHS}; equidistant: k1 k2 k3 k4')
+    distortion_model: str = setting(
+        'plumb_bob', 'lens model of distortion, as sensor_msgs/CameraInfo names it: '
+        + ' | '.join(DISTORTION_MODELS) + ' (plumb_bob and rational_polynomial: '
+        "OpenCV's standard model; equidistant: its fisheye model)", choices=DISTORTION_MODELS)
     marker_height: float = setting(0.0, 'marker height above the floor; needs homography and '
                                    'camera_centre', 'm', 0.0, 10.0)
     camera_centre: tuple[float, float, float] = setting(
@@ -114,10 +118,11 @@ def _check_correction(config: PipelineConfig) -> None:
         if matrix.size != 9 or not np.all(np.isfinite(matrix)) or matrix[0] <= 0 or (
                 matrix[4] <= 0):
             raise ValueError('camera_matrix must be 9 finite values with fx, fy > 0')
-        if len(config.distortion) not in _DISTORTION_LENGTHS or not np.all(
+        lengths = (4,) if config.distortion_model == 'equidistant' else _DISTORTION_LENGTHS
+        if len(config.distortion) not in lengths or not np.all(
                 np.isfinite(config.distortion)):
-            raise ValueError(f'distortion must have {_DISTORTION_LENGTHS} finite values, got '
-                             f'{len(config.distortion)}')
+            raise ValueError(f'distortion must have {lengths} finite values for '
+                             f'{config.distortion_model}, got {len(config.distortion)}')
     if config.marker_height != 0.0:
         centre = np.asarray(config.camera_centre, dtype=float)
         if centre.size != 3 or not np.all(np.isfinite(centre)) or not (
@@ -165,7 +170,8 @@ class MarkerPipeline:
                 np.reshape(config.camera_matrix, (3, 3)) if config.undistort else None,
                 np.asarray(config.distortion, dtype=float) if config.undistort else None,
                 np.reshape(config.homography, (3, 3)),
-                np.asarray(config.camera_centre, dtype=float), config.marker_height)
+                np.asarray(config.camera_centre, dtype=float), config.marker_height,
+                distortion_model=config.distortion_model)
 
     def process(self, image: np.ndarray | Frame) -> Detection:
         """
