@@ -44,7 +44,7 @@ POSES = [(-1.0, 2.5, 0.0), (0.9, 0.2, 0.4)]  # far from the principal point
 
 
 def opencv_undistorted(points, model, coefficients):
-    """OpenCV's ideal pixels of distorted ``points`` (px), for the lens ``model``."""
+    """Return OpenCV's ideal pixels of distorted ``points`` (px), for the lens ``model``."""
     matrix = np.reshape(K, (3, 3))
     flat = np.asarray(points, dtype=float).reshape(-1, 1, 2)
     if model == 'equidistant':
@@ -66,7 +66,7 @@ def opencv_distorted(ideal, model, coefficients):
 
 
 def calibration_yaml(model, coefficients, width=640, height=480):
-    """A camera_calibration file as its cameracalibrator writes it."""
+    """Return a camera_calibration file as its cameracalibrator writes it."""
     rows = lambda values: ', '.join(f'{value!r}' for value in values)  # noqa: E731
     projection = [K[0], 0.0, K[2], 0.0, 0.0, K[4], K[5], 0.0, 0.0, 0.0, 1.0, 0.0]
     return (f'image_width: {width}\nimage_height: {height}\ncamera_name: ceiling\n'
@@ -166,7 +166,7 @@ def test_urls_other_than_files_are_refused_with_the_way_to_write_them(tmp_path):
 # --- through camera_node ----------------------------------------------------------------------
 
 def render(pose):
-    """A frame with the marker at ``pose`` and its true centroid (px)."""
+    """Return a frame with the marker at ``pose`` and its true centroid (px)."""
     frame = SceneRenderer(np.reshape(HOMOGRAPHY, (3, 3)), blur_sigma_px=0.7).render(
         pose, DiscMarker())
     return frame.image, frame.truth.patch_centroid_px
@@ -237,7 +237,8 @@ def test_camera_info_undistorts_the_marker_as_opencv_does(ros_session, model):
 
 def test_camera_info_is_beside_the_remapped_image_topic(ros_session):
     camera = ros_session.add(CameraNode(
-        context=ros_session.context, cli_args=['--ros-args', '-r', 'image_raw:=/ceiling/image_raw'],
+        context=ros_session.context,
+        cli_args=['--ros-args', '-r', 'image_raw:=/ceiling/image_raw'],
         parameter_overrides=[Parameter('homography', value=HOMOGRAPHY),
                              Parameter('undistort', value=True)]))
     infos = [item.topic_name for item in camera.subscriptions if item.msg_type is CameraInfo]
@@ -278,7 +279,7 @@ def test_an_unsupported_model_is_refused_counted_and_not_used(ros_session):
 
 @pytest.fixture
 def video(tmp_path):
-    """A 10 frame video of the marker moving along x, and each frame's true centroid."""
+    """Write a 10 frame video of the marker moving along x; return it and the centroids."""
     renderer = SceneRenderer(np.reshape(HOMOGRAPHY, (3, 3)), blur_sigma_px=0.7)
     path = tmp_path / 'run.avi'
     writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*'MJPG'), 30.0, (640, 480))

@@ -217,7 +217,7 @@ def test_own_capture_of_a_video_file(ros_session, tmp_path):
     before = node.get_clock().now().nanoseconds * 1e-9
     camera = ros_session.add(CameraNode(context=ros_session.context, parameter_overrides=[
         Parameter('source', value=str(path)), Parameter('capture_rate', value=30.0)]))
-    assert ros_session.spin_until(lambda: 'capture source ended' in camera.misses, timeout=10.0)
+    assert ros_session.spin_until(lambda: camera.source_ended, timeout=10.0)
     ros_session.spin_until(lambda: False, timeout=0.2)
     stamps = [stamp_to_seconds(pose.header.stamp) for pose in poses]
     assert len(poses) >= 8  # paced at 30 fps, a loaded machine may skip a frame or two

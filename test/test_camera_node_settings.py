@@ -5,7 +5,8 @@ The tables below were captured from ``CAMERA_PARAMETERS`` while it was still wri
 (each spec's name, ROS type, default, bounds, fixed length, read-only and requirement, and
 the descriptor that ``ros2 param describe`` shows): they are the node's contract. The live
 camera issue added ``image_transport``, ``floor_frame_id`` (and homography's use for
-``floor_pose``), the soccer rig issue ``robots``.
+``floor_pose``), the soccer rig issue ``robots``, the real rig issue usb_cam's capture
+settings, ``loop``, ``camera_info_url`` and ``distortion_model``.
 """
 
 import pytest
@@ -46,6 +47,13 @@ EXPECTED = {
     'camera_matrix': ('DOUBLE_ARRAY', [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0], None, None,
                       9, False, False),
     'distortion': ('DOUBLE_ARRAY', [0.0, 0.0, 0.0, 0.0, 0.0], None, None, None, False, False),
+    'distortion_model': ('STRING', 'plumb_bob', None, None, None, False, False),
+    'image_width': ('INTEGER', 0, 0, 100000, None, True, False),
+    'image_height': ('INTEGER', 0, 0, 100000, None, True, False),
+    'pixel_format': ('STRING', '', None, None, None, True, False),
+    'framerate': ('DOUBLE', 0.0, 0.0, 1000.0, None, True, False),
+    'loop': ('BOOL', False, None, None, None, True, False),
+    'camera_info_url': ('STRING', '', None, None, None, True, False),
     'marker_height': ('DOUBLE', 0.0, 0.0, 10.0, None, False, False),
     'homography': ('DOUBLE_ARRAY', [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], None, None, 9,
                    False, 'when marker_height > 0, or for floor_pose'),
@@ -81,6 +89,13 @@ DESCRIPTORS = {
     'undistort': (None, '', False),
     'camera_matrix': (None, 'exactly 9 values', False),
     'distortion': (None, '', False),
+    'distortion_model': (None, '', False),
+    'image_width': ((0, 100000), '', True),
+    'image_height': ((0, 100000), '', True),
+    'pixel_format': (None, '', True),
+    'framerate': ((0.0, 1000.0), '', True),
+    'loop': (None, '', True),
+    'camera_info_url': (None, '', True),
     'marker_height': ((0.0, 10.0), '', False),
     'homography': (None, 'required when marker_height > 0, or for floor_pose; exactly 9 values',
                    False),

@@ -8,7 +8,8 @@ import cv2
 import numpy as np
 import pytest
 
-from visual_tracking.vision.capture import (capture_source, CaptureError, LatestFrameCapture,
+from visual_tracking.vision.capture import (capture_source, CaptureError, CaptureFormat,
+                                            CaptureRequest, fourcc_text, LatestFrameCapture,
                                             MAX_BUFFER_AGE_S)
 
 #: Frames in the test video; frame i is uniformly grey at 8 i (MJPG keeps that within ~2).
@@ -67,11 +68,16 @@ class Wrapped:
 
 
 class FakeCamera:
-    """Stands in for a V4L2 capture: ``frames`` grabs, buffer times ``buffer_age`` s old."""
+    """
+    Stands in for a V4L2 capture: ``frames`` grabs, buffer times ``buffer_age`` s old.
+
+    Its properties are what it was set to, as far as it ``can`` (property -> the value it
+    really takes for the one asked): ``set`` says True either way, as OpenCV's V4L2 does.
+    """
 
     def __init__(self, frames: int = 5, buffer_age: float = 0.040,
                  position_ms=lambda buffer_time: 1000.0 * buffer_time, opened: bool = True,
-                 fail: bool = False) -> None:
+                 fail: bool = False, can=None, properties=None) -> None:
         self.left = frames
         self.buffer_age = buffer_age
         self.position_ms = position_ms
@@ -79,6 +85,8 @@ class FakeCamera:
         self.fail = fail
         self.buffer_times = []
         self.settings = {}
+        self.can = can or {}
+        self.properties = dict(properties or {})
         self.sources = []
         self.released = 0
 
@@ -95,6 +103,7 @@ class FakeCamera:
 
     def set(self, prop, value):  # noqa: A003 (OpenCV's name)
         self.settings[prop] = value
+        self.properties[prop] = self.can.get(prop, lambda asked: asked)(value)
         return True
 
     def grab(self):
@@ -105,7 +114,8 @@ class FakeCamera:
         return True
 
     def get(self, prop):
-        assert prop == cv2.CAP_PROP_POS_MSEC
+        if prop != cv2.CAP_PROP_POS_MSEC:
+            return float(self.properties.get(prop, 0.0))
         return self.position_ms(self.buffer_times[-1])
 
     def retrieve(self):
@@ -316,3 +326,108 @@ def test_latest_before_start_is_an_error(video):
     with pytest.raises(RuntimeError, match='start'):
         capture.latest(0.0)
     capture.stop()
+
+
+#: A camera of 1280 x 720 at most, YUYV or MJPG, 30 Hz at most (what a cheap webcam does).
+WEBCAM = {cv2.CAP_PROP_FRAME_WIDTH: lambda asked: min(asked, 1280),
+          cv2.CAP_PROP_FRAME_HEIGHT: lambda asked: min(asked, 720),
+          cv2.CAP_PROP_FOURCC: lambda asked: asked if fourcc_text(asked) in ('YUYV', 'MJPG')
+          else cv2.VideoWriter_fourcc(*'YUYV'),
+          cv2.CAP_PROP_FPS: lambda asked: min(asked, 30.0)}
+#: What it delivers unasked.
+WEBCAM_DEFAULTS = {cv2.CAP_PROP_FRAME_WIDTH: 640, cv2.CAP_PROP_FRAME_HEIGHT: 480,
+                   cv2.CAP_PROP_FOURCC: cv2.VideoWriter_fourcc(*'YUYV'), cv2.CAP_PROP_FPS: 30}
+
+
+def webcam():
+    return FakeCamera(can=WEBCAM, properties=WEBCAM_DEFAULTS)
+
+
+def test_what_is_asked_is_set_format_first_and_what_is_delivered_read_back():
+    camera = webcam()
+    capture = LatestFrameCapture(0, time.monotonic, open_capture=camera, request=CaptureRequest(
+        image_width=1280, image_height=720, pixel_format='mjpeg', framerate=25.0))
+    asked = [prop for prop in camera.settings if prop != cv2.CAP_PROP_BUFFERSIZE]
+    # V4L2 lists sizes and rates per pixel format: the format is set before them.
+    assert asked == [cv2.CAP_PROP_FOURCC, cv2.CAP_PROP_FRAME_WIDTH, cv2.CAP_PROP_FRAME_HEIGHT,
+                     cv2.CAP_PROP_FPS]
+    assert fourcc_text(camera.settings[cv2.CAP_PROP_FOURCC]) == 'MJPG'  # usb_cam's mjpeg
+    assert capture.delivered == CaptureFormat(1280, 720, 'MJPG', 25.0)
+    assert capture.differences() == []
+
+
+def test_what_the_camera_cannot_do_is_said_not_silently_kept():
+    capture = LatestFrameCapture(0, time.monotonic, open_capture=webcam(), request=CaptureRequest(
+        image_width=1920, image_height=1080, pixel_format='uyvy', framerate=60.0))
+    assert capture.delivered == CaptureFormat(1280, 720, 'YUYV', 30.0)
+    assert capture.differences() == [
+        'image_width 1920 asked, 1280 delivered', 'image_height 1080 asked, 720 delivered',
+        'pixel_format uyvy (UYVY) asked, YUYV delivered', 'framerate 60 Hz asked, 30 Hz delivered']
+
+
+def test_nothing_asked_leaves_the_camera_as_it_is():
+    camera = webcam()
+    capture = LatestFrameCapture(0, time.monotonic, open_capture=camera)
+    assert list(camera.settings) == [cv2.CAP_PROP_BUFFERSIZE]
+    assert capture.delivered == CaptureFormat(640, 480, 'YUYV', 30.0)
+    assert capture.differences() == []
+
+
+def test_an_unknown_pixel_format_is_refused_with_usb_cams_names():
+    with pytest.raises(ValueError, match='pixel_format must be one of yuyv, .*mjpeg'):
+        CaptureRequest(pixel_format='h265')
+
+
+def test_a_video_file_reports_its_own_size_and_a_size_asked_of_it_differs(video):
+    capture = LatestFrameCapture(video, time.monotonic, request=CaptureRequest(
+        image_width=640, image_height=480))
+    assert (capture.delivered.width, capture.delivered.height) == (WIDTH, HEIGHT)
+    assert capture.delivered.fourcc == 'MJPG'
+    assert capture.differences()[:2] == [f'image_width 640 asked, {WIDTH} delivered',
+                                         f'image_height 480 asked, {HEIGHT} delivered']
+    capture.stop()
+
+
+def test_loop_starts_a_file_over_at_its_end(video):
+    with LatestFrameCapture(video, time.monotonic, loop=True) as capture:
+        frames = []
+        while len(frames) < 2 * FRAMES + 5:
+            frame = capture.latest(PATIENCE_S)
+            assert frame is not None, 'the looping capture ended'
+            frames.append(frame)
+            if capture.counts()['loops'] >= 2:
+                break
+        assert not capture.finished
+        assert capture.counts()['loops'] >= 2
+    sequences = [frame.sequence for frame in frames]
+    assert sequences == sorted(set(sequences))  # numbering goes on across the loops
+    indices = [frame_index(frame.image) for frame in frames]
+    # The file's frames again from its first: the index falls back once per loop.
+    assert sum(later < earlier for earlier, later in zip(indices, indices[1:])) >= 1
+    assert all(index == sequence % FRAMES for index, sequence in zip(indices, sequences))
+
+
+def test_loop_is_refused_for_a_camera_and_an_empty_file_still_ends(tmp_path):
+    with pytest.raises(ValueError, match='loop starts a video file over'):
+        LatestFrameCapture(0, time.monotonic, open_capture=FakeCamera(), loop=True)
+    path = str(tmp_path / 'short.avi')
+    writer = cv2.VideoWriter(path, cv2.VideoWriter_fourcc(*'MJPG'), 30.0, (WIDTH, HEIGHT))
+    writer.write(np.zeros((HEIGHT, WIDTH, 3), np.uint8))
+    writer.release()
+
+    class EmptyAfterRewind(Wrapped):
+        """A file whose rewind gives nothing: looping must not spin for ever."""
+
+        rewound = False
+
+        def set(self, prop, value):  # noqa: A003 (OpenCV's name)
+            self.rewound |= prop == cv2.CAP_PROP_POS_FRAMES
+            return self.capture.set(prop, value)
+
+        def grab(self):
+            return not self.rewound and self.capture.grab()
+
+    with LatestFrameCapture(path, time.monotonic, loop=True,
+                            open_capture=EmptyAfterRewind) as capture:
+        wait_until(lambda: capture.finished)
+        assert capture.counts()['loops'] == 0

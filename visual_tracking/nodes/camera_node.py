@@ -105,7 +105,7 @@ CAMERA_PARAMETERS = [
     ParameterSpec('capture_rate', 30.0, 'frames per second read from an OpenCV source (a '
                   'video file is paced to it; a camera delivers its own rate: see framerate)',
                   0.1, 1000.0, read_only=True),
-    ParameterSpec('image_width', 0, "own capture: frame width (px) asked of the camera, as "
+    ParameterSpec('image_width', 0, 'own capture: frame width (px) asked of the camera, as '
                   "usb_cam's image_width (CAP_PROP_FRAME_WIDTH); 0: the camera's own", 0,
                   100000, read_only=True),
     ParameterSpec('image_height', 0, 'own capture: frame height (px) asked of the camera, as '
@@ -418,7 +418,7 @@ class CameraNode(HealthyNode):
         self.status_publisher.publish(array)
 
     def _camera_values(self) -> list[KeyValue]:
-        """What the camera delivers and which intrinsics undistort, for ``~/status``."""
+        """Return what the camera delivers and which intrinsics undistort, for ``~/status``."""
         values = [KeyValue(key='intrinsics', value=(
             'camera_info' if self.camera_info is not None else 'parameters'))]
         values += [KeyValue(key=f'camera_info refused: {reason}', value=str(count))

@@ -18,9 +18,8 @@ import math
 from typing import Any, Mapping, Sequence
 from urllib.parse import unquote
 
-import yaml
-
 from visual_tracking.vision.geometry import DISTORTION_MODELS
+import yaml
 
 #: How many coefficients each model has in a CameraInfo (image_geometry's convention);
 #: plumb_bob may also have none (a camera without distortion) or 4 (no k3).

@@ -30,10 +30,10 @@ cannot do, so :meth:`CaptureRequest.differences` says what was asked and not del
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 import os
 import threading
 import time
-from dataclasses import dataclass
 from typing import Any, Callable, NamedTuple, Optional, Union
 
 import cv2
@@ -88,7 +88,7 @@ class CaptureRequest:
     def __post_init__(self) -> None:
         if self.pixel_format and self.pixel_format not in PIXEL_FORMATS:
             raise ValueError(f'pixel_format must be one of {", ".join(PIXEL_FORMATS)} (or '
-                             f'empty: the camera\'s own), got {self.pixel_format!r}')
+                             f"empty: the camera's own), got {self.pixel_format!r}")
 
     @property
     def asked(self) -> CaptureFormat:
@@ -155,8 +155,9 @@ class LatestFrameCapture:
 
     ``loop`` starts a video file over at its end (``CAP_PROP_POS_FRAMES`` 0; counted in
     ``loops``); it is refused for a source that is not a file. Otherwise a source whose
-    ``grab()`` fails (the end of a file, a camera unplugged) ends the thread: :attr:`finished` becomes True and, once its last frame was taken,
-    :meth:`latest` returns None. An exception in the thread also finishes it and is
+    ``grab()`` fails (the end of a file, a camera unplugged) ends the thread:
+    :attr:`finished` becomes True and, once its last frame was taken, :meth:`latest`
+    returns None. An exception in the thread also finishes it and is
     re-raised by every :meth:`latest` as :class:`CaptureError`.
     """
 
