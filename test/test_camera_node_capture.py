@@ -51,9 +51,11 @@ def test_the_end_of_a_file_is_one_state_not_a_warning_per_second(ros_session, vi
     camera, statuses = camera_with(ros_session, Parameter('source', value=video),
                                    Parameter('capture_rate', value=100.0))
     assert ros_session.spin_until(lambda: camera.source_ended, timeout=5.0)
-    assert ros_session.spin_until(lambda: len(statuses) >= 3, timeout=5.0)
-    last = statuses[-1]
-    assert (last.level, last.message) == (DiagnosticStatus.OK, 'source ended')
+    # Once the last second holds no frame, the status says why, and at OK: a file ends.
+    assert ros_session.spin_until(lambda: statuses and statuses[-1].message == 'source ended',
+                                  timeout=5.0)
+    assert statuses[-1].level == DiagnosticStatus.OK
+    assert all(status.message != 'no frames' for status in statuses)
     assert not any('ended' in reason for reason in camera.misses)
 
 

@@ -365,6 +365,13 @@ def test_what_the_camera_cannot_do_is_said_not_silently_kept():
         'pixel_format uyvy (UYVY) asked, YUYV delivered', 'framerate 60 Hz asked, 30 Hz delivered']
 
 
+def test_a_frame_rate_the_capture_does_not_report_is_said_to_be_unconfirmed():
+    camera = FakeCamera(can={cv2.CAP_PROP_FPS: lambda asked: 0.0})
+    capture = LatestFrameCapture(0, time.monotonic, open_capture=camera,
+                                 request=CaptureRequest(framerate=30.0))
+    assert capture.differences() == ['framerate 30 Hz asked, not reported by the capture']
+
+
 def test_nothing_asked_leaves_the_camera_as_it_is():
     camera = webcam()
     capture = LatestFrameCapture(0, time.monotonic, open_capture=camera)
@@ -389,22 +396,33 @@ def test_a_video_file_reports_its_own_size_and_a_size_asked_of_it_differs(video)
 
 
 def test_loop_starts_a_file_over_at_its_end(video):
-    with LatestFrameCapture(video, time.monotonic, loop=True) as capture:
+    gate = threading.Semaphore(0)
+
+    class OneFrameAtATime(Wrapped):
+        """Each frame grabbed waits to be let through: the consumer sees every one."""
+
+        def grab(self):
+            grabbed = self.capture.grab()
+            if grabbed:  # the failing grab at the end goes on to the rewind at once
+                assert gate.acquire(timeout=PATIENCE_S)
+            return grabbed
+
+    capture = LatestFrameCapture(video, time.monotonic, loop=True, open_capture=OneFrameAtATime)
+    capture.start()
+    try:
         frames = []
-        while len(frames) < 2 * FRAMES + 5:
-            frame = capture.latest(PATIENCE_S)
-            assert frame is not None, 'the looping capture ended'
-            frames.append(frame)
-            if capture.counts()['loops'] >= 2:
-                break
+        for _ in range(2 * FRAMES + 3):
+            gate.release()
+            frames.append(capture.latest(PATIENCE_S))
         assert not capture.finished
-        assert capture.counts()['loops'] >= 2
-    sequences = [frame.sequence for frame in frames]
-    assert sequences == sorted(set(sequences))  # numbering goes on across the loops
-    indices = [frame_index(frame.image) for frame in frames]
-    # The file's frames again from its first: the index falls back once per loop.
-    assert sum(later < earlier for earlier, later in zip(indices, indices[1:])) >= 1
-    assert all(index == sequence % FRAMES for index, sequence in zip(indices, sequences))
+        assert capture.counts()['loops'] == 2
+    finally:
+        gate.release(FRAMES)
+        capture.stop()
+    # The numbering goes on across the loops; the pictures start again from the first.
+    assert [frame.sequence for frame in frames] == list(range(2 * FRAMES + 3))
+    assert [frame_index(frame.image) for frame in frames] == [
+        number % FRAMES for number in range(2 * FRAMES + 3)]
 
 
 def test_loop_is_refused_for_a_camera_and_an_empty_file_still_ends(tmp_path):

@@ -270,7 +270,10 @@ class CameraNode(HealthyNode):
         if reason not in self.camera_info_refusals:
             kept = ('the previous camera_info' if self.camera_info is not None
                     else 'camera_matrix/distortion')
-            self.get_logger().error(f'camera_info refused: {reason}; undistorting with {kept}')
+            # Without undistort the intrinsics change no measurement: no fault to report.
+            log = self.get_logger().error if self.parameters['undistort'] else (
+                self.get_logger().info)
+            log(f'camera_info refused: {reason}; undistorting with {kept}')
         self.camera_info_refusals[reason] = self.camera_info_refusals.get(reason, 0) + 1
 
     def _log_camera_info(self) -> None:

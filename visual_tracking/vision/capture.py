@@ -107,7 +107,11 @@ class CaptureRequest:
         if asked.fourcc and asked.fourcc != delivered.fourcc:
             found.append(f'pixel_format {self.pixel_format} ({asked.fourcc.strip()}) asked, '
                          f'{delivered.fourcc.strip() or "unknown"} delivered')
-        if asked.framerate and abs(asked.framerate - delivered.framerate) > FRAMERATE_TOLERANCE:
+        if asked.framerate and not delivered.framerate:
+            # Some backends cannot tell (0): not a refusal, but not a confirmation either.
+            found.append(f'framerate {asked.framerate:g} Hz asked, not reported by the capture')
+        elif asked.framerate and abs(asked.framerate - delivered.framerate) > (
+                FRAMERATE_TOLERANCE):
             found.append(f'framerate {asked.framerate:g} Hz asked, {delivered.framerate:g} Hz '
                          'delivered')
         return found
