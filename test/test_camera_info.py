@@ -277,6 +277,22 @@ def test_an_unsupported_model_is_refused_counted_and_not_used(ros_session):
     assert values['intrinsics'] == 'parameters'
 
 
+def test_frames_of_another_size_than_the_calibration_are_counted(ros_session):
+    camera = undistorting_camera(ros_session)
+    probe = Probe(ros_session)
+    hd = camera_info('plumb_bob', LENSES['plumb_bob'])
+    hd.width, hd.height = 1280, 720
+    probe.send_info(hd, camera, lambda node: node.camera_info is not None)
+    image, _ = render(POSES[0])  # 640 x 480
+    probe.pose_of(image)
+    assert camera.calibrated_size_mismatches >= 1
+
+    def reported():
+        return bool(probe.status) and 'frames not of the calibrated size' in {
+            item.key for item in probe.status[-1].status[0].values}
+    assert ros_session.spin_until(reported, timeout=3.0)
+
+
 @pytest.fixture
 def video(tmp_path):
     """Write a 10 frame video of the marker moving along x; return it and the centroids."""

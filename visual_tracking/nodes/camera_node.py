@@ -156,6 +156,8 @@ class CameraNode(HealthyNode):
         self.camera_info: Optional[CameraIntrinsics] = None
         #: Each reason a camera_info was refused, with how many were.
         self.camera_info_refusals: dict[str, int] = {}
+        #: Frames undistorted with a camera_info calibrated for another image size.
+        self.calibrated_size_mismatches = 0
         # The robots' names say which N.* parameters there are: declared first, read-only.
         self.robots = list(declare(self, [ROBOTS], complete=False)['robots'])
         shared = [spec for spec in CAMERA_PARAMETERS if spec is not ROBOTS]
@@ -227,13 +229,6 @@ class CameraNode(HealthyNode):
         for difference in capture.differences():
             self.get_logger().warning(f'capture {source!r}: {difference} (OpenCV keeps what '
                                       'a camera cannot do without saying so)')
-        size = (delivered.width, delivered.height)
-        if self.camera_info is not None and self.camera_info.width and size != (
-                self.camera_info.width, self.camera_info.height):
-            self.get_logger().warning(
-                f'camera_info_url is calibrated for {self.camera_info.width}x'
-                f'{self.camera_info.height} px, the capture delivers {size[0]}x{size[1]}: its '
-                'K does not fit these frames')
         return capture
 
     def _camera_info_topic(self) -> str:
@@ -359,6 +354,7 @@ class CameraNode(HealthyNode):
     def process_frame(self, image: np.ndarray, stamp: Time) -> None:
         """Detect the markers in a BGR frame captured at ``stamp`` and publish their poses."""
         self.frames += 1
+        self._check_calibrated_size(image)
         started = time.perf_counter()
         detections = self._detect(image)
         processing = time.perf_counter() - started
@@ -372,6 +368,22 @@ class CameraNode(HealthyNode):
                                 detections.items()})
         if self.parameters['publish_debug_image']:
             self._publish_debug(image, detections, stamp)
+
+    def _check_calibrated_size(self, image: np.ndarray) -> None:
+        """Count and say when frames are not the size the undistorting camera_info is for."""
+        info = self.camera_info
+        if info is None or not info.width or not self.parameters['undistort']:
+            return
+        height, width = image.shape[:2]
+        if (width, height) == (info.width, info.height):
+            return
+        # A warning, not a refusal: the driver's mode may be right and the calibration old.
+        self.calibrated_size_mismatches += 1
+        self.get_logger().warning(
+            f'frames are {width}x{height} px, camera_info is calibrated for {info.width}x'
+            f'{info.height}: its K does not fit them and the points are undistorted wrongly; '
+            'calibrate this mode or ask the camera for the calibrated size',
+            throttle_duration_sec=10.0)
 
     def _detect(self, image: np.ndarray) -> dict[str, Detection]:
         """Each robot's detection, by topic prefix (``''`` for the single robot)."""
@@ -426,6 +438,9 @@ class CameraNode(HealthyNode):
             'camera_info' if self.camera_info is not None else 'parameters'))]
         values += [KeyValue(key=f'camera_info refused: {reason}', value=str(count))
                    for reason, count in sorted(self.camera_info_refusals.items())]
+        if self.calibrated_size_mismatches:
+            values.append(KeyValue(key='frames not of the calibrated size',
+                                   value=str(self.calibrated_size_mismatches)))
         if self.capture is None:
             return values
         delivered = self.capture.delivered
