@@ -65,6 +65,12 @@ def quiet(node):
     return node
 
 
+def release(node):
+    """Destroy ``node``, its logger back at the default level: loggers outlive their nodes."""
+    node.get_logger().set_level(rclpy.logging.LoggingSeverity.UNSET)
+    node.destroy_node()
+
+
 class SimulatedClock:
     """Drives a node's ROS clock (use_sim_time) from the test."""
 
@@ -102,7 +108,7 @@ def controller(context):
     recorder = Recorder(node.command_publisher)
     state = {'command': (0.0, 0.0)}
     yield node, clock, recorder, state
-    node.destroy_node()
+    release(node)
 
 
 @pytest.fixture(scope='module')
@@ -111,7 +117,7 @@ def camera(context):
     node = quiet(CameraNode(context=context, cli_args=RIG))
     recorder = Recorder(node.marker_publishers[''])
     yield node, recorder
-    node.destroy_node()
+    release(node)
 
 
 @pytest.fixture(scope='module')
@@ -121,7 +127,7 @@ def sim_robot(context):
         Parameter('real_time_factor', value=0.0), Parameter('publish_image', value=False),
         Parameter('publish_marker_pose', value=True)]))
     yield node
-    node.destroy_node()
+    release(node)
 
 
 @pytest.fixture(scope='module')
@@ -129,7 +135,7 @@ def trajectory(context):
     """Return the rig's trajectory node."""
     node = quiet(TrajectoryNode(context=context, cli_args=RIG))
     yield node
-    node.destroy_node()
+    release(node)
 
 
 _VALID_REFERENCE = []
@@ -493,12 +499,18 @@ def parameter_changes(specs):
         lambda spec: st.tuples(st.just(spec), st.one_of(generic_values, typed_values(spec))))
 
 
-def _same_type(spec, value) -> bool:
+#: What a float parameter also takes, as people write YAML: 1 for 1.0 (issue: real rig).
+_WIDENED = {(Parameter.Type.INTEGER, Parameter.Type.DOUBLE),
+            (Parameter.Type.INTEGER_ARRAY, Parameter.Type.DOUBLE_ARRAY)}
+
+
+def _same_type(spec, value, widened: bool = True) -> bool:
     try:
-        return (Parameter.Type.from_parameter_value(value) ==
-                Parameter.Type.from_parameter_value(spec.default))
+        given = Parameter.Type.from_parameter_value(value)
+        declared = Parameter.Type.from_parameter_value(spec.default)
     except TypeError:
         return False
+    return given == declared or (widened and (given, declared) in _WIDENED)
 
 
 def out_of_range(spec, value) -> bool:
@@ -542,7 +554,9 @@ def fuzz_parameter(node, specs, spec, value):
         assert node.get_parameter(spec.name).value == before[spec.name]
     for other in specs:
         current = node.get_parameter(other.name).value
-        assert _same_type(other, current) and not out_of_range(other, current), other.name
+        # Stored as declared: an integer given for a float is kept as that float.
+        assert _same_type(other, current, widened=False) and not out_of_range(other, current), (
+            other.name)
         assert other.reason_to_refuse(current) is None, other.name
     return result
 
