@@ -88,4 +88,5 @@ controller_node:
     max_consecutive_outliers: 3           # a consistent run of this many re-anchors the estimate
     reanchor_residual: 8.0                # px: how straight that run must be
     max_heading_variance: 0.1             # rad^2: marker headings up to this are used
-    publish_twist_stamped: false          # true for ros2_control's diff_drive_controller
+    # cmd_vel is TwistStamped, as diff_drive_controller takes it; for a base that takes
+    # Twist, start with -p cmd_vel_stamped:=false (this section leaves it unset for that)

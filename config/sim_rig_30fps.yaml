@@ -99,4 +99,3 @@ controller_node:
     max_consecutive_outliers: 3           # a consistent run of this many re-anchors the estimate
     reanchor_residual: 8.0                # px: how straight that run must be
     max_heading_variance: 0.1             # rad^2: marker headings up to this are used
-    publish_twist_stamped: false

@@ -105,7 +105,6 @@ camera_node:
     max_consecutive_outliers: 3
     reanchor_residual: 8.0                   # px
     max_heading_variance: 0.1                # rad^2
-    publish_twist_stamped: false
 
 /r2/controller_node:
   ros__parameters:
@@ -130,7 +129,6 @@ camera_node:
     max_consecutive_outliers: 3
     reanchor_residual: 8.0
     max_heading_variance: 0.1
-    publish_twist_stamped: false
 
 /r3/controller_node:
   ros__parameters:
@@ -155,4 +153,3 @@ camera_node:
     max_consecutive_outliers: 3
     reanchor_residual: 8.0
     max_heading_variance: 0.1
-    publish_twist_stamped: false

@@ -11,8 +11,8 @@ robot's base takes ``cmd_vel_topic``.
 
     ros2 launch visual_tracking real_rig.launch.py params_file:=/path/to/my_rig.yaml
 
-and with a camera driver and ros2_control's diff_drive_controller (``source: topic`` and
-``publish_twist_stamped: true`` in the file), add
+and with a camera driver and ros2_control's diff_drive_controller (``source: topic`` in the
+file; the commands are TwistStamped, as diff_drive_controller takes them), add
 ``image_topic:=/camera/image_raw cmd_vel_topic:=/diff_drive_controller/cmd_vel``.
 """
 

@@ -7,7 +7,7 @@ measurement; the watchdog timer must still stop the robot when measurements ceas
 mode on the same rig is the comparison.
 """
 
-from geometry_msgs.msg import PointStamped, Twist
+from geometry_msgs.msg import PointStamped, TwistStamped
 import numpy as np
 import pytest
 import rclpy
@@ -38,7 +38,7 @@ def rig(request, ros_session):
     probe = session.add(rclpy.create_node('probe', context=session.context))
     probe.events = []
     probe.truth = []
-    probe.create_subscription(Twist, 'cmd_vel', lambda _: probe.events.append('command'), 10)
+    probe.create_subscription(TwistStamped, 'cmd_vel', lambda _: probe.events.append('command'), 10)
     probe.create_subscription(PointStamped, 'ground_truth_image', lambda m: probe.truth.append(
         (stamp_to_seconds(m.header.stamp), m.point.x, m.point.y)), 50)
     return session, simulator, trajectory, controller, probe

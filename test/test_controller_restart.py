@@ -19,7 +19,7 @@ import subprocess
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PointStamped, Twist
+from geometry_msgs.msg import PointStamped, TwistStamped
 from nav_msgs.msg import Path as PathMessage
 import numpy as np
 import pytest
@@ -60,8 +60,8 @@ def make_probe(context):
     probe.reference = None
     probe.create_subscription(PointStamped, 'ground_truth_image', lambda m: probe.truth.append(
         (stamp_to_seconds(m.header.stamp), m.point.x, m.point.y)), 50)
-    probe.create_subscription(Twist, 'cmd_vel', lambda m: probe.commands.append(
-        (time.monotonic(), m.linear.x, m.angular.z)), 50)
+    probe.create_subscription(TwistStamped, 'cmd_vel', lambda m: probe.commands.append(
+        (time.monotonic(), m.twist.linear.x, m.twist.angular.z)), 50)
 
     def on_status(message):
         for status in message.status:

@@ -173,8 +173,8 @@ def tick_and_check(node, clock, recorder, state, now: float):
     assert len(new) <= 1
     previous = state['command']
     if new:
-        twist = new[0]
-        assert isinstance(twist, Twist)
+        assert isinstance(new[0], TwistStamped)
+        twist = new[0].twist
         command = (twist.linear.x, twist.angular.z)
         assert (twist.linear.y, twist.linear.z, twist.angular.x, twist.angular.y) == (0, 0, 0, 0)
     else:
@@ -239,7 +239,7 @@ def test_controller_marker_and_tick_publish_only_safe_commands(controller, resta
 def test_controller_fuzz_exercised_tracking(controller):
     """The fuzz above really drove the robot (the checks were not vacuous)."""
     node, clock, recorder, state = controller
-    speeds = [abs(message.linear.x) for message in recorder.messages]
+    speeds = [abs(message.twist.linear.x) for message in recorder.messages]
     assert len(speeds) > 1000 and max(speeds) > 0.1
     assert node.supervisor.counters.dropped['non_finite'] > 100
 

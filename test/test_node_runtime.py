@@ -15,7 +15,7 @@ import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import PoseWithCovarianceStamped, Twist
+from geometry_msgs.msg import PoseWithCovarianceStamped, TwistStamped
 import pytest
 import rclpy
 from rclpy.parameter import Parameter
@@ -91,7 +91,8 @@ def test_a_failing_control_step_stops_the_robot_and_the_node_keeps_running(
         parameter_overrides=[Parameter('use_sim_time', value=False)]))
     probe, statuses = _statuses(ros_session, 'controller_node')
     commands = []
-    probe.create_subscription(Twist, 'cmd_vel', commands.append, 10)
+    probe.create_subscription(TwistStamped, 'cmd_vel', lambda message: commands.append(
+        message.twist), 10)
     ticks = []
 
     def tick(now):

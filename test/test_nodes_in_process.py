@@ -7,7 +7,7 @@ simulated time: 27 s of trajectory take a few seconds, whatever the machine's lo
 
 import math
 
-from geometry_msgs.msg import PointStamped, Twist
+from geometry_msgs.msg import PointStamped, TwistStamped
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
@@ -40,7 +40,8 @@ def session_probe(session):
     probe = rclpy.create_node('probe', context=session.context)
     probe.commands, probe.truth = [], []
     probe.create_subscription(
-        Twist, 'cmd_vel', lambda m: probe.commands.append((m.linear.x, m.angular.z)), 10)
+        TwistStamped, 'cmd_vel',
+        lambda m: probe.commands.append((m.twist.linear.x, m.twist.angular.z)), 10)
     probe.create_subscription(PointStamped, 'ground_truth_image', lambda m: probe.truth.append(
         (stamp_to_seconds(m.header.stamp), m.point.x, m.point.y)), 50)
     return probe

@@ -6,7 +6,7 @@ In one process: the node owns the clock and is stepped by the test. Each robot h
 rendered into the one ``image_raw``.
 """
 
-from geometry_msgs.msg import PointStamped, PoseStamped, PoseWithCovarianceStamped, Twist
+from geometry_msgs.msg import PointStamped, PoseStamped, PoseWithCovarianceStamped, TwistStamped
 import numpy as np
 import pytest
 import rclpy
@@ -59,7 +59,7 @@ def team(ros_session):
         probe.create_subscription(PoseWithCovarianceStamped, f'{name}/marker_pose',
                                   lambda m, name=name: probe.markers[name].append(m), 50)
     probe.create_subscription(Image, 'image_raw', probe.images.append, qos_profile_sensor_data)
-    probe.command = probe.create_publisher(Twist, 'r1/cmd_vel', 10)
+    probe.command = probe.create_publisher(TwistStamped, 'r1/cmd_vel', 10)
     return session, simulator, probe
 
 
@@ -82,9 +82,10 @@ def test_each_robot_has_its_own_topics_and_one_image(team):
 
 def test_r1_cmd_vel_moves_only_r1(team):
     session, simulator, probe = team
-    twist = Twist()
-    twist.linear.x, twist.angular.z = 0.2, 0.5
-    probe.command.publish(twist)
+    command = TwistStamped()
+    command.header.stamp = probe.get_clock().now().to_msg()
+    command.twist.linear.x, command.twist.angular.z = 0.2, 0.5
+    probe.command.publish(command)
     assert session.spin_until(lambda: simulator.rig.robots[0].command == (0.2, 0.5))
     commanded = simulator.sim_time
     # Less than cmd_timeout (0.5 s): r1 drives the whole time.

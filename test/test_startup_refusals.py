@@ -162,14 +162,14 @@ def test_the_file_loaded_is_logged_at_start_and_on_a_change(ros_session, tmp_pat
 # --- item 5: a -p value that a section overrides -------------------------------------------
 
 def test_a_p_value_that_the_nodes_section_overrides_is_warned_about(ros_session):
-    arguments = ['--ros-args', '--params-file', SIM_RIG, '-p', 'publish_twist_stamped:=true']
+    arguments = ['--ros-args', '--params-file', SIM_RIG, '-p', 'max_heading_variance:=0.5']
     node = ros_session.add(ControllerNode(context=ros_session.context, cli_args=arguments))
     warnings = check_node_parameters(node, None, arguments)
-    assert node.get_parameter('publish_twist_stamped').value is False
+    assert node.get_parameter('max_heading_variance').value == 0.1
     assert len(warnings) == 1
-    assert warnings[0].startswith('-p publish_twist_stamped:=true is overridden: '
-                                  'publish_twist_stamped is False, set by section '
-                                  f"'controller_node:' of {SIM_RIG}, not True")
+    assert warnings[0].startswith('-p max_heading_variance:=0.5 is overridden: '
+                                  'max_heading_variance is 0.1, set by section '
+                                  f"'controller_node:' of {SIM_RIG}, not 0.5")
     assert "a -p value counts as a '/**' value" in warnings[0]
 
 

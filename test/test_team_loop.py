@@ -7,7 +7,7 @@ trajectory_node and a controller_node in namespace ``/rN``. The simulated rig ow
 and is stepped by the test; a few simulated seconds of each robot's lap are judged.
 """
 
-from geometry_msgs.msg import PointStamped, Twist
+from geometry_msgs.msg import PointStamped, TwistStamped
 import numpy as np
 import pytest
 import rclpy
@@ -76,8 +76,8 @@ def team(ros_session):
             lambda m, name=name: probe.truth[name].append(
                 (stamp_to_seconds(m.header.stamp), m.point.x, m.point.y)), 50)
         probe.create_subscription(
-            Twist, f'{name}/cmd_vel',
-            lambda m, name=name: probe.commands[name].append((m.linear.x, m.angular.z)), 10)
+            TwistStamped, f'{name}/cmd_vel', lambda m, name=name: probe.commands[name].append(
+                (m.twist.linear.x, m.twist.angular.z)), 10)
     return session, simulator, camera, robots, probe
 
 

@@ -19,7 +19,7 @@ from visual_tracking.nodes.unknown_parameters import (check_node_parameters,
                                                       section_matches)
 
 CONTROLLER = ['sample_time', 'horizon', 'measurement_variance', 'max_linear_velocity',
-              'use_sim_time']
+              'use_sim_time', 'cmd_vel_stamped']
 
 #: Where the console scripts are: next to this interpreter (pip install into the venv).
 BIN = Path(sys.executable).parent
@@ -96,6 +96,25 @@ def test_a_key_in_both_a_shared_and_the_own_section_is_an_error(tmp_path):
     assert "section 'controller_node:'" in errors[0]
 
 
+def test_a_renamed_parameter_is_an_error_with_its_new_name_in_any_section(tmp_path):
+    path = write(tmp_path, 'controller_node:\n  ros__parameters:\n'
+                           '    publish_twist_stamped: true\n'
+                           '/**:\n  ros__parameters:\n    publish_twist_stamped: true\n')
+    errors, warnings = find_unknown_parameters('/controller_node', CONTROLLER,
+                                               ['publish_twist_stamped'], [path])
+    assert warnings == []
+    assert errors == [f"publish_twist_stamped: unknown (renamed to cmd_vel_stamped); in {path}, "
+                      f"section '{section}:'" for section in ('controller_node', '/**')]
+
+
+def test_the_old_name_is_only_renamed_for_a_node_that_has_the_new_one(tmp_path):
+    path = write(tmp_path, '/**:\n  ros__parameters:\n    publish_twist_stamped: true\n')
+    errors, warnings = find_unknown_parameters('/camera_node', ['source', 'robots'],
+                                               ['publish_twist_stamped'], [path])
+    assert errors == []
+    assert 'renamed' not in warnings[0]
+
+
 def test_nested_parameter_names_are_joined_with_dots(tmp_path):
     path = write(tmp_path, 'controller_node:\n  ros__parameters:\n'
                            '    gains:\n      kp: 1.0\n      kq: 2.0\n')
@@ -152,14 +171,14 @@ def test_sections_that_reach_no_node_of_the_package_are_found_with_the_closest_n
 def test_a_rule_whose_value_the_node_did_not_get_names_both_values_and_the_rule(tmp_path):
     # frame_id differs but no section sets it: not lost to the file, so not reported.
     path = write(tmp_path, 'controller_node:\n  ros__parameters:\n    horizon: 5\n'
-                           '    publish_twist_stamped: false\n')
+                           '    cmd_vel_stamped: false\n')
     lines = find_overridden_rules(
-        '/controller_node', {'horizon': 5, 'publish_twist_stamped': False, 'sample_time': 0.2,
+        '/controller_node', {'horizon': 5, 'cmd_vel_stamped': False, 'sample_time': 0.2,
                              'input_weight': 1e-3, 'frame_id': 'a'},
-        [path], ['publish_twist_stamped:=true', 'camera_node:horizon:=3', 'sample_time:=0.2',
+        [path], ['cmd_vel_stamped:=true', 'camera_node:horizon:=3', 'sample_time:=0.2',
                  'horizon:=5', 'input_weight:=1e-3', 'frame_id:=b'])
     assert lines == [
-        '-p publish_twist_stamped:=true is overridden: publish_twist_stamped is False, set by '
+        '-p cmd_vel_stamped:=true is overridden: cmd_vel_stamped is False, set by '
         f"section 'controller_node:' of {path}, not True (a -p value counts as a '/**' value: "
         "a node's own section of a parameter file beats it, and a later '/**' value replaces "
         'it); set it in that section instead']

@@ -12,7 +12,7 @@ import signal
 import subprocess
 import time
 
-from geometry_msgs.msg import Twist, Vector3Stamped
+from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
 import pytest
 import rclpy
 from ros_harness import discovery_variables
@@ -47,7 +47,9 @@ def test_the_team_tracks_and_stops_cleanly_on_ctrl_c(ros_session, tmp_path):
     errors = {robot: [] for robot in ROBOTS}
     probe = ros_session.add(rclpy.create_node('vt_rig_probe', context=ros_session.context))
     for robot in ROBOTS:
-        probe.create_subscription(Twist, f'/{robot}/cmd_vel', commands[robot].append, 10)
+        probe.create_subscription(TwistStamped, f'/{robot}/cmd_vel',
+                                  lambda message, robot=robot: commands[robot].append(
+                                      message.twist), 10)
         probe.create_subscription(Vector3Stamped, f'/{robot}/tracking_error',
                                   lambda message, robot=robot: errors[robot].append(
                                       message.vector.z), 10)

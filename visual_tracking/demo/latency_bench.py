@@ -25,7 +25,7 @@ from pathlib import Path
 import time
 from typing import Sequence
 
-from geometry_msgs.msg import Twist
+from geometry_msgs.msg import TwistStamped
 import numpy as np
 
 from visual_tracking.paths import config_file
@@ -99,7 +99,7 @@ def _run(trigger: str, frames: int, rate: float, size: tuple[int, int]) -> dict:
     images = source.create_publisher(Image, 'image_raw', 5)
     references = source.create_publisher(MultiDOFJointTrajectory, 'reference', LATCHED)
     received: list[float] = []
-    source.create_subscription(Twist, 'cmd_vel', lambda _: received.append(time.perf_counter()),
+    source.create_subscription(TwistStamped, 'cmd_vel', lambda _: received.append(time.perf_counter()),
                                10)
     executor = SingleThreadedExecutor(context=context)
     for node in (camera, controller, source):

@@ -13,8 +13,8 @@ import subprocess
 import time
 from typing import Mapping
 
-from geometry_msgs.msg import (PointStamped, PoseStamped, PoseWithCovarianceStamped, Twist,
-                               Vector3Stamped)
+from geometry_msgs.msg import (PointStamped, PoseStamped, PoseWithCovarianceStamped,
+                               TwistStamped, Vector3Stamped)
 from nav_msgs.msg import Path as PathMessage
 import numpy as np
 import rclpy
@@ -32,7 +32,7 @@ from visual_tracking.nodes.messages import reference_from_message, stamp_to_seco
 _LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                       reliability=ReliabilityPolicy.RELIABLE)
 #: Each robot's topics, under its prefix.
-_TOPICS = {'cmd_vel': Twist, 'marker_pose': PoseWithCovarianceStamped,
+_TOPICS = {'cmd_vel': TwistStamped, 'marker_pose': PoseWithCovarianceStamped,
            'ground_truth': PoseStamped, 'ground_truth_image': PointStamped,
            'tracking_error': Vector3Stamped}
 _LATCHED_TOPICS = {'reference': MultiDOFJointTrajectory, 'reference_path': PathMessage}
@@ -67,7 +67,7 @@ class _RobotLog:
             self.truth.append((stamp_to_seconds(message.header.stamp), message.point.x,
                                message.point.y))
         elif topic == 'cmd_vel':
-            self.commands.append((now, message.linear.x, message.angular.z))
+            self.commands.append((now, message.twist.linear.x, message.twist.angular.z))
         elif topic == 'reference' and message.header.stamp.sec + message.header.stamp.nanosec:
             # A zero stamp is a reference that is not running.
             self.reference = reference_from_message(message)

@@ -129,7 +129,7 @@ class Probe:
 
     def __init__(self, robots: Sequence[str]) -> None:
         # Imported here: rclpy reads the discovery environment main() sets.
-        from geometry_msgs.msg import Twist, Vector3Stamped
+        from geometry_msgs.msg import TwistStamped, Vector3Stamped
         import rclpy
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
@@ -150,7 +150,7 @@ class Probe:
                        for robot in robots}
         self._trigger = Trigger.Request
         for robot in robots:
-            self.node.create_subscription(Twist, f'/{robot}/cmd_vel',
+            self.node.create_subscription(TwistStamped, f'/{robot}/cmd_vel',
                                           lambda _, robot=robot: self.commands[robot].append(
                                               self.now()), 10)
             self.node.create_subscription(Vector3Stamped, f'/{robot}/tracking_error',

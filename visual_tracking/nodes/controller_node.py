@@ -11,8 +11,9 @@ and the estimate predicted to the instant the command applies). In measurement m
 remains as watchdog: with no measurement for 1.5 ``sample_time`` it steps on the prediction
 (coasting) and the usual safety rules apply. ``sample_time`` should then be the camera's
 frame period: ``~/status`` reports the measured ``frame_interval`` beside it, and the median
-``image_age_at_command``. It publishes ``cmd_vel`` (geometry_msgs/Twist, or
-TwistStamped with ``publish_twist_stamped``), ``tracking_error`` (geometry_msgs/
+``image_age_at_command``. It publishes ``cmd_vel`` (geometry_msgs/TwistStamped, stamped with
+the node's clock at publish time, frame ``base_frame_id``; Twist with ``cmd_vel_stamped``
+false), ``tracking_error`` (geometry_msgs/
 Vector3Stamped: reference minus estimate in px, ``z`` = its norm) and ``~/status``
 (diagnostic_msgs/DiagnosticArray at 1 Hz and on every change of state: the state, the
 counts of dropped measurements, of faults and of recoveries: ``rejoin``, ``re_anchor``).
@@ -24,6 +25,7 @@ heading, which the controller starts from and uses at low speed.
 
 from __future__ import annotations
 
+from dataclasses import replace
 import math
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -41,9 +43,9 @@ from visual_tracking.core.supervisor import (CommandLimits, Output, SafetyConfig
                                              TrackingSupervisor)
 from visual_tracking.core.timing import CONTROL_TRIGGERS, FrameTiming, WATCHDOG_SAMPLES
 from visual_tracking.nodes.health import HealthyNode
-from visual_tracking.nodes.messages import (heading_from_pose, path_message,
-                                            reference_from_message, seconds_to_stamp,
-                                            stamp_to_seconds)
+from visual_tracking.nodes.messages import (BASE_FRAME, heading_from_pose, namespaced_frame,
+                                            path_message, reference_from_message,
+                                            seconds_to_stamp, stamp_to_seconds)
 from visual_tracking.nodes.parameters import (check_homography, declare, homography_spec,
                                               ParameterSpec, settings_from, settings_specs)
 from visual_tracking.nodes.runner import spin_node
@@ -71,10 +73,12 @@ CONTROLLER_PARAMETERS = [
                   f'control_trigger must be one of {", ".join(CONTROL_TRIGGERS)}, got {value!r}'),
     ParameterSpec('max_heading_variance', 0.1, 'a marker_pose heading is used if its yaw '
                   'variance is at most this (rad^2)', 0.0, 1e9),
-    ParameterSpec('publish_twist_stamped', False, 'publish geometry_msgs/TwistStamped (as '
-                  "Jazzy's diff_drive_controller wants) instead of Twist", read_only=True),
-    ParameterSpec('base_frame_id', 'base_link', 'frame_id of TwistStamped commands',
-                  read_only=True),
+    ParameterSpec('cmd_vel_stamped', True, 'publish cmd_vel as geometry_msgs/TwistStamped '
+                  "(the only type Jazzy's diff_drive_controller takes); false: Twist (nav2's "
+                  'default)', read_only=True),
+    ParameterSpec('base_frame_id', BASE_FRAME, 'frame_id of TwistStamped commands; unset: '
+                  f'<namespace>/{BASE_FRAME} in a namespace (r1/{BASE_FRAME}), {BASE_FRAME} '
+                  'at the root', read_only=True),
 ]
 
 
@@ -83,14 +87,17 @@ class ControllerNode(HealthyNode):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('controller_node', **kwargs)
-        self.parameters = declare(self, CONTROLLER_PARAMETERS, self._apply,
+        base_frame = namespaced_frame(self.get_namespace(), BASE_FRAME)
+        self.parameters = declare(self, [replace(spec, default=base_frame)
+                                         if spec.name == 'base_frame_id' else spec
+                                         for spec in CONTROLLER_PARAMETERS], self._apply,
                                   combination=self._controller_from)
         camera = GroundPlaneCamera(np.reshape(self.parameters['homography'], (3, 3)))
         self._on_arrival = self.parameters['control_trigger'] == 'measurement'
         # Stepping on each frame, the sample grid is aligned to the frames' arrival.
         self.supervisor = TrackingSupervisor(camera, *self._configs(self.parameters),
                                              aligned=self._on_arrival)
-        stamped = self.parameters['publish_twist_stamped']
+        stamped = self.parameters['cmd_vel_stamped']
         self.command_publisher = self.create_publisher(
             TwistStamped if stamped else Twist, 'cmd_vel', 10)
         self.error_publisher = self.create_publisher(Vector3Stamped, 'tracking_error', 10)
@@ -214,7 +221,7 @@ class ControllerNode(HealthyNode):
         twist.linear.x = output.linear_velocity if math.isfinite(output.linear_velocity) else 0.0
         twist.angular.z = (output.angular_velocity
                            if math.isfinite(output.angular_velocity) else 0.0)
-        if self.parameters['publish_twist_stamped']:
+        if self.parameters['cmd_vel_stamped']:
             stamped = TwistStamped()
             stamped.header.stamp = self.get_clock().now().to_msg()
             stamped.header.frame_id = self.parameters['base_frame_id']

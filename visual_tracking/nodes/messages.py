@@ -26,6 +26,18 @@ from visual_tracking.core.hermite import HermiteReference
 UNKNOWN_VARIANCE = 1e9
 #: ``joint_names`` entry that marks a reference in image coordinates (px).
 IMAGE_JOINT = 'image'
+#: REP 105's robot body frame; each robot of a team has its own under its namespace.
+BASE_FRAME = 'base_link'
+
+
+def namespaced_frame(namespace: str, frame: str) -> str:
+    """
+    Return ``frame`` under a node's ``namespace``: ``/r1`` gives ``r1/base_link``.
+
+    tf2 frame ids have no leading slash; the root namespace ``/`` leaves ``frame`` as it is.
+    """
+    prefix = namespace.strip('/')
+    return f'{prefix}/{frame}' if prefix else frame
 
 
 def heading_from_pose(message: PoseWithCovarianceStamped,

@@ -106,8 +106,8 @@ SIM_PARAMETERS = [
                   read_only=True),
     ParameterSpec('physics_step', 0.01, 'integration step (s)', 1e-4, 1.0, read_only=True),
     *settings_specs(DriveLimits),
-    ParameterSpec('cmd_vel_stamped', False, 'subscribe cmd_vel as TwistStamped',
-                  read_only=True),
+    ParameterSpec('cmd_vel_stamped', True, 'subscribe cmd_vel as geometry_msgs/TwistStamped '
+                  "(as Jazzy's diff_drive_controller); false: Twist", read_only=True),
     ParameterSpec('camera_frame_id', 'camera', 'frame_id of image_raw and marker_pose',
                   read_only=True),
     ParameterSpec('floor_frame_id', 'floor', 'frame_id of ground_truth', read_only=True),

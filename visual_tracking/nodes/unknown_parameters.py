@@ -49,6 +49,11 @@ PARAMETERS_KEY = 'ros__parameters'
 #: This package's nodes: a section naming none of them (and no wildcard) reaches no node.
 NODE_NAMES = ('camera_node', 'controller_node', 'trajectory_node', 'sim_robot_node')
 
+#: Parameters of this package that were renamed: old name -> new name. A node that declares
+#: the new name refuses the old one wherever it is given (a wildcard section too), since
+#: dropping it would silently change what the node does.
+RENAMED_PARAMETERS = {'publish_twist_stamped': 'cmd_vel_stamped'}
+
 #: ROS's precedence rule, said wherever a value loses to another.
 PRECEDENCE_RULE = ("a -p value counts as a '/**' value: a node's own section of a "
                    "parameter file beats it, and a later '/**' value replaces it")
@@ -261,7 +266,8 @@ def find_unknown_parameters(node_name: str, declared: Iterable[str],
     that names this node, on the command line, or in no place found (such as the node's
     ``parameter_overrides``) is an error; one given only in wildcard sections is a warning.
     Each line names the parameter, the closest declared name (a required one in ``missing``,
-    not given, first) and its place; for ``N.<setting>`` of a robot ``N`` not in ``robots``
+    not given, first) and its place; a name in :data:`RENAMED_PARAMETERS` whose new name the
+    node declares is an error wherever it was given, and says it was renamed; for ``N.<setting>`` of a robot ``N`` not in ``robots``
     (the node's, None when it has none), that ``N`` is not in ``robots`` instead.
     """
     declared = set(declared)
@@ -285,8 +291,10 @@ def find_unknown_parameters(node_name: str, declared: Iterable[str],
             places[name].append(_Place(f"on the command line ('-p {rule}')", False))
     findings = Findings([], [])
     for name in unknown:
-        hint = robot_hint(name, declared, robots) or suggestion(name, declared, missing)
-        own = [place for place in places[name] if not place.shared]
+        renamed = RENAMED_PARAMETERS.get(name) in declared
+        hint = (f'renamed to {RENAMED_PARAMETERS[name]}' if renamed else
+                robot_hint(name, declared, robots) or suggestion(name, declared, missing))
+        own = [place for place in places[name] if renamed or not place.shared]
         if own or not places[name]:
             # Given some other way (parameter_overrides, an unreadable file): still unused.
             elsewhere = _Place('given, not in any parameter file or -p rule found', False)
