@@ -2,7 +2,7 @@
 camera_node on what real drivers publish, against the rendered marker's true position.
 
 Every encoding a Jazzy driver may publish, compressed frames (jpeg, png), the node's own
-capture of a video file, ``floor_pose`` against the true floor pose, ``~/status`` and the
+capture of a video file, ``floor_pose`` against the true floor pose, ``/diagnostics`` and the
 keep-last-1 image subscription.
 """
 
@@ -80,8 +80,10 @@ class _Rig:
                                        self.poses.append, 10)
         self.probe.create_subscription(PoseWithCovarianceStamped, 'floor_pose',
                                        self.floor.append, 10)
-        self.probe.create_subscription(DiagnosticArray, '/camera_node/status',
-                                       self.status.append, 10)
+        self.probe.create_subscription(DiagnosticArray, '/diagnostics', lambda message:
+                                       self.status.extend(
+                                           status for status in message.status
+                                           if status.name == '/camera_node: frames'), 10)
 
     def send(self, message, publisher) -> PoseWithCovarianceStamped:
         """Publish a frame until its marker_pose comes back (best effort may lose one)."""
@@ -187,7 +189,7 @@ def test_status_reports_rate_detections_and_age(rig):
         stamp = clock.now().nanoseconds * 1e-9 - 0.05
         rig.send(_image_message(fields, stamp), rig.images)
     assert rig.session.spin_until(lambda: rig.status, timeout=3.0)
-    values = {item.key: item.value for item in rig.status[-1].status[0].values}
+    values = {item.key: item.value for item in rig.status[-1].values}
     assert int(values['frames']) >= 1
     assert float(values['detection_rate']) == 1.0
     assert 50.0 <= float(values['frame_age_ms_median']) < 1000.0

@@ -38,7 +38,8 @@ def rig(request, ros_session):
     probe = session.add(rclpy.create_node('probe', context=session.context))
     probe.events = []
     probe.truth = []
-    probe.create_subscription(TwistStamped, 'cmd_vel', lambda _: probe.events.append('command'), 10)
+    probe.create_subscription(TwistStamped, 'cmd_vel',
+                              lambda _: probe.events.append('command'), 10)
     probe.create_subscription(PointStamped, 'ground_truth_image', lambda m: probe.truth.append(
         (stamp_to_seconds(m.header.stamp), m.point.x, m.point.y)), 50)
     return session, simulator, trajectory, controller, probe

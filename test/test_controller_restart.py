@@ -65,6 +65,8 @@ def make_probe(context):
 
     def on_status(message):
         for status in message.status:
+            if status.name != '/controller_node: tracking':
+                continue
             values = {pair.key: pair.value for pair in status.values}
             probe.status.append((time.monotonic(), int(values.get('event_rejoin', 0))))
 
@@ -73,7 +75,7 @@ def make_probe(context):
             probe.reference = (reference_from_message(message),
                                stamp_to_seconds(message.header.stamp))
 
-    probe.create_subscription(DiagnosticArray, '/controller_node/status', on_status, 50)
+    probe.create_subscription(DiagnosticArray, '/diagnostics', on_status, 50)
     probe.create_subscription(PathMessage, 'rejoin_path',
                               lambda m: probe.rejoins.append(time.monotonic()), LATCHED)
     probe.create_subscription(MultiDOFJointTrajectory, 'reference', on_reference, LATCHED)

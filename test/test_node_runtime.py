@@ -1,9 +1,9 @@
 """
 The nodes at run time: a missing simulated clock, a failing callback, and stopping on SIGINT.
 
-Every node warns (log and ``~/status``) while it runs on ``use_sim_time`` and no ``/clock``
+Every node warns (log and ``/diagnostics``) while it runs on ``use_sim_time`` and no ``/clock``
 has come, and again at intervals until it comes; an exception in a callback is logged with
-its traceback, counted on ``~/status`` and, in controller_node, answered with a zero command,
+its traceback, counted on ``/diagnostics`` and, in controller_node, answered with a zero command,
 and the node keeps running (exit code 2 is for configuration errors at start only); a node
 process ends as soon as its nodes are destroyed and ROS is shut down, also beside a CPU hog.
 """
@@ -43,11 +43,11 @@ EXIT_SECONDS = 2.0 + 2.0
 
 
 def _statuses(session, name):
-    """Collect what ``/<name>/status`` publishes."""
+    """Collect the ``/<name>: health`` statuses published on ``/diagnostics``."""
     received = []
     probe = session.add(rclpy.create_node(f'{name}_status_probe', context=session.context))
-    probe.create_subscription(DiagnosticArray, f'/{name}/status',
-                              lambda message: received.append(message.status[0]), 10)
+    probe.create_subscription(DiagnosticArray, '/diagnostics', lambda message: received.extend(
+        status for status in message.status if status.name == f'/{name}: health'), 10)
     return probe, received
 
 
@@ -182,9 +182,11 @@ def test_a_node_process_ends_once_its_node_is_down(monkeypatch):
 def test_every_node_exits_soon_after_sigint_beside_a_cpu_hog(ros_session, tmp_path):
     probe = ros_session.add(rclpy.create_node('exit_probe', context=ros_session.context))
     seen = set()
-    for kind, topic in ((ClockMessage, '/clock'), (PoseWithCovarianceStamped, 'marker_pose'),
-                        (DiagnosticArray, '/controller_node/status')):
+    for kind, topic in ((ClockMessage, '/clock'), (PoseWithCovarianceStamped, 'marker_pose')):
         probe.create_subscription(kind, topic, lambda _message, topic=topic: seen.add(topic), 10)
+    probe.create_subscription(DiagnosticArray, '/diagnostics', lambda message: seen.update(
+        'controller' for status in message.status
+        if status.name.startswith('/controller_node: ')), 10)
     environment = dict(os.environ, FASTRTPS_DEFAULT_PROFILES_FILE=str(
         config_file('fastdds_large_data.xml')))
     processes = start_nodes(SIM_RIG, environment, tmp_path, 1.0)

@@ -167,3 +167,28 @@ def test_faults_drops_and_events_are_counted_apart(paper):
     assert supervisor.counters.dropped['non_finite'] == 1
     assert 'invalid_clock' not in supervisor.counters.dropped
     assert not supervisor.counters.events
+
+
+def test_progress_is_the_fraction_done_and_the_time_to_go_clamped_to_the_reference(paper):
+    supervisor = supervisor_for(paper)
+    duration = paper.reference.duration
+    assert supervisor.progress(START + 0.25 * duration) == pytest.approx((0.25,
+                                                                          0.75 * duration))
+    assert supervisor.progress(START - 5.0) == pytest.approx((0.0, duration))
+    assert supervisor.progress(START + duration + 5.0) == pytest.approx((1.0, 0.0))
+    assert supervisor.progress(math.nan) is None
+    supervisor.set_reference(None, None)
+    assert supervisor.progress(START) is None
+
+
+@pytest.mark.parametrize('state', ['idle', 'waiting_for_start', 'tracking', 'coasting',
+                                   'finished', 'shutdown'])
+def test_normal_operation_and_a_stop_that_was_asked_for_are_nominal(state):
+    assert State(state).nominal
+
+
+@pytest.mark.parametrize('state', ['measurement_timeout', 'marker_lost', 'start_outside_view',
+                                   'estimate_outside_view', 'non_finite_command',
+                                   'invalid_clock'])
+def test_faults_are_not_nominal(state):
+    assert not State(state).nominal

@@ -7,6 +7,7 @@ trajectory_node and a controller_node in namespace ``/rN``. The simulated rig ow
 and is stepped by the test; a few simulated seconds of each robot's lap are judged.
 """
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped, TwistStamped
 import numpy as np
 import pytest
@@ -104,3 +105,45 @@ def test_each_robot_of_the_team_tracks_its_own_reference(team):
         commands = np.array(probe.commands[name])
         assert np.all(np.isfinite(commands))
         assert np.all(np.abs(commands[:, 0]) <= controller.parameters['max_linear_velocity'])
+
+
+def test_diagnostics_name_each_part_and_give_the_error_and_the_progress(team, capfd):
+    session, simulator, camera, robots, probe = team
+    received = []
+    probe.create_subscription(DiagnosticArray, '/diagnostics', received.append, 50)
+    starts = {name: trajectory._start for name, (trajectory, _) in robots.items()}
+    step_team(session, simulator, max(starts.values()) + 3.0)
+    latest = {}  # status name -> (the array's stamp, the status), the last one published
+    for array in received:
+        for status in array.status:
+            latest[status.name] = (stamp_to_seconds(array.header.stamp), status)
+    controllers = [f'/{name}/controller_node' for name in ROBOTS]
+    assert {'/camera_node: frames', '/camera_node: health'} | {
+        f'{node}: {part}' for node in controllers for part in ('tracking', 'health')} <= set(
+        latest)
+    _, frames = latest['/camera_node: frames']
+    assert frames.hardware_id == '/image_raw'
+    keys = {value.key for value in frames.values}
+    assert {f'detection_rate_{name}' for name in ROBOTS} <= keys
+    assert not [key for key in keys if key.endswith('/')]
+    for name, (trajectory, _) in robots.items():
+        stamp, status = latest[f'/{name}/controller_node: tracking']
+        values = {value.key: value.value for value in status.values}
+        assert status.hardware_id == name
+        assert (status.level, values['state']) == (DiagnosticStatus.OK, 'tracking')
+        # The truth: the reference trajectory_node serves, and the simulated robot's position.
+        start, duration = starts[name], trajectory.reference.duration
+        assert float(values['progress']) == pytest.approx((stamp - start) / duration,
+                                                          abs=1e-3)
+        assert float(values['time_to_go_s']) == pytest.approx(start + duration - stamp,
+                                                              abs=0.01)
+        truth = np.array(probe.truth[name])
+        nearest = truth[np.argmin(np.abs(truth[:, 0] - stamp))]
+        wanted, _, _ = trajectory.reference.evaluate(np.array([nearest[0] - start]))
+        true_error = float(np.hypot(*(wanted[0] - nearest[1:])))
+        # The estimate is within ~1 px of the truth (the loop's own tests): so is its error.
+        assert float(values['tracking_error_px']) == pytest.approx(true_error, abs=1.0)
+    # A normal start and run: transitions are logged as info, a WARN is a fault.
+    log = capfd.readouterr().err.splitlines()
+    assert [line for line in log if '[INFO]' in line and 'waiting_for_start -> ' in line]
+    assert [line for line in log if '[WARN]' in line] == []

@@ -117,8 +117,15 @@ class State(str, Enum):
 
     @property
     def nominal(self) -> bool:
-        """Whether this is a state of normal operation (diagnostics OK, logged as info)."""
-        return self in (State.IDLE, State.WAITING_FOR_START, State.TRACKING, State.FINISHED)
+        """
+        Whether this is a state of normal operation (diagnostics OK, logged as info).
+
+        Coasting bridges a sample without a fresh frame on the prediction, as any frame that
+        comes a little late makes it (the first sample after the start, usually); coasting
+        too long is marker_lost, which is a fault. Shutdown is a stop that was asked for.
+        """
+        return self in (State.IDLE, State.WAITING_FOR_START, State.TRACKING, State.COASTING,
+                        State.FINISHED, State.SHUTDOWN)
 
     def __str__(self) -> str:
         return self.value
@@ -318,6 +325,19 @@ class TrackingSupervisor:
         output = self._control(sample, State.TRACKING if fed else State.COASTING)
         output.transition = transition
         return output
+
+    def progress(self, now: float) -> Optional[tuple[float, float]]:
+        """
+        Return (fraction of the reference done, seconds to go) at clock time ``now``.
+
+        Both are clamped to the reference (0 before its start, 1 and 0 s after its end);
+        None without a reference. While paused (pause policy), as of the last tick.
+        """
+        if self.reference is None or self.start_time is None or not math.isfinite(now):
+            return None
+        duration = self.reference.duration
+        done = min(max(now - self.start_time, 0.0), duration)
+        return (done / duration if duration > 0.0 else 1.0), duration - done
 
     @property
     def grid_origin(self) -> float:

@@ -99,8 +99,8 @@ def _run(trigger: str, frames: int, rate: float, size: tuple[int, int]) -> dict:
     images = source.create_publisher(Image, 'image_raw', 5)
     references = source.create_publisher(MultiDOFJointTrajectory, 'reference', LATCHED)
     received: list[float] = []
-    source.create_subscription(TwistStamped, 'cmd_vel', lambda _: received.append(time.perf_counter()),
-                               10)
+    source.create_subscription(TwistStamped, 'cmd_vel',
+                               lambda _: received.append(time.perf_counter()), 10)
     executor = SingleThreadedExecutor(context=context)
     for node in (camera, controller, source):
         executor.add_node(node)

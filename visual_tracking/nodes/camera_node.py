@@ -19,10 +19,10 @@ With ``robots`` empty these are ``marker_pose`` and ``floor_pose``; for each nam
 ``robots`` they are ``N/marker_pose`` and ``N/floor_pose``, and the robot's marker is set by
 ``N.marker_type``, ``N.hsv_min`` ... (``N.<name>`` overrides the shared ``<name>`` for that
 robot; unset, the shared value applies). A robot not found in a frame is not published
-for that frame; the reason is logged (throttled) and counted. ``~/status``
-(diagnostic_msgs/DiagnosticArray, 1 Hz): frame rate, detection rate per robot, processing
-time and the age of frames on arrival. With ``publish_debug_image``, ``debug_image`` shows
-the detections.
+for that frame; the reason is logged (throttled) and counted. ``/diagnostics``
+(diagnostic_msgs/DiagnosticArray, 1 Hz), part ``frames`` (hardware_id: the source or the
+image topic): frame rate, detection rate per robot, processing time and the age of frames
+on arrival. With ``publish_debug_image``, ``debug_image`` shows the detections.
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ from typing import Optional
 
 from builtin_interfaces.msg import Time
 import cv2
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseWithCovarianceStamped
 import numpy as np
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -73,7 +73,7 @@ ROBOT_SETTINGS = ('marker_type', 'hsv_min', 'hsv_max', 'rear_hsv_min', 'rear_hsv
                   'aruco_id', 'max_separation_px', 'position_fraction', 'min_area_px',
                   'max_area_px', 'min_fill_ratio', 'max_elongation', 'motion_margin_px',
                   'marker_height')
-#: How often ``~/status`` is published (s).
+#: How often the ``frames`` diagnostics are published (s).
 STATUS_PERIOD = 1.0
 ROBOTS = robots_spec('seen by this camera (each N publishes N/marker_pose)')
 _PIPELINE_SPECS = [replace(spec, **_PIPELINE_RULES.get(spec.name, {}))
@@ -138,6 +138,7 @@ class CameraNode(HealthyNode):
         self.misses: dict[str, int] = {}
         self.capture: Optional[LatestFrameCapture] = None
         source = self.parameters['source']
+        self.hardware_id = self.resolve_topic_name('image_raw') if source == 'topic' else source
         if source != 'topic':
             self._frame_ready = self.create_guard_condition(self._on_captured)
             self.capture = LatestFrameCapture(
@@ -228,7 +229,7 @@ class CameraNode(HealthyNode):
                 continue
             self._publish_pose(prefix, detection, stamp)
         self.statistics.record(self._now(), stamp_to_seconds(stamp), processing,
-                               {prefix: detection.found for prefix, detection in
+                               {prefix.rstrip('/'): detection.found for prefix, detection in
                                 detections.items()})
         if self.parameters['publish_debug_image']:
             self._publish_debug(image, detections, stamp)
@@ -263,17 +264,12 @@ class CameraNode(HealthyNode):
 
     def _publish_status(self) -> None:
         summary = self.statistics.summary(self._now())
-        status = DiagnosticStatus(name=self.get_fully_qualified_name(),
-                                  hardware_id='visual_tracking')
-        status.level = DiagnosticStatus.OK if summary['frames'] else DiagnosticStatus.WARN
-        status.message = 'receiving frames' if summary['frames'] else 'no frames'
-        status.values = [KeyValue(key=key, value=f'{value:g}') for key, value in summary.items()]
-        status.values += [KeyValue(key=f'missed {reason}', value=str(count))
-                          for reason, count in sorted(self.misses.items())]
-        status.values += self.health_values()
-        array = DiagnosticArray(status=[status])
-        array.header.stamp = self.get_clock().now().to_msg()
-        self.status_publisher.publish(array)
+        values = [KeyValue(key=key, value=f'{value:g}') for key, value in summary.items()]
+        values += [KeyValue(key=f'missed {reason}', value=str(count))
+                   for reason, count in sorted(self.misses.items())]
+        self.publish_diagnostics([self.diagnostic_status(
+            'frames', DiagnosticStatus.OK if summary['frames'] else DiagnosticStatus.WARN,
+            'receiving frames' if summary['frames'] else 'no frames', values)])
 
     def _publish_debug(self, image: np.ndarray, detections: dict[str, Detection],
                        stamp: Time) -> None:

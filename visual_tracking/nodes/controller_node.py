@@ -10,13 +10,14 @@ compensator, and the safety rules of :mod:`visual_tracking.core.supervisor`) eve
 and the estimate predicted to the instant the command applies). In measurement mode a timer
 remains as watchdog: with no measurement for 1.5 ``sample_time`` it steps on the prediction
 (coasting) and the usual safety rules apply. ``sample_time`` should then be the camera's
-frame period: ``~/status`` reports the measured ``frame_interval`` beside it, and the median
-``image_age_at_command``. It publishes ``cmd_vel`` (geometry_msgs/TwistStamped, stamped with
-the node's clock at publish time, frame ``base_frame_id``; Twist with ``cmd_vel_stamped``
-false), ``tracking_error`` (geometry_msgs/
-Vector3Stamped: reference minus estimate in px, ``z`` = its norm) and ``~/status``
-(diagnostic_msgs/DiagnosticArray at 1 Hz and on every change of state: the state, the
-counts of dropped measurements, of faults and of recoveries: ``rejoin``, ``re_anchor``).
+frame period: its diagnostics report the measured ``frame_interval`` beside it, and the
+median ``image_age_at_command``. It publishes ``cmd_vel`` (geometry_msgs/TwistStamped,
+stamped with the node's clock at publish time, frame ``base_frame_id``; Twist with
+``cmd_vel_stamped`` false), ``tracking_error`` (geometry_msgs/Vector3Stamped: reference
+minus estimate in px, ``z`` = its norm) and, on ``/diagnostics`` as ``<node>: tracking``
+(diagnostic_msgs/DiagnosticArray at 1 Hz and on every change of state), the state, the
+present tracking error (px), the progress along the reference (fraction done, time to go),
+the counts of dropped measurements, of faults and of recoveries (``rejoin``, ``re_anchor``).
 When it plans a transition back to the reference (:mod:`visual_tracking.core.rejoin`) it
 publishes the curve on ``rejoin_path`` (nav_msgs/Path, px, latched) for Foxglove or RViz.
 A ``marker_pose`` whose yaw variance is at most ``max_heading_variance`` carries a measured
@@ -28,7 +29,7 @@ from __future__ import annotations
 from dataclasses import replace
 import math
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseWithCovarianceStamped, Twist, TwistStamped, Vector3Stamped
 from nav_msgs.msg import Path
 import numpy as np
@@ -36,7 +37,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from visual_tracking.core.camera import GroundPlaneCamera
-from visual_tracking.core.controller import ControllerConfig
+from visual_tracking.core.controller import ControllerConfig, ControlStep
 from visual_tracking.core.mpc import ErrorMPC
 from visual_tracking.core.rejoin import RejoinConfig
 from visual_tracking.core.supervisor import (CommandLimits, Output, SafetyConfig, State,
@@ -56,6 +57,8 @@ LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
 FRAME_RATE_TOLERANCE = 0.2
 #: RejoinConfig's settings are parameters ``rejoin.distance``, ``rejoin.policy``, ...
 REJOIN_PREFIX = 'rejoin.'
+#: The controller's part of ``/diagnostics``: ``<node>: tracking``.
+TRACKING_PART = 'tracking'
 
 
 #: The core's settings under their own names (RejoinConfig's with ``rejoin.``), and what only
@@ -232,44 +235,52 @@ class ControllerNode(HealthyNode):
         if output.step is not None:
             error = Vector3Stamped()
             error.header.stamp = self.get_clock().now().to_msg()
-            error.vector.x = output.step.reference_position[0] - output.step.estimated_position[0]
-            error.vector.y = output.step.reference_position[1] - output.step.estimated_position[1]
+            error.vector.x, error.vector.y = tracking_error(output.step)
             error.vector.z = math.hypot(error.vector.x, error.vector.y)
             self.error_publisher.publish(error)
 
     def _publish_status(self, output: Output | None) -> None:
-        status = DiagnosticStatus(name=self.get_fully_qualified_name(),
-                                  hardware_id='visual_tracking')
         state = self.supervisor.state
-        status.level = DiagnosticStatus.OK if state.nominal else DiagnosticStatus.WARN
-        status.message = state.value
+        level = DiagnosticStatus.OK if state.nominal else DiagnosticStatus.WARN
+        message = state.value
         interval, sample_time = self.timing.frame_interval, self.parameters['sample_time']
         if self._on_arrival and interval is not None and abs(
                 interval - sample_time) > FRAME_RATE_TOLERANCE * sample_time:
             # Stepping on each frame, the tuning (per sample) is only right at Ts.
-            status.level = DiagnosticStatus.WARN
-            status.message += (f'; frames every {interval * 1e3:.1f} ms, but sample_time is '
-                               f'{sample_time * 1e3:.1f} ms')
+            level = DiagnosticStatus.WARN
+            message += (f'; frames every {interval * 1e3:.1f} ms, but sample_time is '
+                        f'{sample_time * 1e3:.1f} ms')
         counters = self.supervisor.counters
-        status.values = [KeyValue(key='state', value=state.value)] + [
+        values = [KeyValue(key='state', value=state.value)] + [
             KeyValue(key=f'{kind}_{reason}', value=str(count))
             for kind, counts in (('dropped', counters.dropped), ('fault', counters.faults),
                                  ('event', counters.events))
             for reason, count in sorted(counts.items())]
         if output is not None:
-            status.values += [KeyValue(key='linear_velocity', value=f'{output.linear_velocity}'),
-                              KeyValue(key='angular_velocity',
-                                       value=f'{output.angular_velocity}')]
-        status.values += self.health_values()
-        status.values.append(KeyValue(key='sample_time',
-                                      value=f"{self.parameters['sample_time']}"))
+            values += [KeyValue(key='linear_velocity', value=f'{output.linear_velocity}'),
+                       KeyValue(key='angular_velocity', value=f'{output.angular_velocity}')]
+            if output.step is not None:
+                values.append(KeyValue(key='tracking_error_px',
+                                       value=f'{math.hypot(*tracking_error(output.step)):.2f}'))
+        progress = self.supervisor.progress(self._now())
+        if progress is not None:
+            values += [KeyValue(key='progress', value=f'{progress[0]:.3f}'),
+                       KeyValue(key='time_to_go_s', value=f'{progress[1]:.2f}')]
+        # The goal's state belongs here beside the progress once goals reach the controller
+        # (issue 19: goal_status is trajectory_node's).
+        values.append(KeyValue(key='sample_time', value=f'{sample_time}'))
         for key, value in (('frame_interval', self.timing.frame_interval),
                            ('image_age_at_command', self.timing.image_age)):
             if value is not None:
-                status.values.append(KeyValue(key=key, value=f'{value:.4f}'))
-        array = DiagnosticArray(status=[status])
-        array.header.stamp = self.get_clock().now().to_msg()
-        self.status_publisher.publish(array)
+                values.append(KeyValue(key=key, value=f'{value:.4f}'))
+        self.publish_diagnostics([self.diagnostic_status(TRACKING_PART, level, message,
+                                                         values)])
+
+
+def tracking_error(step: ControlStep) -> tuple[float, float]:
+    """Return the reference minus the estimate (px) of a control step."""
+    return (step.reference_position[0] - step.estimated_position[0],
+            step.reference_position[1] - step.estimated_position[1])
 
 
 def main(args=None) -> None:

@@ -4,22 +4,29 @@ What every node of this package reports about itself: failed callbacks and a mis
 :class:`HealthyNode` is the base class of the nodes. Every callback it is given (timers,
 subscriptions, services, guard conditions, and rclpy's own parameter services and ``/clock``
 subscription, which are made through the same methods) runs guarded: an unexpected exception
-is logged with its traceback, counted (``callback_faults`` on ``~/status``) and handed to
-:meth:`HealthyNode.on_callback_fault` (the controller commands zero there), and the node
-keeps running. An error in one message or one timer tick is not a reason to stop a robot's
-whole control loop, nor a configuration error.
+is logged with its traceback, counted (``callback_faults`` on the node's ``health`` part of
+``/diagnostics``) and handed to :meth:`HealthyNode.on_callback_fault` (the controller
+commands zero there), and the node keeps running. An error in one message or one timer tick
+is not a reason to stop a robot's whole control loop, nor a configuration error.
 
 With ``use_sim_time`` true, a node whose clock has not moved from zero (no ``/clock``
 received: rclpy's "uninitialised" time) for :data:`CLOCK_GRACE` s warns in its log and on
-``~/status``, and again every :data:`CLOCK_REPEAT` s until the clock comes. Its ROS timers
-do not fire without a clock, so the check runs on a steady-clock timer.
+``/diagnostics``, and again every :data:`CLOCK_REPEAT` s until the clock comes. Its ROS
+timers do not fire without a clock, so the check runs on a steady-clock timer.
+
+Diagnostics follow the ROS convention (REP 107, diagnostic_updater): a
+``diagnostic_msgs/DiagnosticArray`` on the absolute topic :data:`DIAGNOSTICS_TOPIC`, one
+``DiagnosticStatus`` per part of the node, named ``<node>: <part>`` with the fully qualified
+node name, so diagnostic_aggregator and rqt_robot_monitor see them without a remap. Every
+array a node publishes carries its ``health`` part beside its own. The same arrays go to
+:data:`LEGACY_STATUS_TOPIC` for one release, for the tools written against it.
 """
 
 from __future__ import annotations
 
 import functools
 import traceback
-from typing import Any, Callable, Optional
+from typing import Any, Callable, Optional, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
@@ -35,6 +42,13 @@ CLOCK_GRACE = 2.0
 CLOCK_REPEAT = 10.0
 #: How often (steady s) the clock is looked at while it is missing.
 _CLOCK_CHECK_PERIOD = 0.5
+#: Where diagnostic_aggregator and rqt_robot_monitor read diagnostics (absolute).
+DIAGNOSTICS_TOPIC = '/diagnostics'
+#: The nodes' own diagnostics topic before :data:`DIAGNOSTICS_TOPIC`: the same arrays, until
+#: the next release removes it.
+LEGACY_STATUS_TOPIC = '~/status'
+#: The part of every node's diagnostics that this module fills.
+HEALTH_PART = 'health'
 
 
 class HealthyNode(Node):
@@ -43,8 +57,14 @@ class HealthyNode(Node):
     def __init__(self, node_name: str, **kwargs: Any) -> None:
         # Node.__init__ already creates guarded callbacks (parameter services): count from 0.
         self.callback_faults = 0
+        self._last_fault: Optional[str] = None
         super().__init__(node_name, **kwargs)
-        self.status_publisher = self.create_publisher(DiagnosticArray, '~/status', 10)
+        self._diagnostics_publishers = [self.create_publisher(DiagnosticArray, topic, 10)
+                                        for topic in (DIAGNOSTICS_TOPIC, LEGACY_STATUS_TOPIC)]
+        #: What diagnostics name as the device: the robot of the node's namespace, else
+        #: the node; a node with a device of its own (the camera's source) sets it.
+        self.hardware_id = self.get_namespace().strip('/') or node_name
+        self._clock_missing: Optional[str] = None
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._clock_watch = None
         if self.get_parameter('use_sim_time').value:
@@ -92,6 +112,7 @@ class HealthyNode(Node):
     def _callback_failed(self, callback: Callable) -> None:
         self.callback_faults += 1
         name = getattr(callback, '__qualname__', repr(callback))
+        self._last_fault = name
         self.get_logger().error(f'callback {name} failed (fault {self.callback_faults}); the '
                                 f'node keeps running:\n{traceback.format_exc().rstrip()}')
         try:
@@ -99,25 +120,49 @@ class HealthyNode(Node):
         except Exception:  # noqa: B902 - the safe action itself failed: say so, keep going
             self.get_logger().error('on_callback_fault failed:\n'
                                     f'{traceback.format_exc().rstrip()}')
-        self.publish_health(DiagnosticStatus.ERROR, f'callback {name} failed')
+        self.publish_diagnostics([], self.diagnostic_status(
+            HEALTH_PART, DiagnosticStatus.ERROR, f'callback {name} failed',
+            self._health_values()))
 
     def on_callback_fault(self) -> None:
         """Take the safe action after a failed callback (nothing by default)."""
 
-    # --- ~/status ------------------------------------------------------------------------------
+    # --- /diagnostics --------------------------------------------------------------------------
 
-    def health_values(self) -> list[KeyValue]:
-        """Return what this module adds to the node's ``~/status`` values."""
+    def diagnostic_status(self, part: str, level: bytes, message: str,
+                          values: Sequence[KeyValue] = ()) -> DiagnosticStatus:
+        """Return the status of ``part`` of this node, named ``<node>: <part>``."""
+        return DiagnosticStatus(name=f'{self.get_fully_qualified_name()}: {part}',
+                                hardware_id=self.hardware_id, level=level, message=message,
+                                values=list(values))
+
+    def health_status(self) -> DiagnosticStatus:
+        """
+        Return the ``health`` part: failed callbacks and a missing clock.
+
+        WARN while the clock is missing or once a callback has failed (the node kept running,
+        but something is wrong with it); OK otherwise.
+        """
+        if self._clock_missing is not None:
+            level, message = DiagnosticStatus.WARN, self._clock_missing
+        elif self.callback_faults:
+            level = DiagnosticStatus.WARN
+            message = (f'{self.callback_faults} failed callback(s), the last {self._last_fault}; '
+                       'the node kept running')
+        else:
+            level, message = DiagnosticStatus.OK, 'callbacks and clock fine'
+        return self.diagnostic_status(HEALTH_PART, level, message, self._health_values())
+
+    def _health_values(self) -> list[KeyValue]:
         return [KeyValue(key='callback_faults', value=str(self.callback_faults))]
 
-    def publish_health(self, level: bytes, message: str) -> None:
-        """Publish ``~/status`` with ``level``, ``message`` and :meth:`health_values`."""
-        status = DiagnosticStatus(name=self.get_fully_qualified_name(),
-                                  hardware_id='visual_tracking', level=level, message=message,
-                                  values=self.health_values())
-        array = DiagnosticArray(status=[status])
+    def publish_diagnostics(self, statuses: Sequence[DiagnosticStatus],
+                            health: Optional[DiagnosticStatus] = None) -> None:
+        """Publish ``statuses`` and the ``health`` part (:meth:`health_status` if None)."""
+        array = DiagnosticArray(status=[*statuses, health or self.health_status()])
         array.header.stamp = self.get_clock().now().to_msg()
-        self.status_publisher.publish(array)
+        for publisher in self._diagnostics_publishers:
+            publisher.publish(array)
 
     # --- the simulated clock -------------------------------------------------------------------
 
@@ -129,8 +174,10 @@ class HealthyNode(Node):
         if self.get_clock().now().nanoseconds != 0:
             self.destroy_timer(self._clock_watch)
             self._clock_watch = None
+            self._clock_missing = None
             if now >= self._watch_started + CLOCK_GRACE:
                 self.get_logger().info(f'/clock received after {now - self._watch_started:.1f} s')
+                self.publish_diagnostics([])
             return
         if now < self._next_clock_warning:
             return
@@ -138,5 +185,6 @@ class HealthyNode(Node):
         message = (f'no /clock for {now - self._watch_started:.0f} s: use_sim_time is true, '
                    'so this node waits for simulated time (is the simulator or a bag with '
                    '/clock running?)')
+        self._clock_missing = message
         self.get_logger().warning(message)
-        self.publish_health(DiagnosticStatus.WARN, message)
+        self.publish_diagnostics([])

@@ -9,9 +9,9 @@ later, stamped with the capture time; frames can be dropped at random. With
 ``publish_marker_pose`` it also publishes ``marker_pose`` directly (the true image point plus
 Gaussian noise: vision bypassed). ``ground_truth`` (geometry_msgs/PoseStamped, floor pose in
 m) and ``ground_truth_image`` (geometry_msgs/PointStamped, px) give the truth at every
-capture. ``~/status`` (diagnostic_msgs/DiagnosticArray) reports a failed callback, and a
-missing ``/clock`` while it follows one (nodes/health.py). The simulation itself is
-:mod:`visual_tracking.sim.rig`; this node packs messages.
+capture. ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, ``<node>: health``) reports a
+failed callback, and a missing ``/clock`` while it follows one (nodes/health.py). The
+simulation itself is :mod:`visual_tracking.sim.rig`; this node packs messages.
 
 Robots: ``robots`` (string array, read-only) names them. Empty (the default): one robot, set
 by ``initial_pose``, ``marker_radius`` and ``marker_colour_bgr``, on the topics ``cmd_vel``,

@@ -6,8 +6,8 @@ Publishes (latched, TRANSIENT_LOCAL depth 1, as nav2 does for maps and plans):
                       (px, px/s, px/s^2 in ``translation``/``velocities``/``accelerations``);
                       ``header.stamp`` is when its ``t = 0`` is, zero while stopped.
   ``reference_path``  nav_msgs/Path of the same curve, for viewing (px).
-and ``~/status`` (diagnostic_msgs/DiagnosticArray) on a failed callback or while
-``use_sim_time`` has no ``/clock`` (nodes/health.py).
+and ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, ``<node>: health``) on a failed
+callback or while ``use_sim_time`` has no ``/clock`` (nodes/health.py).
 Services: ``~/start`` (re)starts the reference ``start_delay`` s from now; ``~/stop`` stops it.
 Setting ``trajectory_file`` at runtime loads that file; a bad file is refused with the
 reason and the current reference is kept.

@@ -15,6 +15,8 @@ declared and
   declare every entry;
 * warns about a section that names none of this package's nodes (``controler_node:``): its
   values reach no node, so a misspelt section name would otherwise leave a node on defaults;
+* refuses a renamed parameter (:data:`RENAMED_PARAMETERS`) wherever it is given, naming
+  the new name, when the node declares that;
 * warns about a ``-p`` value that a parameter file section overrides (rcl gives ``-p`` the
   rank of a ``/**:`` value, and a node's own section beats it).
 
@@ -267,8 +269,9 @@ def find_unknown_parameters(node_name: str, declared: Iterable[str],
     ``parameter_overrides``) is an error; one given only in wildcard sections is a warning.
     Each line names the parameter, the closest declared name (a required one in ``missing``,
     not given, first) and its place; a name in :data:`RENAMED_PARAMETERS` whose new name the
-    node declares is an error wherever it was given, and says it was renamed; for ``N.<setting>`` of a robot ``N`` not in ``robots``
-    (the node's, None when it has none), that ``N`` is not in ``robots`` instead.
+    node declares is an error wherever it was given, and says it was renamed; for
+    ``N.<setting>`` of a robot ``N`` not in ``robots`` (the node's, None when it has none),
+    that ``N`` is not in ``robots`` instead.
     """
     declared = set(declared)
     missing = set(missing)
