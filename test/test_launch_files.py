@@ -17,7 +17,7 @@ from pathlib import Path
 import re
 import runpy
 import sys
-from typing import Optional
+from typing import Iterator, Optional
 import xml.etree.ElementTree as ElementTree
 
 import pytest
@@ -53,6 +53,9 @@ EXPECTED = {
     'real_rig.launch.py': ({'camera_node', 'controller_node', 'trajectory_node'}, set(),
                            'real_rig_template.yaml',
                            {'params_file', 'image_topic', 'cmd_vel_topic'}),
+    'real_team.launch.py': ({'camera_node'}, {'controller_node', 'trajectory_node'},
+                            'real_team_template.yaml',
+                            {'params_file', 'image_topic', 'image_transport', 'cmd_vel_topic'}),
 }
 
 
@@ -83,6 +86,12 @@ class LaunchSource:
     config_files: set = field(default_factory=set)
     launch_files: set = field(default_factory=set)
     generates: bool = False
+    #: A module-level ``ROBOTS = ('r1', ...)``: the robots a file starts nodes for.
+    robots: tuple = ()
+    #: DeclareLaunchArgument name -> its ``choices``, if written out as strings.
+    choices: dict = field(default_factory=dict)
+    #: Node name -> the texts of its ``ros_arguments`` (LaunchConfiguration('x') as ``'$(x)'``).
+    ros_arguments: dict = field(default_factory=dict)
 
 
 def text(node: Optional[ast.AST]) -> Optional[str]:
@@ -132,12 +141,34 @@ def remapping_rules(call: ast.Call) -> tuple:
     return tuple(rules)
 
 
+def configuration_texts(node: ast.AST) -> Iterator[str]:
+    """
+    Yield the texts of a (nested) list in order: strings as written, other values as ``$(x)``.
+
+    ``LaunchConfiguration('x')`` is ``$(x)``, and so is a variable ``x``, which the launch
+    files name after the configuration it holds.
+    """
+    if isinstance(node, (ast.List, ast.Tuple)):
+        for item in node.elts:
+            yield from configuration_texts(item)
+    elif isinstance(node, ast.Call) and called(node) == 'LaunchConfiguration':
+        yield f'$({text(argument(node, "variable_name", 0))})'
+    elif isinstance(node, ast.Name):
+        yield f'$({node.id})'
+    elif text(node) is not None:
+        yield text(node)
+
+
 def read_launch(source: str) -> LaunchSource:
     """Collect the nodes, arguments and file names of a launch file's source."""
     tree = ast.parse(source)
     found = LaunchSource(generates=any(
         isinstance(statement, ast.FunctionDef) and statement.name == 'generate_launch_description'
         for statement in tree.body))
+    for statement in tree.body:
+        if (isinstance(statement, ast.Assign) and [getattr(target, 'id', None) for target in
+                                                   statement.targets] == ['ROBOTS']):
+            found.robots = tuple(text(item) for item in statement.value.elts)
     for node in ast.walk(tree):
         name = text(node)
         if name is not None and FILE_NAME.fullmatch(name):
@@ -155,9 +186,16 @@ def read_launch(source: str) -> LaunchSource:
                 text(argument(node, 'name')),
                 None if namespace is None else text(namespace) or PER_ROBOT,
                 gives_parameters(node), node.lineno, remapping_rules(node)))
+            written = argument(node, 'ros_arguments')
+            if written is not None:
+                found.ros_arguments[text(argument(node, 'name'))] = list(
+                    configuration_texts(written))
         elif kind == 'DeclareLaunchArgument':
-            found.arguments[text(argument(node, 'name', 0))] = text(
-                argument(node, 'default_value', 1))
+            name = text(argument(node, 'name', 0))
+            found.arguments[name] = text(argument(node, 'default_value', 1))
+            choices = argument(node, 'choices')
+            if isinstance(choices, ast.List):
+                found.choices[name] = [text(item) for item in choices.elts]
         elif kind == 'LaunchConfiguration' and text(argument(node, 'variable_name', 0)):
             found.configurations.add(text(argument(node, 'variable_name', 0)))
         elif kind == 'get_package_share_directory':
@@ -217,10 +255,13 @@ class Launch:
     nodes: list
     params_file: Optional[str]
     arguments: dict
+    #: The file's own ``ROBOTS``, for a file that has no ``robots`` argument.
+    fixed_robots: tuple = ()
 
     def robots(self) -> list:
         """Return the default robot names; empty: one robot in the root namespace."""
-        return [name for name in (self.arguments.get('robots') or '').split(',') if name]
+        given = [name for name in (self.arguments.get('robots') or '').split(',') if name]
+        return given or list(self.fixed_robots)
 
 
 def launched(name: str) -> Launch:
@@ -238,7 +279,7 @@ def launched(name: str) -> Launch:
     params_files = {name for name in found.config_files if name.endswith('.yaml')}
     assert len(params_files) <= 1, f'{name}: which parameter file is the default?'
     return Launch(launch.nodes, next(iter(params_files), launch.params_file),
-                  {**launch.arguments, **found.arguments})
+                  {**launch.arguments, **found.arguments}, found.robots)
 
 
 # --- the launch files against the package ------------------------------------------------------
@@ -286,6 +327,35 @@ def test_the_real_rig_gives_camera_node_the_drivers_image_topic():
     camera, = [node for node in launch.nodes if node.name == 'camera_node']
     assert camera.remappings == (('image_raw', '$(image_topic)'),)
     assert launch.arguments['image_topic'] == 'image_raw'
+
+
+def test_the_real_team_controls_the_robots_its_camera_sees():
+    launch = launched('real_team.launch.py')
+    document = yaml.safe_load((CONFIG / launch.params_file).read_text(encoding='utf-8'))
+    assert document['camera_node']['ros__parameters']['robots'] == launch.robots() == [
+        'r1', 'r2', 'r3']
+
+
+def test_the_real_team_takes_usb_cams_images_raw_or_compressed():
+    found = read_launch((LAUNCH / 'real_team.launch.py').read_text(encoding='utf-8'))
+    camera, = [node for node in found.nodes if node.name == 'camera_node']
+    assert camera.remappings == (('image_raw', '$(image_topic)'),)
+    assert found.arguments['image_topic'] == '/image_raw'  # usb_cam_node_exe at the root
+    assert found.arguments['image_transport'] == 'raw'
+    assert found.choices['image_transport'] == ['raw', 'compressed']
+    # After the params file and with the node's name: it beats the node's own section.
+    assert found.ros_arguments['camera_node'] == [
+        '--params-file', '$(params_file)', '-p', 'camera_node:image_transport:=',
+        '$(image_transport)']
+
+
+def test_the_real_team_sends_each_robots_commands_to_its_base():
+    found = read_launch((LAUNCH / 'real_team.launch.py').read_text(encoding='utf-8'))
+    controllers = [node for node in found.nodes if node.name == 'controller_node']
+    assert [node.remappings for node in controllers] == [(('cmd_vel', '$(cmd_vel_topic)'),)]
+    assert [node.namespace for node in controllers] == [PER_ROBOT]
+    # Relative: in each robot's namespace, diff_drive_controller's ~/cmd_vel.
+    assert found.arguments['cmd_vel_topic'] == 'diff_drive_controller/cmd_vel'
 
 
 def test_the_soccer_rig_controls_the_robots_its_camera_and_simulator_serve():
