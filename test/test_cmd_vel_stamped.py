@@ -69,7 +69,7 @@ def test_the_old_name_is_refused_as_renamed_even_in_a_shared_section(ros_session
                                                 cli_args=arguments))
     with pytest.raises(ValueError) as refused:
         check_node_parameters(controller, None, arguments)
-    assert (f"publish_twist_stamped: unknown (renamed to cmd_vel_stamped); in {path}, "
+    assert (f'publish_twist_stamped: unknown (renamed to cmd_vel_stamped); in {path}, '
             "section '/**:'") in str(refused.value)
 
 

@@ -14,7 +14,6 @@ import re
 
 from geometry_msgs.msg import TwistStamped
 import pytest
-import yaml
 
 from visual_tracking.nodes.camera_node import CameraNode
 from visual_tracking.nodes.controller_node import ControllerNode
@@ -22,6 +21,7 @@ from visual_tracking.nodes.parameters import ParameterRefusal
 from visual_tracking.nodes.trajectory_node import TrajectoryNode
 from visual_tracking.nodes.unknown_parameters import check_node_parameters, PARAMETERS_KEY
 from visual_tracking.paths import config_file
+import yaml
 
 pytestmark = pytest.mark.ros(domain_id=214)
 TEMPLATE = config_file('real_team_template.yaml')

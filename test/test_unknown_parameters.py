@@ -103,7 +103,7 @@ def test_a_renamed_parameter_is_an_error_with_its_new_name_in_any_section(tmp_pa
     errors, warnings = find_unknown_parameters('/controller_node', CONTROLLER,
                                                ['publish_twist_stamped'], [path])
     assert warnings == []
-    assert errors == [f"publish_twist_stamped: unknown (renamed to cmd_vel_stamped); in {path}, "
+    assert errors == [f'publish_twist_stamped: unknown (renamed to cmd_vel_stamped); in {path}, '
                       f"section '{section}:'" for section in ('controller_node', '/**')]
 
 
