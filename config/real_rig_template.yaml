@@ -51,7 +51,7 @@ trajectory_node:
 controller_node:
   ros__parameters:
     # The camera captures at 30 fps: step on each marker_pose as it arrives, with Ts its frame
-    # period (~/status warns when the measured frame interval is off Ts by more than 20 %).
+    # period (/diagnostics warns when the measured frame interval is off Ts by more than 20 %).
     # A timer loop at Ts = 0.1 s takes the paper's tuning instead (config/sim_rig.yaml).
     control_trigger: measurement          # a watchdog steps after 1.5 Ts without a frame
     sample_time: 0.0333333333             # s: CHANGE to 1 / your capture_rate
