@@ -51,7 +51,7 @@ trajectory_node:
 controller_node:
   ros__parameters:
     # The camera captures at 30 fps: step on each marker_pose as it arrives, with Ts its frame
-    # period (~/status warns when the measured frame interval is off Ts by more than 20 %).
+    # period (/diagnostics warns when the measured frame interval is off Ts by more than 20 %).
     # A timer loop at Ts = 0.1 s takes the paper's tuning instead (config/sim_rig.yaml).
     control_trigger: measurement          # a watchdog steps after 1.5 Ts without a frame
     sample_time: 0.0333333333             # s: CHANGE to 1 / your capture_rate
@@ -88,4 +88,5 @@ controller_node:
     max_consecutive_outliers: 3           # a consistent run of this many re-anchors the estimate
     reanchor_residual: 8.0                # px: how straight that run must be
     max_heading_variance: 0.1             # rad^2: marker headings up to this are used
-    publish_twist_stamped: false          # true for ros2_control's diff_drive_controller
+    # cmd_vel is TwistStamped, as diff_drive_controller takes it; for a base that takes
+    # Twist, start with -p cmd_vel_stamped:=false (this section leaves it unset for that)

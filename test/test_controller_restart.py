@@ -19,7 +19,7 @@ import subprocess
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PointStamped, Twist
+from geometry_msgs.msg import PointStamped, TwistStamped
 from nav_msgs.msg import Path as PathMessage
 import numpy as np
 import pytest
@@ -60,11 +60,13 @@ def make_probe(context):
     probe.reference = None
     probe.create_subscription(PointStamped, 'ground_truth_image', lambda m: probe.truth.append(
         (stamp_to_seconds(m.header.stamp), m.point.x, m.point.y)), 50)
-    probe.create_subscription(Twist, 'cmd_vel', lambda m: probe.commands.append(
-        (time.monotonic(), m.linear.x, m.angular.z)), 50)
+    probe.create_subscription(TwistStamped, 'cmd_vel', lambda m: probe.commands.append(
+        (time.monotonic(), m.twist.linear.x, m.twist.angular.z)), 50)
 
     def on_status(message):
         for status in message.status:
+            if status.name != '/controller_node: tracking':
+                continue
             values = {pair.key: pair.value for pair in status.values}
             probe.status.append((time.monotonic(), int(values.get('event_rejoin', 0))))
 
@@ -73,7 +75,7 @@ def make_probe(context):
             probe.reference = (reference_from_message(message),
                                stamp_to_seconds(message.header.stamp))
 
-    probe.create_subscription(DiagnosticArray, '/controller_node/status', on_status, 50)
+    probe.create_subscription(DiagnosticArray, '/diagnostics', on_status, 50)
     probe.create_subscription(PathMessage, 'rejoin_path',
                               lambda m: probe.rejoins.append(time.monotonic()), LATCHED)
     probe.create_subscription(MultiDOFJointTrajectory, 'reference', on_reference, LATCHED)

@@ -9,9 +9,9 @@ later, stamped with the capture time; frames can be dropped at random. With
 ``publish_marker_pose`` it also publishes ``marker_pose`` directly (the true image point plus
 Gaussian noise: vision bypassed). ``ground_truth`` (geometry_msgs/PoseStamped, floor pose in
 m) and ``ground_truth_image`` (geometry_msgs/PointStamped, px) give the truth at every
-capture. ``~/status`` (diagnostic_msgs/DiagnosticArray) reports a failed callback, and a
-missing ``/clock`` while it follows one (nodes/health.py). The simulation itself is
-:mod:`visual_tracking.sim.rig`; this node packs messages.
+capture. ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, ``<node>: health``) reports a
+failed callback, and a missing ``/clock`` while it follows one (nodes/health.py). The
+simulation itself is :mod:`visual_tracking.sim.rig`; this node packs messages.
 
 Robots: ``robots`` (string array, read-only) names them. Empty (the default): one robot, set
 by ``initial_pose``, ``marker_radius`` and ``marker_colour_bgr``, on the topics ``cmd_vel``,
@@ -106,8 +106,8 @@ SIM_PARAMETERS = [
                   read_only=True),
     ParameterSpec('physics_step', 0.01, 'integration step (s)', 1e-4, 1.0, read_only=True),
     *settings_specs(DriveLimits),
-    ParameterSpec('cmd_vel_stamped', False, 'subscribe cmd_vel as TwistStamped',
-                  read_only=True),
+    ParameterSpec('cmd_vel_stamped', True, 'subscribe cmd_vel as geometry_msgs/TwistStamped '
+                  "(as Jazzy's diff_drive_controller); false: Twist", read_only=True),
     ParameterSpec('camera_frame_id', 'camera', 'frame_id of image_raw and marker_pose',
                   read_only=True),
     ParameterSpec('floor_frame_id', 'floor', 'frame_id of ground_truth', read_only=True),
