@@ -18,8 +18,15 @@ import math
 from typing import Any, Mapping, Sequence
 from urllib.parse import unquote
 
-from visual_tracking.vision.geometry import DISTORTION_MODELS
 import yaml
+
+#: The lens models of sensor_msgs/CameraInfo (``distortion_model``) that are undistorted
+#: (:func:`~visual_tracking.vision.geometry.undistort_image_point`): ``plumb_bob`` (k1 k2 t1
+#: t2 k3) and ``rational_polynomial`` (k1 k2 t1 t2 k3 k4 k5 k6) are OpenCV's standard model
+#: (``cv2.undistortPoints``), ``equidistant`` its fisheye model (k1 k2 k3 k4,
+#: ``cv2.fisheye.undistortPoints``). Defined here, free of OpenCV: nodes without images
+#: import this module through their messages.
+DISTORTION_MODELS = ('plumb_bob', 'rational_polynomial', 'equidistant')
 
 #: How many coefficients each model has in a CameraInfo (image_geometry's convention);
 #: plumb_bob may also have none (a camera without distortion) or 4 (no k3).

@@ -25,14 +25,9 @@ import numpy as np
 
 from visual_tracking.core.camera import GroundPlaneCamera
 from visual_tracking.core.validation import require_finite
+from visual_tracking.vision.camera_info import DISTORTION_MODELS
 from visual_tracking.vision.result import Detection
 
-
-#: The lens models of sensor_msgs/CameraInfo (``distortion_model``) that are undistorted:
-#: ``plumb_bob`` (k1 k2 t1 t2 k3) and ``rational_polynomial`` (k1 k2 t1 t2 k3 k4 k5 k6) are
-#: OpenCV's standard model (``cv2.undistortPoints``), ``equidistant`` its fisheye model
-#: (k1 k2 k3 k4, ``cv2.fisheye.undistortPoints``).
-DISTORTION_MODELS = ('plumb_bob', 'rational_polynomial', 'equidistant')
 
 
 def undistort_image_point(image_point: np.ndarray, camera_matrix: np.ndarray,

@@ -18,7 +18,8 @@ from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
 from visual_tracking.core.settings import setting
 from visual_tracking.vision.aruco import ArucoMarkerDetector
 from visual_tracking.vision.detection import ColourPatchDetector, ColourPatchParameters
-from visual_tracking.vision.geometry import DISTORTION_MODELS, PointCorrection
+from visual_tracking.vision.camera_info import DISTORTION_MODELS
+from visual_tracking.vision.geometry import PointCorrection
 from visual_tracking.vision.hsv import Frame, HsvRange
 from visual_tracking.vision.patch import PatchGate
 from visual_tracking.vision.result import Detection, not_found
