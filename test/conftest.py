@@ -5,6 +5,8 @@ This file loads no ROS itself (test_ros_marker.py checks it): the tests not mark
 run without rclpy.
 """
 
+import os
+
 from hypothesis import settings
 import numpy as np
 import pytest
@@ -36,6 +38,20 @@ REFERENCE_WAYPOINTS = (
     Waypoint([260, 90], -3.3, 42, -0.16, 0),
     Waypoint([120, 200], -4.2, 40, -0.1, 0),
 )
+
+
+@pytest.fixture(autouse=True)
+def no_hard_exit(monkeypatch):
+    """
+    Make ``os._exit`` inside the test process an error, not the silent end of the run.
+
+    A node's ``main`` ends its process with ``os._exit(0)`` once ROS is down; called in
+    process by a test that goes wrong, that would end pytest with exit code 0 and a partial
+    run that looks like a pass.
+    """
+    def refuse(code):
+        raise RuntimeError(f'os._exit({code}) called in the test process')
+    monkeypatch.setattr(os, '_exit', refuse)
 
 
 @pytest.fixture
