@@ -288,14 +288,32 @@ class BezierSpline:
         return tuple(self.derivative(time, k) for k in range(3))
 
 
-class ProjectedReference:
+def map_derivatives(homography: np.ndarray, position: np.ndarray, velocity: np.ndarray,
+                    acceleration: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """
-    A floor-frame spline seen through a homography: the rational BB curve of eq 61.
+    Position and its first two time derivatives seen through ``homography`` (eq 61).
 
-    With ``h(t) = H [r(t); 1]`` the image point is ``p = h_12 / h_3``; its derivatives follow
+    With ``h(t) = H [r(t); 1]`` the mapped point is ``p = h_12 / h_3``; its derivatives follow
     from the quotient rule, ``pdot = (hdot_12 - p hdot_3) / h_3`` and
-    ``pddot = (hddot_12 - 2 pdot hdot_3 - p hddot_3) / h_3``.
+    ``pddot = (hddot_12 - 2 pdot hdot_3 - p hddot_3) / h_3``. The same formulas with ``H^-1``
+    take an image motion to the floor. Raises ``ValueError`` for a point behind the camera.
     """
+    linear, offset = homography[:, :2], homography[:, 2]
+    h = np.asarray(position, dtype=float) @ linear.T + offset
+    h_rate = np.asarray(velocity, dtype=float) @ linear.T
+    h_acceleration = np.asarray(acceleration, dtype=float) @ linear.T
+    depth = h[..., 2:3]
+    if np.any(depth <= 0.0):
+        raise ValueError('the trajectory leaves the camera view (behind the camera)')
+    mapped = h[..., :2] / depth
+    mapped_rate = (h_rate[..., :2] - mapped * h_rate[..., 2:3]) / depth
+    mapped_acceleration = (h_acceleration[..., :2] - 2.0 * mapped_rate * h_rate[..., 2:3]
+                           - mapped * h_acceleration[..., 2:3]) / depth
+    return mapped, mapped_rate, mapped_acceleration
+
+
+class ProjectedReference:
+    """A floor-frame spline seen through a homography: the rational BB curve of eq 61."""
 
     def __init__(self, floor_spline: BezierSpline, homography: np.ndarray) -> None:
         self.floor_spline = floor_spline
@@ -305,16 +323,4 @@ class ProjectedReference:
 
     def evaluate(self, time: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Image position (px), velocity (px/s) and acceleration (px/s^2) at ``time``."""
-        position, velocity, acceleration = self.floor_spline.evaluate(time)
-        linear, offset = self.homography[:, :2], self.homography[:, 2]
-        h = position @ linear.T + offset
-        h_rate = velocity @ linear.T
-        h_acceleration = acceleration @ linear.T
-        depth = h[..., 2:3]
-        if np.any(depth <= 0.0):
-            raise ValueError('the floor trajectory leaves the camera view (behind the camera)')
-        image = h[..., :2] / depth
-        image_rate = (h_rate[..., :2] - image * h_rate[..., 2:3]) / depth
-        image_acceleration = (h_acceleration[..., :2] - 2.0 * image_rate * h_rate[..., 2:3]
-                              - image * h_acceleration[..., 2:3]) / depth
-        return image, image_rate, image_acceleration
+        return map_derivatives(self.homography, *self.floor_spline.evaluate(time))

@@ -165,6 +165,26 @@ def end_points(position: np.ndarray, velocity: np.ndarray, acceleration: np.ndar
     return np.stack(np.broadcast_arrays(position, p1, p2), axis=-2)
 
 
+def curve_points(start: tuple[np.ndarray, np.ndarray, np.ndarray],
+                 end: tuple[np.ndarray, np.ndarray, np.ndarray], duration: np.ndarray,
+                 order: int) -> np.ndarray:
+    """
+    Control points of BB curves with the given end derivatives (eqs 52-54 at both ends).
+
+    ``start`` and ``end`` are (position, velocity, acceleration), each ``(..., 2)``, for
+    curves lasting ``duration`` (shape ``(...)``); returns ``(..., order + 1, 2)``. The free
+    central points are spread evenly between ``p_2`` and ``p_{b-2}``, as
+    :func:`~visual_tracking.core.bezier.curve_between` does.
+    """
+    head = end_points(*start, duration, order)
+    position, velocity, acceleration = end
+    tail = end_points(position, -velocity, acceleration, duration, order)[..., ::-1, :]
+    head, tail = np.broadcast_arrays(head, tail)
+    weights = np.linspace(0.0, 1.0, order + 1 - 4)[1:-1, None]
+    middle = (1.0 - weights) * head[..., 2:3, :] + weights * tail[..., 0:1, :]
+    return np.concatenate([head, middle, tail], axis=-2)
+
+
 def plan_transition(camera: GroundPlaneCamera, reference: Reference, time: float,
                     state: ImageState, limits: CommandLimits,
                     config: RejoinConfig = RejoinConfig(),
@@ -187,13 +207,9 @@ def plan_transition(camera: GroundPlaneCamera, reference: Reference, time: float
     spans = np.repeat(joins - time, len(start_rates))
     start_acceleration = np.tile(start_rates, (len(joins), 1))
     target, target_velocity, target_acceleration = reference.evaluate(time + spans)
-    head = end_points(np.asarray(state.position), np.asarray(state.velocity),
-                      start_acceleration, spans, order)
-    tail = end_points(target, -target_velocity, target_acceleration, spans, order)[..., ::-1, :]
-    free = order + 1 - 6
-    weights = np.linspace(0.0, 1.0, free + 2)[1:-1, None]
-    middle = (1.0 - weights) * head[:, 2:3] + weights * tail[:, 0:1]
-    points = np.concatenate([head, middle, tail], axis=1)
+    points = curve_points(
+        (np.asarray(state.position), np.asarray(state.velocity), start_acceleration),
+        (target, target_velocity, target_acceleration), spans, order)
     usage = _limit_usage(camera, points, spans, limits, samples)
     if not np.any(np.isfinite(usage)):
         return None

@@ -1,0 +1,207 @@
+"""
+Tests of the goal planner (core/goal_planner.py) against truth computed here.
+
+Continuity is checked with the paper's end-point derivatives (eqs 43-44) written out below,
+the limits by finite differences of the planned floor path on a fine grid (the robot's own
+kinematics, eq 2), the view by projecting that path, and the timing against the closed-form
+time-optimal straight-line drive.
+"""
+
+import math
+from math import comb, factorial
+
+import numpy as np
+import pytest
+
+from visual_tracking.core.bezier import BezierSpline, ProjectedReference, Waypoint
+from visual_tracking.core.camera import GroundPlaneCamera
+from visual_tracking.core.goal_planner import (floor_state, FloorState, GoalPlanner,
+                                               GoalRefused, PlannerConfig, PoseTarget,
+                                               straight_line_time)
+from visual_tracking.core.limits import CommandLimits
+
+#: The simulated rig's camera (config/sim_rig.yaml, config/soccer_rig_3.yaml): 640 x 480 px.
+HOMOGRAPHY = np.array([[249.5670992, 94.11764706, 320.0], [0.0, -105.8823529, 416.4705882],
+                       [0.0, 0.2941176471, 1.0]])
+IMAGE_SIZE = (640, 480)
+LIMITS = CommandLimits()
+FRACTION = 0.8
+MARGIN = 20.0
+#: Finite differences on this many instants resolve the curves far beyond the limits' scale.
+FINE = 40001
+
+
+@pytest.fixture
+def camera():
+    """Return the simulated rig's camera."""
+    return GroundPlaneCamera(HOMOGRAPHY)
+
+
+@pytest.fixture
+def planner(camera):
+    """Return a planner with the default limits, fraction and margin."""
+    return GoalPlanner(camera, IMAGE_SIZE, LIMITS,
+                       PlannerConfig(limit_fraction=FRACTION, view_margin=MARGIN))
+
+
+def eq43_44(points, derivative, at_end):
+    """Return eq 43 (lambda -> 0) or 44 (lambda -> 1): d-th lambda-derivative at an end."""
+    order = len(points) - 1
+    first = order if at_end else derivative
+    total = sum((-1) ** i * comb(derivative, i) * np.asarray(points[first - i])
+                for i in range(derivative + 1))
+    return comb(order, derivative) * factorial(derivative) * total
+
+
+def end_motion(segment, at_end):
+    """Position, velocity and acceleration in time at a leg's end (eqs 42-44)."""
+    return [eq43_44(segment.control_points, d, at_end) / segment.duration ** d
+            for d in range(3)]
+
+
+def kinematics(spline):
+    """Floor speed, tangential and angular rates of a spline by finite differences."""
+    times = np.linspace(0.0, spline.duration, FINE)
+    step = times[1] - times[0]
+    floor = spline.derivative(times, 0)
+    velocity = np.diff(floor, axis=0) / step
+    speed = np.hypot(velocity[:, 0], velocity[:, 1])
+    heading = np.unwrap(np.arctan2(velocity[:, 1], velocity[:, 0]))
+    turn_rate = np.diff(heading) / step
+    return {'floor': floor, 'speed': speed, 'heading': heading,
+            'tangential': np.diff(speed) / step, 'turn_rate': turn_rate,
+            'angular_acceleration': np.diff(turn_rate) / step}
+
+
+def assert_within_limits(spline, camera):
+    """Every limit within the fraction (1 % for the differencing) and every point in view."""
+    motion = kinematics(spline)
+    bound = FRACTION * 1.01
+    assert motion['speed'].max() <= bound * LIMITS.max_linear_velocity
+    assert np.abs(motion['tangential']).max() <= bound * LIMITS.max_linear_acceleration
+    # The first and last few instants of a rest end have no tangent to difference yet.
+    inner = slice(20, -20)
+    assert np.abs(motion['turn_rate'][inner]).max() <= bound * LIMITS.max_angular_velocity
+    assert np.abs(motion['angular_acceleration'][inner]).max() <= (
+        bound * LIMITS.max_angular_acceleration)
+    image = camera.project(motion['floor'])
+    assert image.min() >= MARGIN - 1e-9
+    assert np.all(image[:, 0] <= IMAGE_SIZE[0] - 1 - MARGIN + 1e-9)
+    assert np.all(image[:, 1] <= IMAGE_SIZE[1] - 1 - MARGIN + 1e-9)
+    return motion
+
+
+def wrapped(angle):
+    """Return the angle wrapped to (-pi, pi]."""
+    return float(np.angle(np.exp(1j * angle)))
+
+
+def test_straight_line_time_is_the_bang_coast_bang_drive():
+    # 1 m at 0.4 m/s and 2.4 m/s^2: 1/6 s up, 1/6 s down (1/30 m each), 0.9333 m at 0.4 m/s.
+    assert straight_line_time(1.0, 0.4, 2.4) == pytest.approx(2 / 6 + (1 - 2 / 30) / 0.4)
+    # 0.05 m never reaches the speed: half the way accelerating, half braking.
+    assert straight_line_time(0.05, 0.4, 2.4) == pytest.approx(2 * math.sqrt(0.025 * 2 / 2.4))
+
+
+@pytest.mark.parametrize('goal', [(0.6, 0.2), (0.3, 0.25), (1.0, 0.2)])
+def test_a_straight_goal_takes_at_most_one_and_a_half_times_the_optimal_bound(planner, camera,
+                                                                              goal):
+    start = FloorState((0.0, 0.2), heading=0.0)
+    plan = planner.plan(start, [PoseTarget(goal, 0.0)])
+    bound = straight_line_time(math.dist(start.position, goal), FRACTION * 0.5, FRACTION * 3.0)
+    assert bound <= plan.duration <= 1.5 * bound
+    assert_within_limits(plan.floor_spline, camera)
+
+
+def test_a_goal_from_rest_leaves_along_the_heading_and_arrives_at_rest_facing_the_goal_yaw(
+        planner, camera):
+    start = FloorState((0.1, 0.3), heading=0.4)
+    plan = planner.plan(start, [PoseTarget((-0.2, 0.9), 2.0)])
+    spline = plan.floor_spline
+    motion = assert_within_limits(spline, camera)
+    first, last = spline.segments[0], spline.segments[-1]
+    position, velocity, _ = end_motion(first, at_end=False)
+    np.testing.assert_allclose(position, start.position, atol=1e-12)
+    np.testing.assert_allclose(velocity, 0.0, atol=1e-12)
+    position, velocity, acceleration = end_motion(last, at_end=True)
+    np.testing.assert_allclose(position, (-0.2, 0.9), atol=1e-12)
+    np.testing.assert_allclose(velocity, 0.0, atol=1e-12)
+    # Leaving and arriving along the headings: the first and last moves of the path.
+    assert wrapped(motion['heading'][0] - 0.4) == pytest.approx(0.0, abs=1e-3)
+    assert wrapped(motion['heading'][-1] - 2.0) == pytest.approx(0.0, abs=1e-3)
+    assert np.all(np.hypot(*acceleration) > 0.0)
+
+
+def test_five_waypoints_give_a_c2_spline_through_them_within_the_limits(planner, camera):
+    waypoints = [PoseTarget(p) for p in [(0.3, 0.3), (0.5, 0.6), (0.2, 0.9), (-0.2, 0.8)]]
+    goal = PoseTarget((-0.3, 0.4), -1.5)
+    plan = planner.plan(FloorState((0.0, 0.2), heading=0.0), waypoints + [goal])
+    segments = plan.floor_spline.segments
+    assert len(segments) == 5
+    for index, (left, right) in enumerate(zip(segments, segments[1:])):
+        np.testing.assert_allclose(left.control_points[-1], waypoints[index].position,
+                                   atol=1e-12)
+        for derivative, (before, after) in enumerate(zip(end_motion(left, True),
+                                                         end_motion(right, False))):
+            scale = max(1.0, float(np.max(np.abs(before))))
+            np.testing.assert_allclose(before, after, atol=1e-9 * scale,
+                                       err_msg=f'join {index}, derivative {derivative}')
+    assert_within_limits(plan.floor_spline, camera)
+    assert plan.limit_usage <= FRACTION
+
+
+def test_a_replan_from_a_running_reference_hands_over_c2_to_1e_9(planner, camera):
+    running = ProjectedReference(BezierSpline.from_waypoints(
+        [Waypoint((-0.3, 0.3), 0.0, 0.0, 0.0, 0.5), Waypoint((0.3, 0.5), 0.8, 0.3, 0.5, 0.0),
+         Waypoint((0.5, 1.0), 1.8, 0.0, 0.0, 0.0)], [2.5, 2.5]), HOMOGRAPHY)
+    switch = 2.2
+    start = floor_state(camera, running, switch, heading=0.0)
+    assert math.hypot(*start.velocity) > 0.1  # it is moving
+    plan = planner.plan(start, [PoseTarget((-0.4, 0.6), math.pi)])
+    before = running.evaluate(np.array(switch))
+    after = plan.reference.evaluate(np.array(0.0))
+    for derivative, (old, new) in enumerate(zip(before, after)):
+        scale = max(1.0, float(np.max(np.abs(old))))
+        np.testing.assert_allclose(new, old, atol=1e-9 * scale, err_msg=f'derivative {derivative}')
+    assert_within_limits(plan.floor_spline, camera)
+
+
+def test_a_goal_behind_the_robot_is_reached_by_a_forward_loop(planner, camera):
+    start = FloorState((0.0, 0.5), heading=0.0)
+    plan = planner.plan(start, [PoseTarget((-0.3, 0.5), math.pi)])
+    motion = assert_within_limits(plan.floor_spline, camera)
+    # Forwards only: the path leaves along the robot's heading and never reverses (a
+    # reversal would turn the direction of motion by pi between two fine instants).
+    assert wrapped(motion['heading'][0]) == pytest.approx(0.0, abs=1e-3)
+    assert np.abs(np.diff(motion['heading'])).max() < 0.05
+    assert wrapped(motion['heading'][-1] - math.pi) == pytest.approx(0.0, abs=1e-3)
+    assert len(plan.targets) == 2  # the loop's extra waypoint
+
+
+def test_a_free_goal_heading_is_the_direction_of_arrival(planner):
+    plan = planner.plan(FloorState((0.0, 0.3), heading=0.5), [PoseTarget((0.4, 0.8))])
+    motion = kinematics(plan.floor_spline)
+    arrival = math.atan2(0.5, 0.4)
+    assert wrapped(motion['heading'][-1] - arrival) == pytest.approx(0.0, abs=0.05)
+
+
+@pytest.mark.parametrize('targets, reason', [
+    ([], 'no goal'),
+    ([PoseTarget((math.nan, 0.5))], 'non-finite'),
+    ([PoseTarget((0.2, 0.5), math.inf)], 'non-finite'),
+    ([PoseTarget((5.0, 0.5))], 'the goal at (5.000, 0.500) m is out of view'),
+    ([PoseTarget((0.0, 6.0)), PoseTarget((0.2, 0.5))], 'waypoint 0 at (0.000, 6.000) m'),
+    ([PoseTarget((0.0, 0.3))], 'where the robot already is'),
+])
+def test_refusals_say_why(planner, targets, reason):
+    with pytest.raises(GoalRefused, match=reason.replace('(', r'\(').replace(')', r'\)')):
+        planner.plan(FloorState((0.0, 0.3)), targets)
+
+
+def test_a_goal_within_the_view_margin_is_refused(camera):
+    # (0.9, 0) m is seen at u = 545 px, 94 px from the right edge: in view, but not by 100 px.
+    planner = GoalPlanner(camera, IMAGE_SIZE, LIMITS, PlannerConfig(view_margin=100.0))
+    u, v = camera.project(np.array([0.9, 0.0]))
+    assert IMAGE_SIZE[0] - 1 - u < 100.0
+    with pytest.raises(GoalRefused, match='out of view'):
+        planner.plan(FloorState((0.0, 0.6)), [PoseTarget((0.9, 0.0))])

@@ -1,0 +1,412 @@
+"""
+Planning a drive to a goal at runtime: a time-scaled C2 Bernstein-Bezier spline on the floor.
+
+A goal (and the waypoints before it) arrives while the robot is at rest or already following
+a reference. The plan starts from the state at the switch time ``t_s``: the running
+reference's position, velocity and acceleration there (so the hand-over is C2), or the
+controller's estimate at rest, whose heading is the only direction a forward-only robot can
+start in. It ends at the goal at rest.
+
+**Shape** (paper, eqs 48-60). One BB curve of order ``b`` per leg, both ends set by the
+end-point design (eqs 52-54): a leg ends at a waypoint with the velocity and acceleration
+the next leg starts with, so the spline is C2 in time at every waypoint (eqs 55-60). At an
+interior waypoint the direction is the pose's heading if it has one, else the direction
+from the previous to the next point (Catmull-Rom), the speed is the plan's mean speed, and
+the acceleration the change of velocity across the two legs around it. At rest ends the
+curve leaves along the start heading and arrives along the goal heading (the goal's heading
+is the direction of approach): ``p_2 - p_0`` (or ``p_{b-2} - p_b``) lies along it, at a
+fraction ``c`` of the leg's chord, a shape choice searched over. The spline is designed on
+the floor (m) and seen in the image through eq 61
+(:class:`~visual_tracking.core.bezier.ProjectedReference`).
+
+**Turning round.** A target behind the robot (more than 90 degrees off the direction it
+starts in) is reached by a forward loop: one extra waypoint ahead and to one side. A goal
+whose heading points back against the way it is approached gets an approach waypoint behind
+it. Both sides, and no extra waypoint at all, are tried; the fastest feasible wins.
+
+**Timing.** The legs last in proportion to their chords, ``Lambda_j = T d_j / sum d``. The
+total ``T`` is the shortest for which every point keeps within ``limit_fraction`` of the
+command limits: speed ``|r'|``, turn rate ``omega = r' x r'' / |r'|^2`` (eq 47), tangential
+acceleration ``r' . r'' / |r'|`` and angular acceleration ``domega/dt``, evaluated
+analytically on the floor at ``samples`` instants per leg (a start from rest at the limits
+is no harder to check there than a transition of :mod:`visual_tracking.core.rejoin`). A
+coarse geometric search over ``T`` finds the first feasible duration per shape, then
+bisection narrows it.
+
+**View.** Every sampled point must be inside the image by ``view_margin`` px; a goal or a
+waypoint outside it is refused before any search.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import Optional, Sequence
+
+import numpy as np
+
+from visual_tracking.core.bezier import (bernstein_basis, BezierCurve, BezierSpline,
+                                         derivative_control_points, map_derivatives,
+                                         ProjectedReference, Reference)
+from visual_tracking.core.camera import GroundPlaneCamera
+from visual_tracking.core.limits import CommandLimits
+from visual_tracking.core.rejoin import curve_points
+from visual_tracking.core.settings import setting
+
+#: Rest-end shapes searched: |p_2 - p_0| as a fraction of the leg's chord.
+_REST_SHAPES = (0.08, 0.16, 0.26, 0.4, 0.6)
+#: Coarse search over the total duration: this ratio between candidates, then bisection.
+_COARSE_RATIO = 1.25
+_BISECTIONS = 7
+#: Waypoints closer than this (m) to the point before them are dropped (a leg needs length).
+_SAME_POINT = 1e-3
+#: A target this far (rad) off the starting direction needs a loop.
+_BEHIND = 0.5 * math.pi
+
+
+class GoalRefused(ValueError):
+    """A goal that cannot be planned; the message says why."""
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """How goals are planned (fractions, px, s)."""
+
+    limit_fraction: float = setting(0.8, 'fraction of each command limit a plan may use (the '
+                                    'rest is left to the feedback)', '', 0.01, 1.0)
+    view_margin: float = setting(20.0, 'every point of a plan stays this far inside the image',
+                                 'px', 0.0, 1000.0)
+    order: int = setting(7, 'order of the BB curve of each leg (>= 5: both ends set)', '', 5,
+                         15)
+    samples: int = setting(40, 'instants per leg at which the limits are checked', '', 8,
+                           1000)
+    longest: float = setting(60.0, 'longest plan searched for', 's', 1.0, 1e4)
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.limit_fraction <= 1.0:
+            raise ValueError(f'limit_fraction must be in (0, 1], got {self.limit_fraction}')
+        if int(self.order) != self.order or self.order < 5:
+            raise ValueError(f'a leg needs order >= 5 (both ends set), got {self.order}')
+
+
+@dataclass(frozen=True)
+class FloorState:
+    """The robot's motion at the switch time on the floor: m, m/s, m/s^2, rad."""
+
+    position: tuple[float, float]
+    velocity: tuple[float, float] = (0.0, 0.0)
+    acceleration: tuple[float, float] = (0.0, 0.0)
+    heading: float = 0.0
+    """The direction a robot at rest starts in (ignored when it moves)."""
+
+    @property
+    def at_rest(self) -> bool:
+        """Whether the robot is (nearly) standing still: it can only leave along its heading."""
+        return math.hypot(*self.velocity) < 1e-6
+
+
+@dataclass(frozen=True)
+class PoseTarget:
+    """A waypoint or the goal on the floor (m); ``heading`` (rad) None means free."""
+
+    position: tuple[float, float]
+    heading: Optional[float] = None
+
+
+@dataclass(frozen=True)
+class GoalPlan:
+    """A planned drive: the floor spline, what the image sees of it, and its extra waypoints."""
+
+    floor_spline: BezierSpline
+    reference: ProjectedReference
+    targets: tuple[PoseTarget, ...]
+    """The poses passed, with any loop or approach waypoint the planner added."""
+    limit_usage: float
+    """Largest fraction of any command limit the plan needs (at most ``limit_fraction``)."""
+
+    @property
+    def duration(self) -> float:
+        """Time (s) from the switch to rest at the goal."""
+        return self.floor_spline.duration
+
+
+def straight_line_time(distance: float, speed: float, acceleration: float) -> float:
+    """
+    Return the time (s) of the optimal rest-to-rest straight drive: speed up, cruise, brake.
+
+    No path between two points can be shorter than their distance, and along any path the
+    speed is bounded by ``speed`` and changes at most at ``acceleration``, so this bounds the
+    time of every plan between them from below.
+    """
+    if distance >= speed ** 2 / acceleration:
+        return distance / speed + speed / acceleration
+    return 2.0 * math.sqrt(distance / acceleration)
+
+
+def floor_state(camera: GroundPlaneCamera, reference: Reference, time: float,
+                heading: float) -> FloorState:
+    """
+    Return the floor state of an image reference at ``time`` (s): eq 61 through H^-1.
+
+    ``heading`` (rad) is used where the reference is at rest (before its start, after its
+    end), as it gives no direction there.
+    """
+    image = reference.evaluate(np.array([float(time)]))
+    position, velocity, acceleration = (value[0] for value in map_derivatives(
+        camera.inverse, *image))
+    if math.hypot(*velocity) >= 1e-6:
+        heading = math.atan2(velocity[1], velocity[0])
+    return FloorState(tuple(position), tuple(velocity), tuple(acceleration), float(heading))
+
+
+class GoalPlanner:
+    """Plans time-scaled C2 splines to goals within the limits and the camera view."""
+
+    def __init__(self, camera: GroundPlaneCamera, image_size: tuple[int, int],
+                 limits: CommandLimits, config: PlannerConfig = PlannerConfig()) -> None:
+        if not all(math.isfinite(limit) for limit in vars(limits).values()):
+            raise ValueError('planning to a goal needs finite command limits')
+        self.camera = camera
+        self.image_size = (int(image_size[0]), int(image_size[1]))
+        self.limits = limits
+        self.config = config
+        order = config.order
+        # Midpoints of `samples` intervals: never exactly at a rest end, where r' = 0.
+        self._lam = (np.arange(config.samples) + 0.5) / config.samples
+        # d^k r / dlambda^k at the samples, as one matrix per k acting on the control points.
+        self._operators = [bernstein_basis(order - k, self._lam)
+                           @ derivative_control_points(np.eye(order + 1), k) for k in range(4)]
+
+    def in_view(self, floor_points: np.ndarray) -> np.ndarray:
+        """Whether floor points (m, ``(..., 2)``) are seen ``view_margin`` px inside the image."""
+        points = np.asarray(floor_points, dtype=float)
+        homogeneous = points @ self.camera.homography[:, :2].T + self.camera.homography[:, 2]
+        depth = homogeneous[..., 2]
+        with np.errstate(all='ignore'):
+            image = homogeneous[..., :2] / depth[..., None]
+        margin = self.config.view_margin
+        width, height = self.image_size
+        return ((depth > 0.0) & (image[..., 0] >= margin) & (image[..., 0] <= width - 1 - margin)
+                & (image[..., 1] >= margin) & (image[..., 1] <= height - 1 - margin))
+
+    def plan(self, start: FloorState, targets: Sequence[PoseTarget]) -> GoalPlan:
+        """
+        Plan from ``start`` through ``targets`` (the last is the goal, reached at rest).
+
+        Raises :class:`GoalRefused` with the reason: no target, a non-finite number, a
+        target out of view, a goal where the robot already is, or no feasible plan.
+        """
+        targets = self._checked(start, targets)
+        best = None
+        for variant in self._variants(start, targets):
+            found = self._fastest(start, variant)
+            if found is not None and (best is None or found[0] < best[0]):
+                best = (*found, variant)
+        if best is None:
+            raise GoalRefused('no plan keeps within the limits and the camera view '
+                              f'(limit_fraction {self.config.limit_fraction}, view_margin '
+                              f'{self.config.view_margin} px, up to {self.config.longest} s)')
+        _, usage, points, durations, variant = best
+        spline = BezierSpline([BezierCurve(leg, float(span))
+                               for leg, span in zip(points, durations)])
+        return GoalPlan(spline, ProjectedReference(spline, self.camera.homography), variant,
+                        float(usage))
+
+    # Checks and extra waypoints ---------------------------------------------------------
+
+    def _checked(self, start: FloorState, targets: Sequence[PoseTarget]) -> list[PoseTarget]:
+        if not targets:
+            raise GoalRefused('no goal: the path has no poses')
+        numbers = [*start.position, *start.velocity, *start.acceleration, start.heading]
+        for target in targets:
+            numbers += [*target.position, 0.0 if target.heading is None else target.heading]
+        if not all(math.isfinite(float(number)) for number in numbers):
+            raise GoalRefused('a pose or the start state has a non-finite number')
+        kept: list[PoseTarget] = []
+        previous = np.asarray(start.position, dtype=float)
+        for index, target in enumerate(targets):
+            position = np.asarray(target.position, dtype=float)
+            if not self.in_view(position):
+                name = 'the goal' if index == len(targets) - 1 else f'waypoint {index}'
+                raise GoalRefused(f'{name} at ({position[0]:.3f}, {position[1]:.3f}) m is out '
+                                  f'of view (or within view_margin {self.config.view_margin} '
+                                  'px of the image edge)')
+            if np.linalg.norm(position - previous) < _SAME_POINT:
+                if index == len(targets) - 1 and kept:
+                    kept[-1] = target  # the goal replaces a waypoint on the same spot
+                continue
+            kept.append(target)
+            previous = position
+        if not kept:
+            raise GoalRefused('the goal is where the robot already is')
+        return kept
+
+    def _turn_radius(self) -> float:
+        """Radius (m) of a loop: twice the tightest circle at the same fraction of v and omega."""
+        return 2.0 * self.limits.max_linear_velocity / self.limits.max_angular_velocity
+
+    def _variants(self, start: FloorState,
+                  targets: list[PoseTarget]) -> list[tuple[PoseTarget, ...]]:
+        """List the target lists to try: as given, with a loop at the start, with an approach."""
+        radius = self._turn_radius()
+        origin = np.asarray(start.position, dtype=float)
+        heading = start.heading if start.at_rest else math.atan2(start.velocity[1],
+                                                                 start.velocity[0])
+        ahead = np.array([math.cos(heading), math.sin(heading)])
+        side = np.array([-ahead[1], ahead[0]])
+        first = np.asarray(targets[0].position, dtype=float) - origin
+        loops: list[list[PoseTarget]] = [[]]
+        if _angle_between(ahead, first) > _BEHIND:
+            # The quarter-circle point of a U-turn, passed sideways.
+            loops += [[PoseTarget(tuple(origin + radius * (ahead + sign * side)),
+                                  heading + sign * 0.5 * math.pi)] for sign in (1.0, -1.0)]
+        goal = targets[-1]
+        approaches: list[list[PoseTarget]] = [[]]
+        if goal.heading is not None:
+            before = np.asarray(targets[-2].position if len(targets) > 1 else origin)
+            direction = np.array([math.cos(goal.heading), math.sin(goal.heading)])
+            arrival = np.asarray(goal.position) - before
+            if _angle_between(direction, arrival) > _BEHIND:
+                approaches.append([PoseTarget(tuple(np.asarray(goal.position)
+                                                    - 2.0 * radius * direction),
+                                              goal.heading)])
+        variants = []
+        for loop in loops:
+            for approach in approaches:
+                extra = [*loop, *targets[:-1], *approach, goal]
+                if all(self.in_view(np.asarray(t.position)) for t in extra):
+                    variants.append(tuple(extra))
+        return variants
+
+    # The search -------------------------------------------------------------------------
+
+    def _fastest(self, start: FloorState, targets: tuple[PoseTarget, ...]):
+        """(T, usage, points, durations) of the fastest feasible plan for ``targets``, or None."""
+        limits, fraction = self.limits, self.config.limit_fraction
+        positions = np.vstack([start.position] + [t.position for t in targets])
+        chords = np.linalg.norm(np.diff(positions, axis=0), axis=1)
+        shortest = 0.5 * straight_line_time(float(np.linalg.norm(positions[-1] - positions[0])),
+                                            fraction * limits.max_linear_velocity,
+                                            fraction * limits.max_linear_acceleration)
+        count = int(math.ceil(math.log(self.config.longest / shortest)
+                              / math.log(_COARSE_RATIO))) + 1
+        totals = shortest * _COARSE_RATIO ** np.arange(max(count, 1))
+        shapes = np.asarray(_REST_SHAPES)
+        grid_total = np.repeat(totals, len(shapes))
+        grid_shape = np.tile(shapes, len(totals))
+        usage = self._usage(start, targets, positions, chords, grid_total, grid_shape)[0]
+        feasible = usage <= fraction
+        if not np.any(feasible):
+            return None
+        # Per shape, the first feasible total and the one before it bracket the shortest.
+        usage = usage.reshape(len(totals), len(shapes))
+        feasible = feasible.reshape(len(totals), len(shapes))
+        first = np.where(feasible.any(axis=0), feasible.argmax(axis=0), -1)
+        shape_index = np.flatnonzero(first >= 0)
+        high = totals[first[shape_index]]
+        low = np.where(first[shape_index] > 0, totals[np.maximum(first[shape_index] - 1, 0)],
+                       0.5 * high)
+        for _ in range(_BISECTIONS):
+            middle = 0.5 * (low + high)
+            ok = self._usage(start, targets, positions, chords, middle,
+                             shapes[shape_index])[0] <= fraction
+            high, low = np.where(ok, middle, high), np.where(ok, low, middle)
+        best = int(np.argmin(high))
+        used, points, durations = self._usage(start, targets, positions, chords,
+                                              high[best:best + 1],
+                                              shapes[shape_index[best]:shape_index[best] + 1])
+        return float(high[best]), float(used[0]), points[0], durations[0]
+
+    def _usage(self, start: FloorState, targets: tuple[PoseTarget, ...], positions: np.ndarray,
+               chords: np.ndarray, totals: np.ndarray, shapes: np.ndarray):
+        """
+        Fraction of the limits needed by each candidate ``(total, shape)`` (inf: not in view).
+
+        Returns it with the candidates' control points ``(n, legs, b + 1, 2)`` and leg
+        durations ``(n, legs)``.
+        """
+        order = self.config.order
+        totals = np.asarray(totals, dtype=float)
+        durations = totals[:, None] * (chords / chords.sum())[None, :]
+        velocities, accelerations = self._motion_at_points(start, targets, positions, chords,
+                                                           durations, shapes)
+        points = curve_points(
+            (positions[:-1], velocities[:, :-1], accelerations[:, :-1]),
+            (positions[1:], velocities[:, 1:], accelerations[:, 1:]), durations, order)
+        span = durations[..., None, None]
+        first, second, third = (self._operators[k] @ points / span ** k for k in (1, 2, 3))
+        speed_squared = np.sum(first ** 2, axis=-1)
+        speed = np.sqrt(speed_squared)
+        cross = first[..., 0] * second[..., 1] - first[..., 1] * second[..., 0]
+        dot = np.sum(first * second, axis=-1)
+        with np.errstate(all='ignore'):
+            turn_rate = cross / speed_squared
+            turn_acceleration = ((first[..., 0] * third[..., 1] - first[..., 1] * third[..., 0])
+                                 / speed_squared - 2.0 * cross * dot / speed_squared ** 2)
+            tangential = dot / speed
+        # Between two samples the heading turns by at most what the turn rate allows: a cusp
+        # (the curve stopping and reversing) passes between samples unseen by omega itself.
+        heading = np.arctan2(first[..., 1], first[..., 0]).reshape(len(totals), -1)
+        times = (durations[..., None] * self._lam[None, None, :]
+                 + np.cumsum(durations, axis=1)[..., None] - durations[..., None])
+        times = times.reshape(len(totals), -1)
+        turned = np.abs(np.angle(np.exp(1j * np.diff(heading, axis=1)))) / np.diff(times, axis=1)
+        limits = self.limits
+        usage = np.maximum(np.stack([
+            speed / limits.max_linear_velocity,
+            np.abs(tangential) / limits.max_linear_acceleration,
+            np.abs(turn_rate) / limits.max_angular_velocity,
+            np.abs(turn_acceleration) / limits.max_angular_acceleration,
+        ]).max(axis=0).max(axis=(1, 2)), turned.max(axis=1) / limits.max_angular_velocity)
+        floor = self._operators[0] @ points
+        visible = self.in_view(floor).all(axis=(1, 2))
+        usage = np.where(visible & np.isfinite(usage), usage, np.inf)
+        return usage, points, durations
+
+    def _motion_at_points(self, start: FloorState, targets: tuple[PoseTarget, ...],
+                          positions: np.ndarray, chords: np.ndarray, durations: np.ndarray,
+                          shapes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """
+        Velocity and acceleration (``(n, points, 2)``) at the start, waypoints and goal.
+
+        The start's come from ``start`` (at rest: an acceleration along its heading of the
+        rest shape), the goal is at rest (arriving along its heading), and each waypoint has
+        the plan's mean speed along its direction and the velocity change across it.
+        """
+        order = self.config.order
+        count = len(positions)
+        candidates = len(durations)
+        mean_speed = chords.sum() / durations.sum(axis=1)
+        velocities = np.zeros((candidates, count, 2))
+        accelerations = np.zeros((candidates, count, 2))
+        velocities[:, 0] = start.velocity
+        rest_gain = shapes * order * (order - 1)
+        if start.at_rest:
+            ahead = np.array([math.cos(start.heading), math.sin(start.heading)])
+            accelerations[:, 0] = (rest_gain * chords[0] / durations[:, 0] ** 2)[:, None] * ahead
+        else:
+            accelerations[:, 0] = start.acceleration
+        for index in range(1, count - 1):
+            target = targets[index - 1]
+            if target.heading is not None:
+                direction = np.array([math.cos(target.heading), math.sin(target.heading)])
+            else:
+                direction = _unit(positions[index + 1] - positions[index - 1])
+            velocities[:, index] = mean_speed[:, None] * direction
+        goal = targets[-1]
+        arrival = (np.array([math.cos(goal.heading), math.sin(goal.heading)])
+                   if goal.heading is not None else _unit(positions[-1] - positions[-2]))
+        accelerations[:, -1] = -(rest_gain * chords[-1] / durations[:, -1] ** 2)[:, None] * arrival
+        for index in range(1, count - 1):
+            around = durations[:, index - 1] + durations[:, index]
+            accelerations[:, index] = (velocities[:, index + 1] - velocities[:, index - 1]) / (
+                around[:, None])
+        return velocities, accelerations
+
+
+def _unit(vector: np.ndarray) -> np.ndarray:
+    return vector / np.linalg.norm(vector)
+
+
+def _angle_between(first: np.ndarray, second: np.ndarray) -> float:
+    return abs(math.atan2(first[0] * second[1] - first[1] * second[0], first @ second))
