@@ -245,6 +245,18 @@ class VisualServoController:
             self._samples = SampledReference(self.transition, self.config.sample_time, sample)
         return curve
 
+    def continue_with(self, reference: Reference, sample: int) -> None:
+        """
+        Track ``reference`` from ``sample`` on, keeping the estimate and the compensator.
+
+        For a reference that continues the one tracked (the same position and velocity
+        there): restarting would throw away a good estimate and cause a transient.
+        """
+        self._require_started()
+        self.reference = reference
+        self.transition = None
+        self._samples = SampledReference(reference, self.config.sample_time, sample)
+
     def _require_started(self) -> DynamicCompensator:
         if self.compensator is None or self._samples is None:
             raise RuntimeError('start() the controller before stepping it')

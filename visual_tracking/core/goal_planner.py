@@ -28,7 +28,7 @@ it. Both sides, and no extra waypoint at all, are tried; the fastest feasible wi
 total ``T`` is the shortest for which every point keeps within ``limit_fraction`` of the
 command limits: speed ``|r'|``, turn rate ``omega = r' x r'' / |r'|^2`` (eq 47), tangential
 acceleration ``r' . r'' / |r'|`` and angular acceleration ``domega/dt``, evaluated
-analytically on the floor at ``samples`` instants per leg (a start from rest at the limits
+analytically on the floor at ``check_samples`` instants per leg (a start from rest at the limits
 is no harder to check there than a transition of :mod:`visual_tracking.core.rejoin`). A
 coarse geometric search over ``T`` finds the first feasible duration per shape, then
 bisection narrows it.
@@ -72,21 +72,21 @@ class GoalRefused(ValueError):
 class PlannerConfig:
     """How goals are planned (fractions, px, s)."""
 
-    limit_fraction: float = setting(0.8, 'fraction of each command limit a plan may use (the '
+    limit_fraction: float = setting(0.5, 'fraction of each command limit a plan may use (the '
                                     'rest is left to the feedback)', '', 0.01, 1.0)
     view_margin: float = setting(20.0, 'every point of a plan stays this far inside the image',
                                  'px', 0.0, 1000.0)
-    order: int = setting(7, 'order of the BB curve of each leg (>= 5: both ends set)', '', 5,
-                         15)
-    samples: int = setting(40, 'instants per leg at which the limits are checked', '', 8,
-                           1000)
-    longest: float = setting(60.0, 'longest plan searched for', 's', 1.0, 1e4)
+    leg_order: int = setting(7, 'order of the BB curve of each leg of a plan (>= 5: both '
+                             'ends set)', '', 5, 15)
+    check_samples: int = setting(40, 'instants per leg at which a plan is checked against '
+                                 'the limits', '', 8, 1000)
+    longest_plan: float = setting(60.0, 'longest plan searched for', 's', 1.0, 1e4)
 
     def __post_init__(self) -> None:
         if not 0.0 < self.limit_fraction <= 1.0:
             raise ValueError(f'limit_fraction must be in (0, 1], got {self.limit_fraction}')
-        if int(self.order) != self.order or self.order < 5:
-            raise ValueError(f'a leg needs order >= 5 (both ends set), got {self.order}')
+        if int(self.leg_order) != self.leg_order or self.leg_order < 5:
+            raise ValueError(f'a leg needs order >= 5 (both ends set), got {self.leg_order}')
 
 
 @dataclass(frozen=True)
@@ -130,6 +130,34 @@ class GoalPlan:
         return self.floor_spline.duration
 
 
+class SplicedReference:
+    """
+    ``before`` until ``switch`` (s, its time), then ``after`` from its own ``t = 0``.
+
+    A plan made while a reference runs takes over at the switch on the same clock: the
+    reference's ``t = 0`` stays, so a controller sees one reference that changes course.
+    Satisfies :class:`~visual_tracking.core.bezier.Reference`.
+    """
+
+    def __init__(self, before: Reference, after: Reference, switch: float) -> None:
+        self.before = before
+        self.after = after
+        self.switch = float(switch)
+        self.duration = self.switch + after.duration
+        earlier = np.asarray(getattr(before, 'breaks', ()), dtype=float)
+        later = np.asarray(getattr(after, 'breaks', ()), dtype=float)
+        self.breaks = np.concatenate([earlier[earlier < self.switch], [self.switch],
+                                      self.switch + later])
+
+    def evaluate(self, time: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Position, velocity and acceleration at ``time`` (s), each of shape ``(..., 2)``."""
+        time = np.asarray(time, dtype=float)
+        later = (time >= self.switch)[..., None]
+        old = self.before.evaluate(np.minimum(time, self.switch))
+        new = self.after.evaluate(np.maximum(time - self.switch, 0.0))
+        return tuple(np.where(later, b, a) for a, b in zip(old, new))
+
+
 def straight_line_time(distance: float, speed: float, acceleration: float) -> float:
     """
     Return the time (s) of the optimal rest-to-rest straight drive: speed up, cruise, brake.
@@ -170,9 +198,9 @@ class GoalPlanner:
         self.image_size = (int(image_size[0]), int(image_size[1]))
         self.limits = limits
         self.config = config
-        order = config.order
+        order = config.leg_order
         # Midpoints of `samples` intervals: never exactly at a rest end, where r' = 0.
-        self._lam = (np.arange(config.samples) + 0.5) / config.samples
+        self._lam = (np.arange(config.check_samples) + 0.5) / config.check_samples
         # d^k r / dlambda^k at the samples, as one matrix per k acting on the control points.
         self._operators = [bernstein_basis(order - k, self._lam)
                            @ derivative_control_points(np.eye(order + 1), k) for k in range(4)]
@@ -205,7 +233,7 @@ class GoalPlanner:
         if best is None:
             raise GoalRefused('no plan keeps within the limits and the camera view '
                               f'(limit_fraction {self.config.limit_fraction}, view_margin '
-                              f'{self.config.view_margin} px, up to {self.config.longest} s)')
+                              f'{self.config.view_margin} px, up to {self.config.longest_plan} s)')
         _, usage, points, durations, variant = best
         spline = BezierSpline([BezierCurve(leg, float(span))
                                for leg, span in zip(points, durations)])
@@ -288,7 +316,7 @@ class GoalPlanner:
         shortest = 0.5 * straight_line_time(float(np.linalg.norm(positions[-1] - positions[0])),
                                             fraction * limits.max_linear_velocity,
                                             fraction * limits.max_linear_acceleration)
-        count = int(math.ceil(math.log(self.config.longest / shortest)
+        count = int(math.ceil(math.log(self.config.longest_plan / shortest)
                               / math.log(_COARSE_RATIO))) + 1
         totals = shortest * _COARSE_RATIO ** np.arange(max(count, 1))
         shapes = np.asarray(_REST_SHAPES)
@@ -325,7 +353,7 @@ class GoalPlanner:
         Returns it with the candidates' control points ``(n, legs, b + 1, 2)`` and leg
         durations ``(n, legs)``.
         """
-        order = self.config.order
+        order = self.config.leg_order
         totals = np.asarray(totals, dtype=float)
         durations = totals[:, None] * (chords / chords.sum())[None, :]
         velocities, accelerations = self._motion_at_points(start, targets, positions, chords,
@@ -373,7 +401,7 @@ class GoalPlanner:
         rest shape), the goal is at rest (arriving along its heading), and each waypoint has
         the plan's mean speed along its direction and the velocity change across it.
         """
-        order = self.config.order
+        order = self.config.leg_order
         count = len(positions)
         candidates = len(durations)
         mean_speed = chords.sum() / durations.sum(axis=1)

@@ -63,6 +63,7 @@ from visual_tracking.core.bezier import Reference
 from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
 from visual_tracking.core.controller import (ControllerConfig, ControlStep, NonFiniteCommand,
                                              VisualServoController)
+from visual_tracking.core.floor_pose import floor_pose, FloorPose
 from visual_tracking.core.limits import CommandLimits
 from visual_tracking.core.reanchor import ReanchorRule, Screening
 from visual_tracking.core.rejoin import RejoinConfig, RejoinTrigger, TransitionReference
@@ -143,6 +144,25 @@ class _Measurement:
     position: tuple[float, float]
     heading: Optional[float] = None
 
+
+@dataclass(frozen=True)
+class Estimate:
+    """The controller's estimate of the robot at a clock time, and the command it applies."""
+
+    image_position: tuple[float, float]
+    """px"""
+    image_velocity: tuple[float, float]
+    """px/s"""
+    floor: FloorPose
+    """Position (m) with its covariance (m^2) and the floor heading (rad; no variance)."""
+    linear_velocity: float
+    angular_velocity: float
+
+
+#: A new reference continues the tracked one if, now, it is this close in position (px) and
+#: velocity (px/s): closer than the measurement noise, so swapping it in is no disturbance.
+CONTINUITY_POSITION = 0.5
+CONTINUITY_VELOCITY = 2.0
 
 #: Reasons counted as faults (inside the controller), not as dropped inputs.
 FAULTS = ('invalid_clock', 'non_finite_command', 'estimate_outside_view', 'start_outside_view')
@@ -236,6 +256,79 @@ class TrackingSupervisor:
         self.start_time = start_time
         self._paused_at = None
         self._forget_controller()
+
+    def take_reference(self, reference: Optional[Reference], start_time: Optional[float],
+                       now: float) -> bool:
+        """
+        Track ``reference`` from clock time ``start_time``; True if it continued the tracked one.
+
+        A reference with the same ``t = 0`` that is, at ``now``, where the tracked one is and
+        moving as it does (within ``CONTINUITY_POSITION`` px and ``CONTINUITY_VELOCITY``
+        px/s) is swapped in keeping the estimate: a change of plan ahead of the robot causes
+        no restart. Any other is taken by :meth:`set_reference` (a restart, and a rejoin
+        if the robot is far from it). Not while a transition is being tracked, whose curve
+        the new reference does not continue.
+        """
+        controller = self.controller
+        if (reference is None or start_time is None or controller is None
+                or self.start_time is None or abs(start_time - self.start_time) > 1e-9
+                or self._paused_at is not None
+                or (controller.transition is not None
+                    and now - self.grid_origin < controller.transition.join)):
+            self.set_reference(reference, start_time)
+            return False
+        time = now - self.start_time
+        old_position, old_velocity, _ = self.reference.evaluate(np.array(time))
+        new_position, new_velocity, _ = reference.evaluate(np.array(time))
+        if not (np.hypot(*(new_position - old_position)) <= CONTINUITY_POSITION
+                and np.hypot(*(new_velocity - old_velocity)) <= CONTINUITY_VELOCITY):
+            self.set_reference(reference, start_time)
+            return False
+        self.reference = reference
+        tracked = ShiftedReference(reference, self._offset) if self.aligned else reference
+        controller.continue_with(tracked, round((now - self.grid_origin)
+                                                / self.config.sample_time))
+        return True
+
+    def estimate(self, now: float) -> Optional[Estimate]:
+        """
+        Return the estimate predicted to clock time ``now`` (delay-compensated), or None.
+
+        While tracking, the heading is that of the estimated image velocity (eq 12) while the
+        robot moves, else the one the controller carries (from the turn rate or a measured
+        heading). While not tracking, the robot is taken at rest at its newest fresh
+        measurement, with the marker's heading or the one the last controller ended with
+        (None if neither is known). None without a fresh measurement.
+        """
+        controller = self.controller
+        if controller is None:
+            return self._resting_estimate(now)
+        time = now - self.grid_origin
+        try:
+            pu, pv, vu, vv = controller.estimator.state_at(time)
+            covariance = controller.estimator.covariance_at(time)
+            pose = floor_pose(self.camera, np.array([pu, pv]), covariance)
+            floor_velocity = self.camera.floor_velocity(np.array([pu, pv]), np.array([vu, vv]))
+        except (HomographyError, ValueError):
+            return None
+        heading = controller.heading
+        if np.hypot(*floor_velocity) > controller.config.heading_speed:
+            heading = math.atan2(floor_velocity[1], floor_velocity[0])
+        return Estimate((pu, pv), (vu, vv), pose._replace(heading=heading), *self._command)
+
+    def _resting_estimate(self, now: float) -> Optional[Estimate]:
+        latest = self._newest
+        if latest is None or now - latest.stamp > self.safety.measurement_timeout:
+            return None
+        try:
+            heading = self._heading if latest.heading is None else self.camera.floor_heading(
+                latest.position, latest.heading)
+            pose = floor_pose(self.camera, np.array(latest.position),
+                              self.config.measurement_variance * np.eye(2))
+        except (HomographyError, ValueError):
+            return None
+        return Estimate(latest.position, (0.0, 0.0), pose._replace(heading=heading),
+                        *self._command)
 
     def add_measurement(self, stamp: float, position: tuple[float, float], now: float,
                         heading: Optional[float] = None) -> bool:

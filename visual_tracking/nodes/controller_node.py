@@ -16,8 +16,13 @@ TwistStamped with ``publish_twist_stamped``), ``tracking_error`` (geometry_msgs/
 Vector3Stamped: reference minus estimate in px, ``z`` = its norm) and ``~/status``
 (diagnostic_msgs/DiagnosticArray at 1 Hz and on every change of state: the state, the
 counts of dropped measurements, of faults and of recoveries: ``rejoin``, ``re_anchor``).
-When it plans a transition back to the reference (:mod:`visual_tracking.core.rejoin`) it
-publishes the curve on ``rejoin_path`` (nav_msgs/Path, px, latched) for Foxglove or RViz.
+Every step it publishes ``odometry`` (nav_msgs/Odometry, frame ``floor_frame_id``, child
+``base_frame_id``): the estimate predicted to now, on the floor (m, with its covariance), and
+the command applied as the twist. A new ``reference`` with the same start stamp that, now,
+is where the tracked one is and moves as it does is swapped in without a restart (the
+estimate is kept); any other restarts tracking. When it plans a transition back to the
+reference (:mod:`visual_tracking.core.rejoin`) it publishes the curve on ``rejoin_path``
+(nav_msgs/Path, px, latched) for Foxglove or RViz.
 A ``marker_pose`` whose yaw variance is at most ``max_heading_variance`` carries a measured
 heading, which the controller starts from and uses at low speed.
 """
@@ -28,7 +33,7 @@ import math
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseWithCovarianceStamped, Twist, TwistStamped, Vector3Stamped
-from nav_msgs.msg import Path
+from nav_msgs.msg import Odometry, Path
 import numpy as np
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -41,7 +46,7 @@ from visual_tracking.core.rejoin import RejoinConfig
 from visual_tracking.core.supervisor import (CommandLimits, Output, SafetyConfig, State,
                                              TrackingSupervisor)
 from visual_tracking.core.timing import CONTROL_TRIGGERS, FrameTiming, WATCHDOG_SAMPLES
-from visual_tracking.nodes.messages import (heading_from_pose, path_message,
+from visual_tracking.nodes.messages import (heading_from_pose, odometry_message, path_message,
                                             reference_from_message, seconds_to_stamp,
                                             stamp_to_seconds)
 from visual_tracking.nodes.parameters import (check_homography, declare, homography_spec,
@@ -73,7 +78,9 @@ CONTROLLER_PARAMETERS = [
                   'variance is at most this (rad^2)', 0.0, 1e9),
     ParameterSpec('publish_twist_stamped', False, 'publish geometry_msgs/TwistStamped (as '
                   "Jazzy's diff_drive_controller wants) instead of Twist", read_only=True),
-    ParameterSpec('base_frame_id', 'base_link', 'frame_id of TwistStamped commands',
+    ParameterSpec('base_frame_id', 'base_link', 'frame_id of TwistStamped commands and '
+                  'child_frame_id of odometry', read_only=True),
+    ParameterSpec('floor_frame_id', 'floor', 'frame_id of odometry (the floor, in m)',
                   read_only=True),
 ]
 
@@ -96,6 +103,7 @@ class ControllerNode(Node):
         self.error_publisher = self.create_publisher(Vector3Stamped, 'tracking_error', 10)
         self.status_publisher = self.create_publisher(DiagnosticArray, '~/status', 10)
         self.rejoin_publisher = self.create_publisher(Path, 'rejoin_path', LATCHED)
+        self.odometry_publisher = self.create_publisher(Odometry, 'odometry', 10)
         self._frame_id = 'camera'
         self.create_subscription(PoseWithCovarianceStamped, 'marker_pose', self._on_marker, 10)
         self.create_subscription(MultiDOFJointTrajectory, 'reference', self._on_reference,
@@ -155,10 +163,12 @@ class ControllerNode(Node):
         start = stamp_to_seconds(message.header.stamp)
         self._frame_id = message.header.frame_id or self._frame_id
         running = start > 0.0
-        self.supervisor.set_reference(reference if running else None, start if running else None)
+        continued = self.supervisor.take_reference(reference if running else None,
+                                                   start if running else None, self._now())
         self.get_logger().info(
             f'reference of {reference.duration:.2f} s ' +
-            (f'starts at t = {start:.3f} s' if running else 'stopped'))
+            (f'starts at t = {start:.3f} s' if running else 'stopped') +
+            (', continuing the tracked one (estimate kept)' if continued else ''))
 
     def _step(self) -> None:
         """Run the supervisor now and publish what it decides."""
@@ -168,6 +178,11 @@ class ControllerNode(Node):
         if self.supervisor.state != previous:
             self._log_transition(previous)
         self.last_output = output
+        estimate = self.supervisor.estimate(self._last_step)
+        if estimate is not None:
+            self.odometry_publisher.publish(odometry_message(
+                seconds_to_stamp(self._last_step), self.parameters['floor_frame_id'],
+                self.parameters['base_frame_id'], estimate))
         if output is not None:
             self._publish_command(output)
             self.timing.command(self._last_step)

@@ -15,12 +15,13 @@ from typing import Optional
 from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import (PoseStamped, PoseWithCovarianceStamped, Quaternion, Transform,
                                Twist)
-from nav_msgs.msg import Path
+from nav_msgs.msg import Odometry, Path
 import numpy as np
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
 from visual_tracking.core.floor_pose import FloorPose
 from visual_tracking.core.hermite import HermiteReference
+from visual_tracking.core.supervisor import Estimate
 
 #: Variance (rad^2) reported for a heading the marker does not measure: "unknown".
 UNKNOWN_VARIANCE = 1e9
@@ -97,6 +98,35 @@ def floor_pose_message(stamp: Time, frame_id: str, pose: FloorPose) -> PoseWithC
     covariance[5, 5] = pose.heading_variance if measured and (
         pose.heading_variance is not None) else UNKNOWN_VARIANCE
     message.pose.covariance = covariance.ravel().tolist()
+    return message
+
+
+def odometry_message(stamp: Time, frame_id: str, child_frame_id: str,
+                     estimate: Estimate) -> Odometry:
+    """
+    ``odometry``: the estimated floor pose (m, rad) with its covariance, and the command applied.
+
+    The heading has no estimated variance: its entry is 0 (not estimated); a heading not
+    known at all (a resting robot whose marker gives none) is yaw 0 with ``UNKNOWN_VARIANCE``,
+    as in ``marker_pose``. The twist (in the body frame) is the command ``(v, omega)`` the
+    robot was told, not a measurement: its covariance is left zero.
+    """
+    message = Odometry()
+    message.header.stamp = stamp
+    message.header.frame_id = frame_id
+    message.child_frame_id = child_frame_id
+    pose = estimate.floor
+    message.pose.pose.position.x = float(pose.position[0])
+    message.pose.pose.position.y = float(pose.position[1])
+    known = pose.heading is not None
+    message.pose.pose.orientation = yaw_quaternion(pose.heading if known else 0.0)
+    covariance = np.zeros((6, 6))
+    covariance[:2, :2] = pose.covariance
+    covariance[2, 2] = covariance[3, 3] = covariance[4, 4] = UNKNOWN_VARIANCE
+    covariance[5, 5] = 0.0 if known else UNKNOWN_VARIANCE
+    message.pose.covariance = covariance.ravel().tolist()
+    message.twist.twist.linear.x = float(estimate.linear_velocity)
+    message.twist.twist.angular.z = float(estimate.angular_velocity)
     return message
 
 

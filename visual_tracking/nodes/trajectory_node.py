@@ -6,30 +6,57 @@ Publishes (latched, TRANSIENT_LOCAL depth 1, as nav2 does for maps and plans):
                       (px, px/s, px/s^2 in ``translation``/``velocities``/``accelerations``);
                       ``header.stamp`` is when its ``t = 0`` is, zero while stopped.
   ``reference_path``  nav_msgs/Path of the same curve, for viewing (px).
-Services: ``~/start`` (re)starts the reference ``start_delay`` s from now; ``~/stop`` stops it.
+  ``goal_status``     action_msgs/GoalStatus of the newest goal: ACCEPTED, EXECUTING, then
+                      SUCCEEDED, ABORTED (the reason in the log and on ``~/status``) or
+                      CANCELED (replaced by a newer goal, or ``~/stop``).
+Subscribes ``goal_pose`` (geometry_msgs/PoseStamped: drive there and stop facing its yaw; a
+zero quaternion means any heading) and ``waypoints`` (nav_msgs/Path: pass its poses in order,
+stop at the last), in ``floor_frame_id`` (m, floor yaw) or ``image`` (px, image angles);
+``header.stamp`` zero means now. A goal is planned by :mod:`visual_tracking.core.goal_planner`
+from the running reference at ``now + replan_lead`` (a C2 hand-over on the same ``t = 0``), or
+from the controller's ``odometry`` at rest. ``start_at`` (builtin_interfaces/Time) sets ``t =
+0`` of the loaded reference, or the start of the next goal.
+Services: ``~/start`` (re)starts the reference ``start_delay`` s from now; ``~/stop`` stops it
+(during a goal: brakes along a feasible curve to rest, and the goal is CANCELED).
 Setting ``trajectory_file`` at runtime loads that file; a bad file is refused with the
-reason and the current reference is kept.
+reason and the current reference is kept. Empty (the default), the node starts idle and
+waits for goals.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+import math
 from pathlib import Path
-from typing import Optional
+from typing import Optional, Sequence
+import uuid
 
-from nav_msgs.msg import Path as PathMessage
+from action_msgs.msg import GoalStatus
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Pose, PoseStamped
+from nav_msgs.msg import Odometry, Path as PathMessage
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from visual_tracking.core.bezier import Reference
+from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
+from visual_tracking.core.goal_planner import (floor_state, FloorState, GoalPlanner,
+                                               GoalRefused, PlannerConfig, PoseTarget,
+                                               SplicedReference)
 from visual_tracking.core.hermite import knot_times
-from visual_tracking.nodes.messages import path_message, reference_message, seconds_to_stamp
+from visual_tracking.core.limits import CommandLimits
+from visual_tracking.nodes.messages import (path_message, quaternion_yaw, reference_message,
+                                            seconds_to_stamp, stamp_to_seconds,
+                                            UNKNOWN_VARIANCE)
 from visual_tracking.nodes.parameters import (check_homography, declare, homography_spec,
-                                              ParameterSpec)
+                                              ParameterSpec, settings_from, settings_specs)
 from visual_tracking.nodes.runner import spin_node
 from visual_tracking.paths import config_file
 from visual_tracking.scenario import load_trajectory, ScenarioError
@@ -50,9 +77,9 @@ def resolve_trajectory_file(name: str) -> Path:
 
 
 TRAJECTORY_PARAMETERS = [
-    ParameterSpec('trajectory_file', 'paper_scenario.yaml',
+    ParameterSpec('trajectory_file', '',
                   'YAML with a `trajectory` section (scenario format); a bare name is looked up '
-                  'in the package config folder'),
+                  'in the package config folder; empty: start idle and wait for goals'),
     homography_spec('used to see a world-frame trajectory in the image (eq 61)',
                     required='when the trajectory is in the world frame', read_only=True,
                     check=check_homography),
@@ -65,11 +92,60 @@ TRAJECTORY_PARAMETERS = [
     ParameterSpec('autostart', True, 'start the reference as soon as it is loaded'),
     ParameterSpec('start_delay', 1.0, 'time (s) from a start request to t = 0 of the '
                   'reference, so subscribers see it before it runs', 0.0, 60.0),
+    ParameterSpec('floor_frame_id', 'floor', 'frame of goals in m (floor yaw); goals in '
+                  'frame "image" are in px (image angles)', read_only=True),
+    ParameterSpec('image_width', 640, 'width of the camera image (px), for view_margin', 8,
+                  8192, read_only=True),
+    ParameterSpec('image_height', 480, 'height of the camera image (px), for view_margin', 8,
+                  8192, read_only=True),
+    ParameterSpec('replan_lead', 0.2, 'a goal takes over this long (s) after it arrives: at '
+                  'least one control sample plus the planning time', 0.0, 10.0),
+    ParameterSpec('xy_goal_tolerance', 0.02, 'a goal is reached when the estimate is this '
+                  'close (m) once the plan has ended', 1e-4, 10.0),
+    ParameterSpec('yaw_goal_tolerance', 0.15, 'and faces the goal yaw this closely (rad)',
+                  1e-4, math.pi),
+    ParameterSpec('goal_timeout', 5.0, 'a goal not reached this long (s) after its plan '
+                  'ended is ABORTED', 0.0, 600.0),
+    *settings_specs(CommandLimits),
+    *settings_specs(PlannerConfig),
 ]
+
+#: ``header.frame_id`` of goals given in the image (px, image angles).
+IMAGE_FRAME = 'image'
+#: How often (s) a goal's progress is checked.
+GOAL_CHECK_PERIOD = 0.05
+#: A stop during a goal brakes to rest at least this far ahead (m): the planner needs a leg.
+SHORTEST_BRAKE = 0.02
+
+
+@dataclass
+class ActiveGoal:
+    """The goal being driven to: its id, stamp, pose, and when its plan runs (clock s)."""
+
+    goal_id: bytes
+    stamp: Time
+    target: PoseTarget
+    switch: float
+    end: float
+    status: int = GoalStatus.STATUS_ACCEPTED
+
+
+@dataclass(frozen=True)
+class Odometry2D:
+    """The controller's estimate as ``odometry`` gave it: floor m, rad (None: unknown)."""
+
+    position: tuple[float, float]
+    heading: Optional[float]
+
+
+def _yaw_given(pose: Pose) -> bool:
+    """Whether a pose's orientation says anything: a zero quaternion means a free heading."""
+    q = pose.orientation
+    return (q.x, q.y, q.z, q.w) != (0.0, 0.0, 0.0, 0.0)
 
 
 class TrajectoryNode(Node):
-    """Loads a trajectory file and publishes it as a latched, restartable reference."""
+    """Publishes a latched, restartable reference: from a file, or planned to each goal."""
 
     def __init__(self, **kwargs) -> None:
         super().__init__('trajectory_node', **kwargs)
@@ -77,22 +153,39 @@ class TrajectoryNode(Node):
         self.parameters = declare(self, TRAJECTORY_PARAMETERS, self._apply)
         homography = self.parameters['homography']
         self._homography = None if homography is None else np.reshape(homography, (3, 3))
-        self.reference = self._load(self.parameters['trajectory_file'])
+        self.reference: Optional[Reference] = self._load(self.parameters['trajectory_file'])
         # Registered after the first load: a file set at runtime is loaded (and refused with
         # the reason) before it is accepted.
         self.add_on_set_parameters_callback(self._check_file)
         self._start: Optional[float] = None
+        self._next_start: Optional[float] = None
+        self.goal: Optional[ActiveGoal] = None
+        self.odometry: Optional[Odometry2D] = None
         self.reference_publisher = self.create_publisher(MultiDOFJointTrajectory, 'reference',
                                                          LATCHED)
         self.path_publisher = self.create_publisher(PathMessage, 'reference_path', LATCHED)
+        self.status_publisher = self.create_publisher(GoalStatus, 'goal_status', LATCHED)
+        self.diagnostics_publisher = self.create_publisher(DiagnosticArray, '~/status', 10)
         self.create_service(Trigger, '~/start', self._on_start)
         self.create_service(Trigger, '~/stop', self._on_stop)
-        if self.parameters['autostart']:
+        self.create_subscription(PoseStamped, 'goal_pose', self._on_goal_pose, 10)
+        self.create_subscription(PathMessage, 'waypoints', self._on_waypoints, 10)
+        self.create_subscription(Odometry, 'odometry', self._on_odometry, 10)
+        self.create_subscription(Time, 'start_at', self._on_start_at, 10)
+        self.create_timer(GOAL_CHECK_PERIOD, self._check_goal)
+        if self.reference is None:
+            self.get_logger().info('no trajectory_file: idle, waiting for goals')
+        elif self.parameters['autostart']:
             self.start()
         else:
             self.publish()
 
-    def _load(self, name: str) -> Reference:
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _load(self, name: str) -> Optional[Reference]:
+        if not name:
+            return None
         return load_trajectory(resolve_trajectory_file(name), self._homography)
 
     def _check_file(self, parameters: list[Parameter]) -> SetParametersResult:
@@ -108,6 +201,10 @@ class TrajectoryNode(Node):
         if 'trajectory_file' in changed:
             name = changed['trajectory_file']
             self.reference = self._candidates.pop(name)
+            self._end_goal(GoalStatus.STATUS_CANCELED, f'replaced by trajectory file {name!r}')
+            if self.reference is None:
+                self.stop()
+                return
             self.get_logger().info(f'loaded trajectory {name} '
                                    f'({self.reference.duration:.2f} s)')
             if self.parameters['autostart']:
@@ -117,8 +214,9 @@ class TrajectoryNode(Node):
 
     def start(self) -> None:
         """Run the reference from ``start_delay`` s after now."""
-        now = self.get_clock().now().nanoseconds * 1e-9
-        self._start = now + self.parameters['start_delay']
+        if self.reference is None:
+            return
+        self._start = self._now() + self.parameters['start_delay']
         self.publish()
         self.get_logger().info(f'reference starts at t = {self._start:.3f} s')
 
@@ -129,6 +227,8 @@ class TrajectoryNode(Node):
 
     def publish(self) -> None:
         """Publish the reference and its path (latched)."""
+        if self.reference is None:
+            return
         knots = knot_times(self.reference.duration, self.parameters['knot_spacing'],
                            getattr(self.reference, 'breaks', ()))
         start = None if self._start is None else seconds_to_stamp(self._start)
@@ -139,16 +239,220 @@ class TrajectoryNode(Node):
                                                  self.get_clock().now().to_msg(), frame))
 
     def _on_start(self, _request: Trigger.Request, response: Trigger.Response):
+        if self.reference is None:
+            response.success = False
+            response.message = 'no reference: no trajectory_file and no goal yet'
+            return response
         self.start()
         response.success = True
         response.message = f'reference starts at t = {self._start:.3f} s'
         return response
 
     def _on_stop(self, _request: Trigger.Request, response: Trigger.Response):
-        self.stop()
         response.success = True
-        response.message = 'reference stopped'
+        if self.goal is not None and self._brake():
+            response.message = 'braking to rest along a feasible curve; goal canceled'
+        else:
+            self.stop()
+            response.message = 'reference stopped'
+        self._end_goal(GoalStatus.STATUS_CANCELED, 'stopped (~/stop)')
         return response
+
+    def _on_start_at(self, message: Time) -> None:
+        start = stamp_to_seconds(message)
+        if self.reference is not None and self.goal is None:
+            self._start = start
+            self.publish()
+            self.get_logger().info(f'start_at: reference starts at t = {start:.3f} s')
+        else:
+            self._next_start = start
+            self.get_logger().info(f'start_at: the next goal starts at t = {start:.3f} s')
+
+    def _on_odometry(self, message: Odometry) -> None:
+        pose = message.pose
+        known = pose.covariance[35] < UNKNOWN_VARIANCE
+        self.odometry = Odometry2D((pose.pose.position.x, pose.pose.position.y),
+                                   quaternion_yaw(pose.pose.orientation) if known else None)
+
+    # Goals ------------------------------------------------------------------------------
+
+    def _on_goal_pose(self, message: PoseStamped) -> None:
+        self._request(message.header, [message.pose])
+
+    def _on_waypoints(self, message: PathMessage) -> None:
+        self._request(message.header, [stamped.pose for stamped in message.poses])
+
+    def _request(self, header: Header, poses: Sequence[Pose]) -> None:
+        """Plan to a new goal; refused with the reason (ABORTED), else it replaces the old."""
+        now = self._now()
+        stamp = header.stamp if stamp_to_seconds(header.stamp) > 0.0 else seconds_to_stamp(now)
+        goal_id = uuid.uuid4().bytes
+        requested = stamp_to_seconds(stamp)
+        if self._next_start is not None:
+            requested, self._next_start = max(requested, self._next_start), None
+        try:
+            targets = self._targets(header.frame_id, poses)
+            switch = max(requested, now + self.parameters['replan_lead'])
+            reference, start, duration = self._plan_from(switch, targets)
+        except GoalRefused as error:
+            self._report(goal_id, stamp, GoalStatus.STATUS_ABORTED, f'goal refused: {error}')
+            return
+        self._end_goal(GoalStatus.STATUS_CANCELED, 'replaced by a newer goal')
+        self.reference, self._start = reference, start
+        self.goal = ActiveGoal(goal_id, stamp, targets[-1], switch, switch + duration)
+        self.publish()
+        self._report(goal_id, stamp, GoalStatus.STATUS_ACCEPTED,
+                     f'goal accepted: {len(targets)} pose(s), {duration:.2f} s from '
+                     f't = {switch:.3f} s')
+
+    def _camera(self) -> GroundPlaneCamera:
+        if self._homography is None:
+            raise GoalRefused('goals need the homography parameter (they are planned on the '
+                              'floor)')
+        return GroundPlaneCamera(self._homography)
+
+    def _targets(self, frame_id: str, poses: Sequence[Pose]) -> list[PoseTarget]:
+        """Return the poses on the floor (m, rad); GoalRefused for a frame not known here."""
+        floor_frame = self.parameters['floor_frame_id']
+        if frame_id not in (floor_frame, IMAGE_FRAME):
+            raise GoalRefused(f'frame {frame_id!r} is neither {floor_frame!r} (m) nor '
+                              f'{IMAGE_FRAME!r} (px)')
+        if not poses:
+            raise GoalRefused('the path has no poses')
+        camera = self._camera()
+        targets = []
+        for index, pose in enumerate(poses):
+            point = (pose.position.x, pose.position.y)
+            yaw = quaternion_yaw(pose.orientation) if _yaw_given(pose) else None
+            if not all(math.isfinite(value) for value in (*point, 0.0 if yaw is None else yaw)):
+                raise GoalRefused(f'pose {index} has a non-finite number')
+            if frame_id == IMAGE_FRAME:
+                try:
+                    floor_point = camera.back_project(np.array(point))
+                    yaw = None if yaw is None else camera.floor_heading(np.array(point), yaw)
+                except HomographyError:
+                    raise GoalRefused(f'pose {index} at {point} px does not look at the '
+                                      'floor') from None
+                point = (float(floor_point[0]), float(floor_point[1]))
+            targets.append(PoseTarget(point, yaw))
+        return targets
+
+    def _planner(self) -> GoalPlanner:
+        values = self.parameters
+        return GoalPlanner(self._camera(), (values['image_width'], values['image_height']),
+                           settings_from(CommandLimits(), values),
+                           settings_from(PlannerConfig(), values))
+
+    def _plan_from(self, switch: float, targets: list[PoseTarget]):
+        """
+        Plan from the state at clock time ``switch``: (reference, its t = 0, plan duration).
+
+        With a reference running then, the plan starts from its state there and takes over
+        on the same ``t = 0`` (a C2 hand-over); otherwise from the estimate at rest.
+        """
+        camera, planner = self._camera(), self._planner()
+        if self.reference is not None and self._start is not None and (
+                self._start <= switch < self._start + self.reference.duration):
+            heading = 0.0 if self.odometry is None or self.odometry.heading is None else (
+                self.odometry.heading)
+            state = floor_state(camera, self.reference, switch - self._start, heading)
+            if not state.at_rest:
+                plan = planner.plan(state, targets)
+                reference = SplicedReference(self.reference, plan.reference,
+                                             switch - self._start)
+                return reference, self._start, plan.duration
+        if self.odometry is None:
+            raise GoalRefused('no estimate of the robot yet (no odometry from the controller)')
+        position, heading = self.odometry.position, self.odometry.heading
+        if heading is None:
+            # Unknown (a marker without heading): the controller then starts along the plan.
+            first = np.asarray(targets[0].position) - np.asarray(position)
+            heading = math.atan2(first[1], first[0])
+        plan = planner.plan(FloorState(position, heading=heading), targets)
+        return plan.reference, switch, plan.duration
+
+    def _brake(self) -> bool:
+        """Replace the running plan by a feasible stop ahead; False if none is possible."""
+        now = self._now()
+        switch = now + self.parameters['replan_lead']
+        if self.reference is None or self._start is None or not (
+                self._start <= switch < self._start + self.reference.duration):
+            return False
+        state = floor_state(self._camera(), self.reference, switch - self._start, 0.0)
+        if state.at_rest:
+            return False
+        speed = math.hypot(*state.velocity)
+        fraction = self.parameters['limit_fraction']
+        distance = max(SHORTEST_BRAKE, speed ** 2 / (
+            fraction * self.parameters['max_linear_acceleration']))
+        ahead = np.asarray(state.position) + distance * np.asarray(state.velocity) / speed
+        try:
+            plan = self._planner().plan(state, [PoseTarget((float(ahead[0]), float(ahead[1])))])
+        except GoalRefused as error:
+            self.get_logger().warning(f'no feasible braking curve ({error}): stopping')
+            return False
+        self.reference = SplicedReference(self.reference, plan.reference, switch - self._start)
+        self.publish()
+        return True
+
+    def _check_goal(self) -> None:
+        goal = self.goal
+        if goal is None:
+            return
+        now = self._now()
+        if goal.status == GoalStatus.STATUS_ACCEPTED and now >= goal.switch:
+            goal.status = GoalStatus.STATUS_EXECUTING
+            self._report(goal.goal_id, goal.stamp, goal.status, 'goal executing')
+        if goal.status != GoalStatus.STATUS_EXECUTING or now < goal.end:
+            return
+        error = self._goal_error(goal.target)
+        if error is not None and (error[0] <= self.parameters['xy_goal_tolerance']
+                                  and error[1] <= self.parameters['yaw_goal_tolerance']):
+            self._end_goal(GoalStatus.STATUS_SUCCEEDED,
+                           f'goal reached: {error[0] * 1e3:.1f} mm, {error[1]:.3f} rad off')
+        elif now >= goal.end + self.parameters['goal_timeout']:
+            off = ('no odometry' if error is None else
+                   f'{error[0] * 1e3:.1f} mm and {error[1]:.3f} rad off')
+            self._end_goal(GoalStatus.STATUS_ABORTED, f'goal not reached within goal_timeout '
+                           f'({self.parameters["goal_timeout"]} s) after its plan: {off}')
+
+    def _goal_error(self, target: PoseTarget) -> Optional[tuple[float, float]]:
+        """Distance (m) and heading error (rad) of the estimate from ``target``, or None."""
+        odometry = self.odometry
+        if odometry is None:
+            return None
+        distance = math.dist(odometry.position, target.position)
+        if target.heading is None:
+            return distance, 0.0
+        if odometry.heading is None:
+            return None
+        return distance, abs(math.remainder(odometry.heading - target.heading, 2.0 * math.pi))
+
+    def _end_goal(self, status: int, reason: str) -> None:
+        goal, self.goal = self.goal, None
+        if goal is not None:
+            self._report(goal.goal_id, goal.stamp, status, reason)
+
+    def _report(self, goal_id: bytes, stamp: Time, status: int, text: str) -> None:
+        """Publish a goal's status, log why, and say it on ``~/status``."""
+        message = GoalStatus(status=status)
+        message.goal_info.goal_id.uuid = list(goal_id)
+        message.goal_info.stamp = stamp
+        self.status_publisher.publish(message)
+        failed = status == GoalStatus.STATUS_ABORTED
+        if failed:
+            self.get_logger().error(text)
+        else:
+            self.get_logger().info(text)
+        diagnostic = DiagnosticStatus(name=self.get_fully_qualified_name(),
+                                      hardware_id='visual_tracking', message=text,
+                                      level=DiagnosticStatus.ERROR if failed
+                                      else DiagnosticStatus.OK)
+        diagnostic.values = [KeyValue(key='goal_id', value=str(uuid.UUID(bytes=goal_id))),
+                             KeyValue(key='goal_status', value=str(status))]
+        array = DiagnosticArray(status=[diagnostic])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self.diagnostics_publisher.publish(array)
 
 
 def main(args=None) -> None:
