@@ -10,7 +10,9 @@ import math
 import numpy as np
 import pytest
 
+from visual_tracking.core.bezier import BezierCurve, BezierSpline
 from visual_tracking.core.controller import ControllerConfig
+from visual_tracking.core.goal_planner import SplicedReference
 from visual_tracking.core.limits import CommandLimits
 from visual_tracking.core.rejoin import RejoinConfig
 from visual_tracking.core.supervisor import SafetyConfig, State, TrackingSupervisor
@@ -161,3 +163,59 @@ def test_faults_drops_and_events_are_counted_apart(paper):
     assert supervisor.counters.dropped['non_finite'] == 1
     assert 'invalid_clock' not in supervisor.counters.dropped
     assert not supervisor.counters.events
+
+
+def test_a_reference_that_continues_the_tracked_one_keeps_the_estimate(paper):
+    supervisor = supervisor_for(paper)
+    run(supervisor, paper, 30)
+    tracker = supervisor.controller
+    now = START + 3.0
+    # The same course until 5 s, then elsewhere: at now it is where the tracked one is.
+    changed = SplicedReference(paper.reference, BezierSpline([BezierCurve(
+        [paper.reference.evaluate(np.array(5.0))[0], (100.0, 100.0)], 3.0)]), 5.0)
+    assert supervisor.take_reference(changed, START, now)
+    assert supervisor.controller is tracker
+    assert supervisor.reference is changed
+    run(supervisor, paper, 5, first=30)
+    assert estimate_offset(supervisor, paper, 34) < 1.0
+
+
+class Displaced:
+    """A reference moved by ``offset`` px."""
+
+    def __init__(self, reference, offset):
+        self.reference, self.offset, self.duration = reference, offset, reference.duration
+
+    def evaluate(self, time):
+        position, velocity, acceleration = self.reference.evaluate(time)
+        return position + self.offset, velocity, acceleration
+
+
+@pytest.mark.parametrize('offset, start', [((5.0, 0.0), START), ((0.0, 0.0), START + 0.5)])
+def test_a_reference_that_does_not_continue_restarts_tracking(paper, offset, start):
+    supervisor = supervisor_for(paper)
+    run(supervisor, paper, 30)
+    displaced = Displaced(paper.reference, np.array(offset))
+    assert not supervisor.take_reference(displaced, start, START + 3.0)
+    assert supervisor.controller is None
+
+
+def test_the_estimate_is_the_tracked_robot_on_the_floor_and_at_rest_its_measurement(paper):
+    supervisor = supervisor_for(paper)
+    assert supervisor.estimate(START) is None  # nothing measured yet
+    run(supervisor, paper, 30)
+    now = START + 2.95
+    estimate = supervisor.estimate(now)
+    camera = paper.true_camera
+    truth = camera.back_project(np.array(on_reference(paper, now)))
+    assert math.dist(estimate.floor.position, truth) < 0.005
+    velocity = camera.floor_velocity(np.array(on_reference(paper, now)),
+                                     paper.reference.evaluate(np.array(now - START))[1])
+    heading = math.atan2(velocity[1], velocity[0])
+    assert abs(math.remainder(estimate.floor.heading - heading, 2 * math.pi)) < 0.05
+    assert (estimate.linear_velocity, estimate.angular_velocity) == supervisor._command
+    supervisor.set_reference(None, None)
+    resting = supervisor.estimate(START + 3.0)
+    measured = camera.back_project(np.array(on_reference(paper, START + 2.9)))
+    np.testing.assert_allclose(resting.floor.position, measured, atol=1e-12)
+    assert resting.image_velocity == (0.0, 0.0)
