@@ -48,6 +48,7 @@ setup(
             'vt-bench-camera-rate = visual_tracking.demo.camera_rate_bench:main',
             'vt-bench-rig = visual_tracking.demo.rig_bench:main',
             'vt-rig = visual_tracking.nodes.rig:main',
+            'vt-start = visual_tracking.nodes.start:main',
         ],
     },
 )

@@ -58,7 +58,9 @@ camera_node:
     max_area_px: 20000.0
     publish_debug_image: false
 
-# Per robot: the reference it follows, started start_delay after the node came up. With
+# Per robot: the reference it follows, started start_delay after the node came up (or at the
+# stamp `vt-start` publishes on /team/start_at: the launch files, vt-rig and vt-demo remap every
+# robot's start_at there; a parameter file cannot hold a remap). With
 # use_sim_time a node's clock reads 0 until /clock arrives, so all three references start at
 # t = 2 s of simulated time; on wall time they start up to the launch jitter apart, which the
 # formation tolerates (the test allows 2 s of skew).

@@ -57,8 +57,10 @@ def robot_nodes(context: LaunchContext) -> list:
             Node(package='visual_tracking', executable='controller_node',
                  name='controller_node', namespace=namespace, parameters=parameters,
                  output='screen'),
+            # A team starts on one stamp: vt-start publishes it on /team/start_at.
             Node(package='visual_tracking', executable='trajectory_node',
                  name='trajectory_node', namespace=namespace, parameters=parameters,
+                 remappings=[('start_at', '/team/start_at')] if namespace else [],
                  output='screen'),
         ]
     return nodes

@@ -18,6 +18,7 @@ import sys
 from typing import Sequence
 
 from visual_tracking.demo.rig import node_parameter
+from visual_tracking.nodes.team_start import TEAM_START_REMAP
 
 #: The rig's nodes, in the order they are started.
 NODES = ('controller_node', 'camera_node', 'trajectory_node', 'sim_robot_node')
@@ -73,6 +74,8 @@ def start_nodes(rig: Path, environment: dict, log_directory: Path, real_time_fac
         arguments = node_command(node) + ['--ros-args']
         if namespace:
             arguments += ['-r', f'__ns:=/{namespace}']
+            if node == 'trajectory_node':
+                arguments += TEAM_START_REMAP
         arguments += ['--params-file', str(rig)]
         if node == 'sim_robot_node':
             arguments += ['-p', f'real_time_factor:={real_time_factor}']

@@ -6,6 +6,8 @@ parameter, a ``controller_node`` and a ``trajectory_node`` in namespace ``/N`` (
 parameters under ``/N/controller_node:`` and ``/N/trajectory_node:`` of the parameter
 file); with ``--sim`` also the ``sim_robot_node`` that renders the team. With ``robots``
 empty, one controller and one trajectory node in the root namespace: today's single rig.
+Every robot's ``start_at`` is remapped to ``/team/start_at``, so that one ``vt-start`` starts
+the whole team on one stamp.
 
 The nodes share one process and one multi-threaded executor with a thread per node. Each
 node keeps its default mutually exclusive callback group, so a node's own callbacks never
@@ -28,6 +30,7 @@ from visual_tracking.nodes.camera_node import CameraNode
 from visual_tracking.nodes.controller_node import ControllerNode
 from visual_tracking.nodes.runner import spin_nodes
 from visual_tracking.nodes.sim_robot_node import SimRobotNode
+from visual_tracking.nodes.team_start import TEAM_START_REMAP
 from visual_tracking.nodes.trajectory_node import TrajectoryNode
 
 
@@ -37,9 +40,17 @@ def team_nodes(nodes: list[Node], simulate: bool) -> None:
     nodes.append(camera)
     if simulate:
         nodes.append(SimRobotNode())
-    for namespace in [f'/{name}' for name in camera.parameters['robots']] or ['/']:
-        nodes.append(TrajectoryNode(namespace=namespace))
+    robots = camera.parameters['robots']
+    for namespace in [f'/{name}' for name in robots] or ['/']:
+        nodes.append(team_trajectory_node(namespace) if robots else TrajectoryNode())
         nodes.append(ControllerNode(namespace=namespace))
+
+
+def team_trajectory_node(namespace: str, cli_args: Sequence[str] = ('--ros-args',),
+                         **kwargs) -> TrajectoryNode:
+    """Return a robot's trajectory_node in ``namespace``, its start_at on the team's start."""
+    return TrajectoryNode(namespace=namespace, cli_args=[*cli_args, *TEAM_START_REMAP],
+                          **kwargs)
 
 
 def main(argv: Optional[Sequence[str]] = None) -> None:
