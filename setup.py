@@ -49,6 +49,7 @@ setup(
             'vt-bench-rig = visual_tracking.demo.rig_bench:main',
             'vt-rig = visual_tracking.nodes.rig:main',
             'vt-start = visual_tracking.nodes.start:main',
+            'vt-bench-goals = visual_tracking.sim.goal_bench:main',
         ],
     },
 )

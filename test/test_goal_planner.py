@@ -19,6 +19,7 @@ from visual_tracking.core.goal_planner import (floor_state, FloorState, GoalPlan
                                                GoalRefused, PlannerConfig, PoseTarget,
                                                straight_line_time)
 from visual_tracking.core.limits import CommandLimits
+from visual_tracking.sim.goal_bench import bench
 
 #: The simulated rig's camera (config/sim_rig.yaml, config/soccer_rig_3.yaml): 640 x 480 px.
 HOMOGRAPHY = np.array([[249.5670992, 94.11764706, 320.0], [0.0, -105.8823529, 416.4705882],
@@ -205,3 +206,22 @@ def test_a_goal_within_the_view_margin_is_refused(camera):
     assert IMAGE_SIZE[0] - 1 - u < 100.0
     with pytest.raises(GoalRefused, match='out of view'):
         planner.plan(FloorState((0.0, 0.6)), [PoseTarget((0.9, 0.0))])
+
+
+def test_a_hairpin_waypoint_is_swung_round_not_stopped_at(planner, camera):
+    # Out to (0.5, 0.45) and back to near the start: at the waypoint the path turns through
+    # almost pi. Along the chord from the start to the next point (Catmull-Rom) the curve
+    # would leave the waypoint still heading out, and could only stop and reverse.
+    targets = [PoseTarget((0.5, 0.45)), PoseTarget((-0.2, 0.4))]
+    plan = planner.plan(FloorState((-0.3, 0.33), heading=0.15), targets)
+    motion = assert_within_limits(plan.floor_spline, camera)
+    assert np.abs(np.diff(motion['heading'])).max() < 0.05
+    tenth = len(motion['speed']) // 10  # away from the rest ends
+    assert motion['speed'][tenth:-tenth].min() > 0.02
+
+
+def test_vt_bench_goals_reports_plans_no_faster_than_the_straight_line_bound():
+    figures = bench(requests=4, seed=1)
+    ratio = figures['time_to_goal_over_straight_line_bound']
+    assert ratio is not None and ratio['median'] >= 1.0
+    assert figures['plan_5_waypoints_from_rest_ms']['median'] > 0.0

@@ -10,9 +10,11 @@ start in. It ends at the goal at rest.
 **Shape** (paper, eqs 48-60). One BB curve of order ``b`` per leg, both ends set by the
 end-point design (eqs 52-54): a leg ends at a waypoint with the velocity and acceleration
 the next leg starts with, so the spline is C2 in time at every waypoint (eqs 55-60). At an
-interior waypoint the direction is the pose's heading if it has one, else the direction
-from the previous to the next point (Catmull-Rom), the speed is the plan's mean speed, and
-the acceleration the change of velocity across the two legs around it. At rest ends the
+interior waypoint the direction is the pose's heading if it has one, else the bisector of
+the directions from the previous point and to the next (through a hairpin it is across
+the hairpin, so the curve swings round instead of stopping and reversing), the speed is
+the plan's mean speed, and the acceleration the change of velocity across the two legs
+around it. At rest ends the
 curve leaves along the start heading and arrives along the goal heading (the goal's heading
 is the direction of approach): ``p_2 - p_0`` (or ``p_{b-2} - p_b``) lies along it, at a
 fraction ``c`` of the leg's chord, a shape choice searched over. The spline is designed on
@@ -26,12 +28,14 @@ it. Both sides, and no extra waypoint at all, are tried; the fastest feasible wi
 
 **Timing.** The legs last in proportion to their chords, ``Lambda_j = T d_j / sum d``. The
 total ``T`` is the shortest for which every point keeps within ``limit_fraction`` of the
-command limits: speed ``|r'|``, turn rate ``omega = r' x r'' / |r'|^2`` (eq 47), tangential
-acceleration ``r' . r'' / |r'|`` and angular acceleration ``domega/dt``, evaluated
-analytically on the floor at ``check_samples`` instants per leg (a start from rest at the limits
-is no harder to check there than a transition of :mod:`visual_tracking.core.rejoin`). A
-coarse geometric search over ``T`` finds the first feasible duration per shape, then
-bisection narrows it.
+command limits (0.5 by default: on a camera 0.2 s late the feedback needs the rest): speed
+``|r'|``, turn rate ``omega = r' x r'' / |r'|^2`` (eq 47), tangential acceleration
+``r' . r'' / |r'|`` and angular acceleration ``domega/dt``, evaluated analytically on the
+floor at ``check_samples`` instants per leg, and the turn between neighbouring instants
+(a cusp, where the curve stops and reverses, hides between samples from omega itself).
+:mod:`visual_tracking.core.rejoin` checks its transitions on the floor the same way, by
+differences. A geometric search over ``T`` from half the straight-line bound, a few
+durations at a time, finds the first feasible one per shape; bisection narrows it.
 
 **View.** Every sampled point must be inside the image by ``view_margin`` px; a goal or a
 waypoint outside it is refused before any search.
@@ -57,7 +61,8 @@ from visual_tracking.core.settings import setting
 _REST_SHAPES = (0.08, 0.16, 0.26, 0.4, 0.6)
 #: Coarse search over the total duration: this ratio between candidates, then bisection.
 _COARSE_RATIO = 1.25
-_BISECTIONS = 7
+_COARSE_CHUNK = 4
+_BISECTIONS = 5
 #: Waypoints closer than this (m) to the point before them are dropped (a leg needs length).
 _SAME_POINT = 1e-3
 #: A target this far (rad) off the starting direction needs a loop.
@@ -227,7 +232,7 @@ class GoalPlanner:
         targets = self._checked(start, targets)
         best = None
         for variant in self._variants(start, targets):
-            found = self._fastest(start, variant)
+            found = self._fastest(start, variant, math.inf if best is None else best[0])
             if found is not None and (best is None or found[0] < best[0]):
                 best = (*found, variant)
         if best is None:
@@ -308,8 +313,12 @@ class GoalPlanner:
 
     # The search -------------------------------------------------------------------------
 
-    def _fastest(self, start: FloorState, targets: tuple[PoseTarget, ...]):
-        """(T, usage, points, durations) of the fastest feasible plan for ``targets``, or None."""
+    def _fastest(self, start: FloorState, targets: tuple[PoseTarget, ...], within: float):
+        """
+        (T, usage, points, durations) of the fastest feasible plan for ``targets``, or None.
+
+        None too if none is faster than ``within`` s (another variant's plan).
+        """
         limits, fraction = self.limits, self.config.limit_fraction
         positions = np.vstack([start.position] + [t.position for t in targets])
         chords = np.linalg.norm(np.diff(positions, axis=0), axis=1)
@@ -320,20 +329,25 @@ class GoalPlanner:
                               / math.log(_COARSE_RATIO))) + 1
         totals = shortest * _COARSE_RATIO ** np.arange(max(count, 1))
         shapes = np.asarray(_REST_SHAPES)
-        grid_total = np.repeat(totals, len(shapes))
-        grid_shape = np.tile(shapes, len(totals))
-        usage = self._usage(start, targets, positions, chords, grid_total, grid_shape)[0]
-        feasible = usage <= fraction
-        if not np.any(feasible):
+        # From the shortest up, a few durations at a time: most goals are feasible within
+        # the first few, and the first feasible duration of any shape brackets the optimum
+        # (a shape first feasible later cannot bisect below the one before it).
+        for first in range(0, len(totals), _COARSE_CHUNK):
+            chunk = totals[first:first + _COARSE_CHUNK]
+            if chunk[0] >= within:
+                return None
+            usage = self._usage(start, targets, positions, chords, np.repeat(chunk, len(shapes)),
+                                np.tile(shapes, len(chunk)))[0]
+            feasible = (usage <= fraction).reshape(len(chunk), len(shapes))
+            if np.any(feasible):
+                break
+        else:
             return None
-        # Per shape, the first feasible total and the one before it bracket the shortest.
-        usage = usage.reshape(len(totals), len(shapes))
-        feasible = feasible.reshape(len(totals), len(shapes))
-        first = np.where(feasible.any(axis=0), feasible.argmax(axis=0), -1)
-        shape_index = np.flatnonzero(first >= 0)
-        high = totals[first[shape_index]]
-        low = np.where(first[shape_index] > 0, totals[np.maximum(first[shape_index] - 1, 0)],
-                       0.5 * high)
+        index = int(np.flatnonzero(feasible.any(axis=1))[0])
+        shape_index = np.flatnonzero(feasible[index])
+        high = np.full(len(shape_index), chunk[index])
+        low = np.full(len(shape_index), totals[first + index - 1] if first + index > 0
+                      else 0.5 * chunk[index])
         for _ in range(_BISECTIONS):
             middle = 0.5 * (low + high)
             ok = self._usage(start, targets, positions, chords, middle,
@@ -374,11 +388,13 @@ class GoalPlanner:
             tangential = dot / speed
         # Between two samples the heading turns by at most what the turn rate allows: a cusp
         # (the curve stopping and reversing) passes between samples unseen by omega itself.
-        heading = np.arctan2(first[..., 1], first[..., 0]).reshape(len(totals), -1)
+        direction = first.reshape(len(totals), -1, 2)
+        later, earlier = direction[:, 1:], direction[:, :-1]
+        turn = np.abs(np.arctan2(earlier[..., 0] * later[..., 1] - earlier[..., 1] * later[..., 0],
+                                 np.sum(earlier * later, axis=-1)))
         times = (durations[..., None] * self._lam[None, None, :]
                  + np.cumsum(durations, axis=1)[..., None] - durations[..., None])
-        times = times.reshape(len(totals), -1)
-        turned = np.abs(np.angle(np.exp(1j * np.diff(heading, axis=1)))) / np.diff(times, axis=1)
+        turned = turn / np.diff(times.reshape(len(totals), -1), axis=1)
         limits = self.limits
         usage = np.maximum(np.stack([
             speed / limits.max_linear_velocity,
@@ -419,7 +435,8 @@ class GoalPlanner:
             if target.heading is not None:
                 direction = np.array([math.cos(target.heading), math.sin(target.heading)])
             else:
-                direction = _unit(positions[index + 1] - positions[index - 1])
+                direction = _unit(_unit(positions[index + 1] - positions[index])
+                                  + _unit(positions[index] - positions[index - 1]))
             velocities[:, index] = mean_speed[:, None] * direction
         goal = targets[-1]
         arrival = (np.array([math.cos(goal.heading), math.sin(goal.heading)])

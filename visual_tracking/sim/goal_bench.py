@@ -1,0 +1,121 @@
+"""
+``vt-bench-goals``: what planning a goal costs, and how long the plans take to drive.
+
+On the simulated rig's camera (config/sim_rig.yaml, 640 x 480 px) with the default command
+limits and planner settings, seeded random requests inside the view:
+
+* **planning time** of a path of 5 waypoints to a goal, from rest and from a running
+  reference (a replan while moving); the issue's target is 20 ms, since planning sits
+  between a game decision and the robot's reaction;
+* **time to goal**: each single goal's planned duration against the time-optimal
+  straight-line drive at the same ``limit_fraction`` (accelerate, cruise, brake along the
+  straight line from start to goal), which no plan can beat.
+
+Figures are medians (and the worst), because single timings on a shared machine are noisy.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+import time
+from typing import Optional, Sequence
+
+import numpy as np
+
+from visual_tracking.core.camera import GroundPlaneCamera
+from visual_tracking.core.goal_planner import (floor_state, FloorState, GoalPlanner,
+                                               GoalRefused, PlannerConfig, PoseTarget,
+                                               straight_line_time)
+from visual_tracking.core.limits import CommandLimits
+from visual_tracking.paths import config_file
+from visual_tracking.scenario import load_yaml
+
+IMAGE_SIZE = (640, 480)
+
+
+def rig_camera() -> GroundPlaneCamera:
+    """Return the camera of config/sim_rig.yaml (the soccer rig's too)."""
+    values = load_yaml(config_file('sim_rig.yaml'))['/**']['ros__parameters']['homography']
+    return GroundPlaneCamera(np.reshape(values, (3, 3)))
+
+
+def random_pose(rng: np.random.Generator, planner: GoalPlanner) -> PoseTarget:
+    """Return a pose in view (with the margin), with a random heading."""
+    while True:
+        point = rng.uniform((-0.9, 0.1), (0.9, 1.6))
+        if planner.in_view(point):
+            return PoseTarget((float(point[0]), float(point[1])),
+                              float(rng.uniform(-math.pi, math.pi)))
+
+
+def bench(requests: int, seed: int) -> dict:
+    """Run the benchmark; return its figures."""
+    rng = np.random.default_rng(seed)
+    limits, config = CommandLimits(), PlannerConfig()
+    camera = rig_camera()
+    planner = GoalPlanner(camera, IMAGE_SIZE, limits, config)
+    fraction = config.limit_fraction
+    from_rest, while_moving, ratios, refused = [], [], [], 0
+    for _ in range(requests):
+        start = random_pose(rng, planner)
+        state = FloorState(start.position, heading=start.heading)
+        path = [PoseTarget(random_pose(rng, planner).position) for _ in range(4)]
+        path.append(random_pose(rng, planner))
+        try:
+            began = time.perf_counter()
+            first = planner.plan(state, path)
+            from_rest.append(time.perf_counter() - began)
+            moving = floor_state(camera, first.reference, 0.4 * first.duration, start.heading)
+            began = time.perf_counter()
+            planner.plan(moving, path[2:])
+            while_moving.append(time.perf_counter() - began)
+            goal = random_pose(rng, planner)
+            single = planner.plan(state, [goal])
+        except GoalRefused:
+            refused += 1
+            continue
+        bound = straight_line_time(math.dist(start.position, goal.position),
+                                   fraction * limits.max_linear_velocity,
+                                   fraction * limits.max_linear_acceleration)
+        ratios.append(single.duration / bound)
+
+    def summary(values: Sequence[float], scale: float = 1.0) -> Optional[dict]:
+        if not values:
+            return None
+        return {'median': float(np.median(values)) * scale, 'max': float(np.max(values)) * scale}
+
+    return {'requests': requests, 'refused': refused, 'limit_fraction': fraction,
+            'plan_5_waypoints_from_rest_ms': summary(from_rest, 1e3),
+            'plan_5_waypoints_while_moving_ms': summary(while_moving, 1e3),
+            'time_to_goal_over_straight_line_bound': summary(ratios)}
+
+
+def main(argv: Optional[Sequence[str]] = None) -> None:
+    """Entry point of ``vt-bench-goals [--requests N] [--seed S] [--json OUT]``."""
+    parser = argparse.ArgumentParser(prog='vt-bench-goals',
+                                     description=__doc__.strip().splitlines()[0])
+    parser.add_argument('--requests', type=int, default=50, help='random requests (default 50)')
+    parser.add_argument('--seed', type=int, default=0, help='random seed (default 0)')
+    parser.add_argument('--json', type=Path, help='also write the figures to this file')
+    options = parser.parse_args(argv)
+    if options.requests < 1:
+        parser.error('--requests must be >= 1')
+    figures = bench(options.requests, options.seed)
+    rest, moving = (figures['plan_5_waypoints_from_rest_ms'],
+                    figures['plan_5_waypoints_while_moving_ms'])
+    ratio = figures['time_to_goal_over_straight_line_bound']
+    print(f'{figures["requests"]} requests ({figures["refused"]} refused), limit_fraction '
+          f'{figures["limit_fraction"]}')
+    if rest is not None:
+        print(f'planning 5 waypoints from rest:   median {rest["median"]:.1f} ms, '
+              f'worst {rest["max"]:.1f} ms (target <= 20 ms)')
+        print(f'planning while moving (3 poses):  median {moving["median"]:.1f} ms, '
+              f'worst {moving["max"]:.1f} ms')
+    if ratio is not None:
+        print(f'time to goal / straight-line time-optimal bound: median {ratio["median"]:.2f}, '
+              f'worst {ratio["max"]:.2f} (target: median <= 1.5)')
+    if options.json is not None:
+        options.json.write_text(json.dumps(figures, indent=2))
