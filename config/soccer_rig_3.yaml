@@ -67,18 +67,21 @@ camera_node:
 /r1/trajectory_node:
   ros__parameters:
     trajectory_file: soccer_r1.yaml          # shipped in config/
+    keep_clear_of: [/r2/reference, /r3/reference]   # goals keep min_separation from these
     knot_spacing: 0.05                       # s
     start_delay: 2.0                         # s
 
 /r2/trajectory_node:
   ros__parameters:
     trajectory_file: soccer_r2.yaml
+    keep_clear_of: [/r1/reference, /r3/reference]
     knot_spacing: 0.05
     start_delay: 2.0
 
 /r3/trajectory_node:
   ros__parameters:
     trajectory_file: soccer_r3.yaml
+    keep_clear_of: [/r1/reference, /r2/reference]
     knot_spacing: 0.05
     start_delay: 2.0
 

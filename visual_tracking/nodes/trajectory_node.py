@@ -13,9 +13,11 @@ Subscribes ``goal_pose`` (geometry_msgs/PoseStamped: drive there and stop facing
 zero quaternion means any heading) and ``waypoints`` (nav_msgs/Path: pass its poses in order,
 stop at the last), in ``floor_frame_id`` (m, floor yaw) or ``image`` (px, image angles);
 ``header.stamp`` zero means now. A goal is planned by :mod:`visual_tracking.core.goal_planner`
-from the running reference at ``now + replan_lead`` (a C2 hand-over on the same ``t = 0``), or
-from the controller's ``odometry`` at rest. ``start_at`` (builtin_interfaces/Time) sets ``t =
-0`` of the loaded reference, or the start of the next goal.
+from the running reference at ``now + replan_lead`` (a C2 hand-over on the same ``t = 0``),
+or from the controller's ``odometry`` at rest, and keeps ``min_separation`` from the robots
+whose references ``keep_clear_of`` names (the plan that came first has right of way:
+:mod:`visual_tracking.core.keep_clear`). ``start_at`` (builtin_interfaces/Time) sets
+``t = 0`` of the loaded reference, or the start of the next goal.
 Services: ``~/start`` (re)starts the reference ``start_delay`` s from now; ``~/stop`` stops it
 (during a goal: brakes along a feasible curve to rest, and the goal is CANCELED).
 Setting ``trajectory_file`` at runtime loads that file; a bad file is refused with the
@@ -51,8 +53,10 @@ from visual_tracking.core.goal_planner import (floor_state, FloorState, GoalPlan
                                                GoalRefused, PlannerConfig, PoseTarget,
                                                SplicedReference)
 from visual_tracking.core.hermite import knot_times
+from visual_tracking.core.keep_clear import plan_clear_of, Track
 from visual_tracking.core.limits import CommandLimits
-from visual_tracking.nodes.messages import (path_message, quaternion_yaw, reference_message,
+from visual_tracking.nodes.messages import (path_message, quaternion_yaw,
+                                            reference_from_message, reference_message,
                                             seconds_to_stamp, stamp_to_seconds,
                                             UNKNOWN_VARIANCE)
 from visual_tracking.nodes.parameters import (check_homography, declare, homography_spec,
@@ -106,6 +110,13 @@ TRAJECTORY_PARAMETERS = [
                   1e-4, math.pi),
     ParameterSpec('goal_timeout', 5.0, 'a goal not reached this long (s) after its plan '
                   'ended is ABORTED', 0.0, 600.0),
+    ParameterSpec('keep_clear_of', [], "the other robots' reference topics (e.g. "
+                  '/r2/reference): a new plan keeps min_separation from where they will be',
+                  read_only=True),
+    ParameterSpec('min_separation', 0.20, 'robot centres of a new plan and of keep_clear_of '
+                  'stay this far apart (m)', 0.0, 10.0),
+    ParameterSpec('max_wait', 3.0, 'a plan too close to another is first delayed by up to '
+                  'this (s), then slowed, then given a detour waypoint', 0.0, 60.0),
     *settings_specs(CommandLimits),
     *settings_specs(PlannerConfig),
 ]
@@ -172,6 +183,11 @@ class TrajectoryNode(Node):
         self.create_subscription(PathMessage, 'waypoints', self._on_waypoints, 10)
         self.create_subscription(Odometry, 'odometry', self._on_odometry, 10)
         self.create_subscription(Time, 'start_at', self._on_start_at, 10)
+        self._tracks: dict[str, Track] = {}
+        for topic in self.parameters['keep_clear_of']:
+            self.create_subscription(MultiDOFJointTrajectory, topic,
+                                     lambda message, topic=topic: self._on_other_reference(
+                                         topic, message), LATCHED)
         self.create_timer(GOAL_CHECK_PERIOD, self._check_goal)
         if self.reference is None:
             self.get_logger().info('no trajectory_file: idle, waiting for goals')
@@ -293,7 +309,7 @@ class TrajectoryNode(Node):
         try:
             targets = self._targets(header.frame_id, poses)
             switch = max(requested, now + self.parameters['replan_lead'])
-            reference, start, duration = self._plan_from(switch, targets)
+            reference, start, switch, duration = self._plan_from(switch, targets)
         except GoalRefused as error:
             self._report(goal_id, stamp, GoalStatus.STATUS_ABORTED, f'goal refused: {error}')
             return
@@ -345,31 +361,49 @@ class TrajectoryNode(Node):
 
     def _plan_from(self, switch: float, targets: list[PoseTarget]):
         """
-        Plan from the state at clock time ``switch``: (reference, its t = 0, plan duration).
+        Plan from the state at clock ``switch``: (reference, its t = 0, switch, duration).
 
         With a reference running then, the plan starts from its state there and takes over
-        on the same ``t = 0`` (a C2 hand-over); otherwise from the estimate at rest.
+        on the same ``t = 0`` (a C2 hand-over); otherwise from the estimate at rest. The plan
+        keeps clear of the references of ``keep_clear_of`` (delayed, slowed or detoured).
         """
-        camera, planner = self._camera(), self._planner()
+        camera = self._camera()
+        moving = None
         if self.reference is not None and self._start is not None and (
                 self._start <= switch < self._start + self.reference.duration):
             heading = 0.0 if self.odometry is None or self.odometry.heading is None else (
                 self.odometry.heading)
             state = floor_state(camera, self.reference, switch - self._start, heading)
-            if not state.at_rest:
-                plan = planner.plan(state, targets)
-                reference = SplicedReference(self.reference, plan.reference,
-                                             switch - self._start)
-                return reference, self._start, plan.duration
-        if self.odometry is None:
-            raise GoalRefused('no estimate of the robot yet (no odometry from the controller)')
-        position, heading = self.odometry.position, self.odometry.heading
-        if heading is None:
-            # Unknown (a marker without heading): the controller then starts along the plan.
-            first = np.asarray(targets[0].position) - np.asarray(position)
-            heading = math.atan2(first[1], first[0])
-        plan = planner.plan(FloorState(position, heading=heading), targets)
-        return plan.reference, switch, plan.duration
+            moving = None if state.at_rest else state
+        if moving is None:
+            if self.odometry is None:
+                raise GoalRefused('no estimate of the robot yet (no odometry from the '
+                                  'controller)')
+            position, heading = self.odometry.position, self.odometry.heading
+            if heading is None:
+                # Unknown (a marker without heading): the controller starts along the plan.
+                first = np.asarray(targets[0].position) - np.asarray(position)
+                heading = math.atan2(first[1], first[0])
+            state = FloorState(position, heading=heading)
+        cleared = plan_clear_of(self._planner(), state, targets, switch,
+                                list(self._tracks.values()), self.parameters['min_separation'],
+                                self.parameters['max_wait'], can_wait=moving is None)
+        if cleared.how != 'clear':
+            self.get_logger().info(f'keeping clear of the other robots: {cleared.how}')
+        plan = cleared.plan
+        if moving is not None:
+            reference = SplicedReference(self.reference, plan.reference, switch - self._start)
+            return reference, self._start, switch, plan.duration
+        return plan.reference, cleared.switch, cleared.switch, plan.duration
+
+    def _on_other_reference(self, topic: str, message: MultiDOFJointTrajectory) -> None:
+        try:
+            reference = reference_from_message(message)
+        except ValueError as error:
+            self.get_logger().warning(f'{topic} ignored: {error}')
+            return
+        start = stamp_to_seconds(message.header.stamp)
+        self._tracks[topic] = Track(reference, start if start > 0.0 else None)
 
     def _brake(self) -> bool:
         """Replace the running plan by a feasible stop ahead; False if none is possible."""

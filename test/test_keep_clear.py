@@ -1,0 +1,101 @@
+"""
+Keeping clear of the other robots' references (core/keep_clear.py), judged independently.
+
+The other robot's reference is a plan of the same planner seen in the image (as its
+trajectory_node publishes it); the separation is measured here on a fine grid of clock
+times between both floor paths (the other's back-projected from the image).
+"""
+
+import numpy as np
+import pytest
+
+from visual_tracking.core.camera import GroundPlaneCamera
+from visual_tracking.core.goal_planner import FloorState, GoalPlanner, GoalRefused, PoseTarget
+from visual_tracking.core.keep_clear import plan_clear_of, Track
+from visual_tracking.core.limits import CommandLimits
+
+HOMOGRAPHY = np.array([[249.5670992, 94.11764706, 320.0], [0.0, -105.8823529, 416.4705882],
+                       [0.0, 0.2941176471, 1.0]])
+MIN_SEPARATION = 0.2
+A, B = (-0.4, 0.8), (0.4, 0.8)
+
+
+@pytest.fixture
+def camera():
+    """Return the simulated rig's camera."""
+    return GroundPlaneCamera(HOMOGRAPHY)
+
+
+@pytest.fixture
+def planner(camera):
+    """Return a planner with the default settings."""
+    return GoalPlanner(camera, (640, 480), CommandLimits())
+
+
+def separation(camera, own_plan, own_switch, track, until):
+    """Smallest distance (m) between the new plan's robot and the track's, every 10 ms."""
+    times = np.arange(own_switch, until, 0.01)
+    own = own_plan.floor_spline.derivative(np.clip(times - own_switch, 0.0, own_plan.duration))
+    other = camera.back_project(track.reference.evaluate(
+        np.clip(times - track.start, 0.0, track.reference.duration))[0])
+    return float(np.hypot(*(own - other).T).min())
+
+
+def test_a_crossing_swap_gives_way_to_the_plan_that_came_first(planner, camera):
+    first = planner.plan(FloorState(A, heading=0.0), [PoseTarget(B, 0.0)])
+    track = Track(first.reference, 10.0)
+    start = FloorState(B, heading=np.pi)
+    naive = planner.plan(start, [PoseTarget(A, np.pi)])
+    assert separation(camera, naive, 10.0, track, 10.0 + naive.duration) < MIN_SEPARATION
+    cleared = plan_clear_of(planner, start, [PoseTarget(A, np.pi)], 10.0, [track],
+                            MIN_SEPARATION, max_wait=3.0, can_wait=True)
+    end = cleared.switch + cleared.plan.duration
+    assert separation(camera, cleared.plan, cleared.switch, track, end) >= MIN_SEPARATION
+    assert cleared.how != 'clear'
+    print(f'swap: {cleared.how}, closest {cleared.approach.distance:.3f} m')
+
+
+def test_a_moving_robot_cannot_wait_so_it_slows_or_detours(planner, camera):
+    first = planner.plan(FloorState(A, heading=0.0), [PoseTarget(B, 0.0)])
+    track = Track(first.reference, 10.0)
+    start = FloorState(B, heading=np.pi)
+    cleared = plan_clear_of(planner, start, [PoseTarget(A, np.pi)], 10.0, [track],
+                            MIN_SEPARATION, max_wait=3.0, can_wait=False)
+    assert cleared.switch == 10.0
+    assert cleared.how.startswith(('slowed', 'detour'))
+    end = cleared.switch + cleared.plan.duration
+    assert separation(camera, cleared.plan, cleared.switch, track, end) >= MIN_SEPARATION
+
+
+def test_a_goal_taken_by_a_resting_robot_is_refused_with_the_reason(planner, camera):
+    # The other's reference has ended at B: its robot rests there.
+    resting = planner.plan(FloorState(A, heading=0.0), [PoseTarget(B, 0.0)])
+    with pytest.raises(GoalRefused, match='cannot keep min_separation 0.20 m'):
+        plan_clear_of(planner, FloorState((0.0, 0.4), heading=0.0), [PoseTarget(B)], 100.0,
+                      [Track(resting.reference, None)], MIN_SEPARATION, 3.0, True)
+
+
+def test_far_apart_plans_are_left_as_they_are(planner):
+    other = planner.plan(FloorState((-0.5, 1.3), heading=0.0), [PoseTarget((-0.2, 1.3))])
+    cleared = plan_clear_of(planner, FloorState(A, heading=0.0), [PoseTarget(B)], 0.0,
+                            [Track(other.reference, 0.0)], MIN_SEPARATION, 3.0, True)
+    assert cleared.how == 'clear' and cleared.switch == 0.0
+
+
+def test_a_robot_crossing_later_waits_for_the_first_to_pass(planner, camera):
+    # r1 drives along y = 0.8 from A to B; r2 crosses its path from below to above.
+    first = planner.plan(FloorState(A, heading=0.0), [PoseTarget(B, 0.0)])
+    track = Track(first.reference, 10.0)
+    start = FloorState((0.0, 0.45), heading=np.pi / 2)
+    goal = [PoseTarget((0.0, 1.2), np.pi / 2)]
+    cleared = plan_clear_of(planner, start, goal, 10.0, [track], MIN_SEPARATION, 3.0, True)
+    assert cleared.how.startswith('delayed')
+    assert cleared.switch > 10.0
+    end = cleared.switch + cleared.plan.duration
+    # Waiting at its start counts too: the separation is measured from the request on.
+    times = np.arange(10.0, end, 0.01)
+    own = cleared.plan.floor_spline.derivative(np.clip(times - cleared.switch, 0.0,
+                                                       cleared.plan.duration))
+    other = camera.back_project(track.reference.evaluate(
+        np.clip(times - 10.0, 0.0, track.reference.duration))[0])
+    assert np.hypot(*(own - other).T).min() >= MIN_SEPARATION

@@ -1,0 +1,184 @@
+"""
+Keeping a team clear of itself: a new plan checked against the other robots' references.
+
+Each other robot publishes its reference (image px, with the clock time of its ``t = 0``);
+on the floor (through ``H^-1``) it says where that robot will be at every instant. A new
+plan is checked over its whole span, every ``step`` s, against all of them: the robot
+centres must stay ``min_separation`` m apart. A reference that has finished, or is stopped
+(no start), counts as its end point, where its robot rests.
+
+The plan that came first has right of way: the others' references are fixed, and the new
+plan gives way, in this order:
+
+1. **delayed** -- started later, in steps of ``step_wait`` s up to ``max_wait`` s (only from
+   rest: a moving robot cannot wait);
+2. **slowed** -- planned with a smaller ``limit_fraction`` (each of :data:`SLOWER`);
+3. **one detour waypoint** -- at the closest approach, ``DETOUR_FACTOR * min_separation``
+   away from the other robot, on either side.
+
+If none keeps clear, the goal is refused with the reason.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+import math
+from typing import Optional, Sequence
+
+import numpy as np
+
+from visual_tracking.core.bezier import Reference
+from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
+from visual_tracking.core.goal_planner import (FloorState, GoalPlan, GoalPlanner, GoalRefused,
+                                               PoseTarget)
+
+#: Fractions of the planner's limit_fraction tried when slowing down.
+SLOWER = (0.7, 0.5, 0.35)
+#: A detour waypoint is this many min_separation from the other robot.
+DETOUR_FACTOR = 1.5
+
+
+@dataclass(frozen=True)
+class Track:
+    """Another robot's reference (image px) and the clock time of its ``t = 0`` (None: stopped)."""
+
+    reference: Reference
+    start: Optional[float]
+
+    def floor_positions(self, camera: GroundPlaneCamera, times: np.ndarray) -> np.ndarray:
+        """Where its robot is at clock ``times`` (s) on the floor (m), ``(n, 2)``."""
+        times = np.asarray(times, dtype=float)
+        if self.start is None:
+            local = np.full(times.shape, float(self.reference.duration))
+        else:
+            # Before its start it waits at its first point, after its end it rests at its last.
+            local = np.clip(times - self.start, 0.0, float(self.reference.duration))
+        return camera.back_project(self.reference.evaluate(local)[0])
+
+
+@dataclass(frozen=True)
+class Approach:
+    """The closest approach of a plan to the others: distance (m), clock time, where."""
+
+    distance: float
+    time: float
+    own: np.ndarray
+    other: np.ndarray
+
+
+@dataclass(frozen=True)
+class ClearPlan:
+    """A plan that keeps clear, the clock time it starts, and how it was made to."""
+
+    plan: GoalPlan
+    switch: float
+    how: str
+    approach: Optional[Approach]
+
+
+def closest_approach(camera: GroundPlaneCamera, plan: GoalPlan, switch: float,
+                     tracks: Sequence[Track], since: Optional[float] = None,
+                     step: float = 0.05) -> Optional[Approach]:
+    """
+    The closest the plan, started at clock ``switch``, comes to any track; None if none.
+
+    From clock ``since`` (default ``switch``): a robot waiting for a delayed start rests at
+    its start meanwhile, and must be clear there too.
+    """
+    if not tracks:
+        return None
+    begin = 0.0 if since is None else min(since - switch, 0.0)
+    local = np.append(np.arange(begin, plan.duration, step), plan.duration)
+    own = plan.floor_spline.derivative(np.clip(local, 0.0, plan.duration))
+    best: Optional[Approach] = None
+    for track in tracks:
+        try:
+            other = track.floor_positions(camera, switch + local)
+        except HomographyError:
+            continue  # a reference out of the floor's view is no robot on it
+        gaps = np.hypot(*(own - other).T)
+        index = int(np.argmin(gaps))
+        if best is None or gaps[index] < best.distance:
+            best = Approach(float(gaps[index]), float(switch + local[index]), own[index],
+                            other[index])
+    return best
+
+
+def plan_clear_of(planner: GoalPlanner, start: FloorState, targets: Sequence[PoseTarget],
+                  switch: float, tracks: Sequence[Track], min_separation: float,
+                  max_wait: float, can_wait: bool, step_wait: float = 0.25) -> ClearPlan:
+    """
+    Plan to ``targets`` from ``start`` at clock ``switch`` keeping ``min_separation`` (m).
+
+    Raises :class:`GoalRefused` (the planner's reasons, or that nothing keeps clear).
+    """
+    camera = planner.camera
+    plan = planner.plan(start, targets)
+
+    def clear(candidate: GoalPlan, at: float) -> tuple[bool, Optional[Approach]]:
+        approach = closest_approach(camera, candidate, at, tracks, since=switch)
+        return approach is None or approach.distance >= min_separation, approach
+
+    ok, approach = clear(plan, switch)
+    if ok:
+        return ClearPlan(plan, switch, 'clear', approach)
+    first = approach
+    if can_wait:
+        for wait in np.arange(step_wait, max_wait + 1e-9, step_wait):
+            ok, found = clear(plan, switch + wait)
+            if ok:
+                return ClearPlan(plan, switch + float(wait), f'delayed {wait:.2f} s', found)
+    config = planner.config
+    for factor in SLOWER:
+        fraction = factor * config.limit_fraction
+        slower = GoalPlanner(camera, planner.image_size, planner.limits,
+                             replace(config, limit_fraction=fraction))
+        try:
+            candidate = slower.plan(start, targets)
+        except GoalRefused:
+            continue
+        ok, found = clear(candidate, switch)
+        if ok:
+            return ClearPlan(candidate, switch, f'slowed to limit_fraction {fraction:.2f}',
+                             found)
+    for detour in _detours(first, min_separation):
+        waypoints = _with_detour(plan, first.time - switch, detour)
+        try:
+            candidate = planner.plan(start, waypoints)
+        except GoalRefused:
+            continue
+        ok, found = clear(candidate, switch)
+        if ok:
+            return ClearPlan(candidate, switch,
+                             f'detour via ({detour[0]:.3f}, {detour[1]:.3f}) m', found)
+    raise GoalRefused(
+        f'cannot keep min_separation {min_separation:.2f} m from the other robots: '
+        f'{first.distance:.3f} m at t = {first.time:.2f} s near ({first.own[0]:.2f}, '
+        f'{first.own[1]:.2f}) m, neither delayed up to {max_wait:.1f} s, nor slowed, nor '
+        'with a detour waypoint')
+
+
+def _detours(approach: Approach, min_separation: float) -> list[np.ndarray]:
+    """Detour waypoints away from the other robot at the closest approach, either side."""
+    away = approach.own - approach.other
+    norm = float(np.hypot(*away))
+    if norm < 1e-6:
+        away, norm = np.array([1.0, 0.0]), 1.0
+    away = away / norm
+    side = np.array([-away[1], away[0]])
+    distance = DETOUR_FACTOR * min_separation
+    return [approach.other + distance * direction for direction in (
+        away, _unit(away + side), _unit(away - side))]
+
+
+def _with_detour(plan: GoalPlan, time: float, detour: np.ndarray) -> list[PoseTarget]:
+    """The plan's targets with ``detour`` inserted in the leg that is driven at ``time``."""
+    leg = int(np.clip(np.searchsorted(plan.floor_spline.breaks, time, side='right') - 1,
+                      0, len(plan.targets) - 1))
+    targets = list(plan.targets)
+    targets.insert(leg, PoseTarget((float(detour[0]), float(detour[1]))))
+    return targets
+
+
+def _unit(vector: np.ndarray) -> np.ndarray:
+    return vector / math.hypot(*vector)
