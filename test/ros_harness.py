@@ -8,7 +8,7 @@ from typing import Iterator, Sequence
 import pytest
 import rclpy
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor, TimeoutException
 
 from visual_tracking.paths import config_file
 
@@ -79,6 +79,29 @@ class RosSession:
         for node in self.nodes:
             node.destroy_node()
         self.context.try_shutdown()
+
+
+def run_ready_callbacks(executor) -> None:
+    """Run every callback that is ready, and those that this makes ready, until none is."""
+    while True:
+        try:
+            handler, _, _ = executor.wait_for_ready_callbacks(timeout_sec=0.0)
+        except TimeoutException:
+            return
+        handler()
+        handler.result()  # raises what the callback raised
+
+
+def step_team(session, simulator, until: float, step: float = 1.0 / 60.0) -> None:
+    """
+    Advance the simulated rig to ``until`` s, letting every node react after each step.
+
+    Eight nodes have more callbacks per step than a fixed number of spins would run: each
+    step runs all that are ready, so no node falls behind the simulated clock.
+    """
+    while simulator.sim_time < until:
+        simulator.advance(step)
+        run_ready_callbacks(session.executor)
 
 
 @contextmanager

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 import rclpy
 from rclpy.parameter import Parameter
-from ros_harness import rig_arguments
+from ros_harness import rig_arguments, step_team
 from std_srvs.srv import Trigger
 
 from visual_tracking.core.goal_planner import SplicedReference
@@ -73,7 +73,7 @@ def rig(ros_session):
     probe.goal = probe.create_publisher(PoseStamped, 'goal_pose', 10)
     probe.path = probe.create_publisher(Path, 'waypoints', 10)
     # A moment at rest, so the controller's odometry has the robot before any goal.
-    session.step_simulation(simulator, 1.0)
+    step_team(session, simulator, 1.0)
     return session, simulator, trajectory, controller, probe
 
 
@@ -104,7 +104,7 @@ def run_until_done(session, simulator, probe, limit):
     """Step the rig until the newest goal ends (or ``limit`` s of simulated time)."""
     done = (GoalStatus.STATUS_SUCCEEDED, GoalStatus.STATUS_ABORTED, GoalStatus.STATUS_CANCELED)
     while simulator.sim_time < limit and probe.status[-1].status not in done:
-        session.step_simulation(simulator, simulator.sim_time + 0.1)
+        step_team(session, simulator, simulator.sim_time + 0.1)
     return probe.status[-1]
 
 
@@ -137,7 +137,7 @@ def test_a_replan_while_moving_hands_over_c2_and_causes_no_transient(rig):
     session, simulator, trajectory, controller, probe = rig
     send(session, probe, pose_message(0.8, 0.9, 1.0))
     first = trajectory.reference
-    session.step_simulation(simulator, trajectory.goal.switch + 1.5)
+    step_team(session, simulator, trajectory.goal.switch + 1.5)
     tracker = controller.supervisor.controller
     send(session, probe, pose_message(-0.2, 1.0))
     assert [m.status for m in probe.status][-2:] == [GoalStatus.STATUS_CANCELED,
@@ -148,7 +148,7 @@ def test_a_replan_while_moving_hands_over_c2_and_causes_no_transient(rig):
                         spliced.after.evaluate(np.array(0.0))):
         np.testing.assert_allclose(new, old, atol=1e-9 * max(1.0, np.abs(old).max()))
     switch = trajectory._start + spliced.switch
-    session.step_simulation(simulator, switch + 1.0)
+    step_team(session, simulator, switch + 1.0)
     # Swapped in, not restarted: the controller (and its estimate) is the same object.
     assert controller.supervisor.controller is tracker
     truth = np.array(probe.truth_image)
@@ -167,7 +167,7 @@ def test_a_replan_while_moving_hands_over_c2_and_causes_no_transient(rig):
 def test_odometry_follows_the_true_robot_while_moving(rig):
     session, simulator, trajectory, _, probe = rig
     send(session, probe, pose_message(0.6, 0.9, 0.8))
-    session.step_simulation(simulator, trajectory.goal.switch + 2.0)
+    step_team(session, simulator, trajectory.goal.switch + 2.0)
     truth = np.array(probe.truth)
     moving = [m for m in probe.odometry
               if abs(m.twist.twist.linear.x) > 0.15
@@ -213,7 +213,7 @@ def test_five_waypoints_are_passed_and_the_last_is_reached(rig):
 def test_a_stop_during_a_goal_brakes_to_rest_and_cancels_it(rig):
     session, simulator, trajectory, _, probe = rig
     send(session, probe, pose_message(0.9, 0.9))
-    session.step_simulation(simulator, trajectory.goal.switch + 1.0)
+    step_team(session, simulator, trajectory.goal.switch + 1.0)
     client = probe.create_client(Trigger, 'trajectory_node/stop')
     assert client.wait_for_service(timeout_sec=5.0)
     future = client.call_async(Trigger.Request())
@@ -221,7 +221,7 @@ def test_a_stop_during_a_goal_brakes_to_rest_and_cancels_it(rig):
     assert 'braking' in future.result().message
     assert probe.status[-1].status == GoalStatus.STATUS_CANCELED
     braking = trajectory.reference
-    session.step_simulation(simulator, trajectory._start + braking.duration + 1.0)
+    step_team(session, simulator, trajectory._start + braking.duration + 1.0)
     truth = np.array(probe.truth)
     recent = truth[truth[:, 0] >= truth[-1, 0] - 0.5]
     assert np.hypot(*np.diff(recent[:, 1:3], axis=0).T).sum() < 0.005  # at rest

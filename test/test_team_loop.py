@@ -11,8 +11,7 @@ from geometry_msgs.msg import PointStamped, Twist
 import numpy as np
 import pytest
 import rclpy
-from rclpy.executors import TimeoutException
-from ros_harness import rig_arguments
+from ros_harness import rig_arguments, step_team
 
 from visual_tracking.nodes.camera_node import CameraNode
 from visual_tracking.nodes.controller_node import ControllerNode
@@ -28,29 +27,6 @@ TEAM_ARGUMENTS = rig_arguments(rig=TEAM_RIG)
 ROBOTS = ('r1', 'r2', 'r3')
 #: Seconds of each reference that run (of its 20 s lap); the second half of them is judged.
 TRACKED = 6.0
-
-
-def run_ready_callbacks(executor) -> None:
-    """Run every callback that is ready, and those that this makes ready, until none is."""
-    while True:
-        try:
-            handler, _, _ = executor.wait_for_ready_callbacks(timeout_sec=0.0)
-        except TimeoutException:
-            return
-        handler()
-        handler.result()  # raises what the callback raised
-
-
-def step_team(session, simulator, until: float, step: float = 1.0 / 60.0) -> None:
-    """
-    Advance the simulated rig to ``until`` s, letting every node react after each step.
-
-    Eight nodes have more callbacks per step than a fixed number of spins would run: each
-    step runs all that are ready, so no node falls behind the simulated clock.
-    """
-    while simulator.sim_time < until:
-        simulator.advance(step)
-        run_ready_callbacks(session.executor)
 
 
 @pytest.fixture

@@ -1,0 +1,91 @@
+"""
+Two robots swap places at runtime and keep clear of each other, on simulated time.
+
+sim_robot_node runs robots r1 and r2 (the noisy true image point as ``N/marker_pose``,
+with a two-colour marker's heading); per robot a trajectory_node (idle, ``keep_clear_of``
+the other's reference) and a controller_node in ``/N``. r1 is sent to r2's place first; r2,
+sent to r1's a moment later, must give way. The judge is both robots' ground truth.
+"""
+
+import dataclasses
+import math
+
+from action_msgs.msg import GoalStatus
+from geometry_msgs.msg import PoseStamped
+import numpy as np
+import pytest
+import rclpy
+from rclpy.parameter import Parameter
+from ros_harness import rig_arguments, step_team
+
+from visual_tracking.nodes.controller_node import ControllerNode
+from visual_tracking.nodes.messages import stamp_to_seconds, yaw_quaternion
+from visual_tracking.nodes.sim_robot_node import SimRobotNode
+from visual_tracking.nodes.trajectory_node import TrajectoryNode
+
+pytestmark = pytest.mark.ros(domain_id=134)
+
+ROBOTS = ('r1', 'r2')
+START = {'r1': (-0.4, 0.8, 0.0), 'r2': (0.4, 0.8, math.pi)}
+MIN_SEPARATION = 0.2
+
+
+def test_a_crossing_swap_keeps_min_separation(ros_session):
+    session = ros_session
+    overrides = [Parameter('robots', value=list(ROBOTS)), Parameter('real_time_factor', value=0.0),
+                 Parameter('publish_marker_pose', value=True),
+                 Parameter('publish_image', value=False)]
+    for name in ROBOTS:
+        overrides.append(Parameter(f'{name}.initial_pose', value=list(START[name])))
+    simulator = session.add(SimRobotNode(context=session.context, cli_args=rig_arguments(),
+                                         parameter_overrides=overrides))
+    simulator.rig.camera_settings = dataclasses.replace(simulator.rig.camera_settings,
+                                                        heading_noise_variance=0.05 ** 2)
+    nodes = {}
+    for name, other in zip(ROBOTS, reversed(ROBOTS)):
+        nodes[name] = session.add(TrajectoryNode(
+            context=session.context, namespace=f'/{name}', cli_args=rig_arguments(),
+            parameter_overrides=[Parameter('trajectory_file', value=''),
+                                 Parameter('keep_clear_of', value=[f'/{other}/reference']),
+                                 Parameter('min_separation', value=MIN_SEPARATION),
+                                 Parameter('xy_goal_tolerance', value=0.05),
+                                 Parameter('yaw_goal_tolerance', value=0.3)]))
+        session.add(ControllerNode(context=session.context, namespace=f'/{name}',
+                                   cli_args=rig_arguments()))
+    probe = session.add(rclpy.create_node('probe', context=session.context))
+    truth = {name: [] for name in ROBOTS}
+    status = {name: [] for name in ROBOTS}
+    goals = {}
+    for name in ROBOTS:
+        probe.create_subscription(PoseStamped, f'/{name}/ground_truth', lambda m, name=name: (
+            truth[name].append((stamp_to_seconds(m.header.stamp), m.pose.position.x,
+                                m.pose.position.y))), 50)
+        probe.create_subscription(GoalStatus, f'/{name}/goal_status',
+                                  lambda m, name=name: status[name].append(m.status), 10)
+        goals[name] = probe.create_publisher(PoseStamped, f'/{name}/goal_pose', 10)
+    step_team(session, simulator, 1.0)
+    for name, other in zip(ROBOTS, reversed(ROBOTS)):
+        goal = PoseStamped()
+        goal.header.frame_id = 'floor'
+        goal.pose.position.x, goal.pose.position.y = START[other][:2]
+        goal.pose.orientation = yaw_quaternion(START[name][2])
+        goals[name].publish(goal)
+        assert session.spin_until(lambda name=name: status[name], timeout=5.0)
+        assert status[name][-1] == GoalStatus.STATUS_ACCEPTED
+        step_team(session, simulator, simulator.sim_time + 0.2)
+    end = max(node.goal.end for node in nodes.values()) + 2.0
+    done = (GoalStatus.STATUS_SUCCEEDED, GoalStatus.STATUS_ABORTED)
+    while simulator.sim_time < end and not all(s[-1] in done for s in status.values()):
+        step_team(session, simulator, simulator.sim_time + 0.2)
+    paths = {name: np.array(truth[name]) for name in ROBOTS}
+    times = paths['r1'][:, 0]
+    other = np.column_stack([np.interp(times, paths['r2'][:, 0], paths['r2'][:, k])
+                             for k in (1, 2)])
+    closest = float(np.hypot(*(paths['r1'][:, 1:] - other).T).min())
+    ends = {name: math.dist(paths[name][-1, 1:], START[other][:2])
+            for name, other in zip(ROBOTS, reversed(ROBOTS))}
+    print(f'swap: closest approach {closest:.3f} m (min_separation {MIN_SEPARATION} m), ends '
+          f'{", ".join(f"{n} {1e3 * e:.0f} mm off" for n, e in ends.items())}')
+    # The issue's target: at least 0.9 min_separation between the true robots.
+    assert closest >= 0.9 * MIN_SEPARATION
+    assert all(error <= 0.05 for error in ends.values())
