@@ -8,8 +8,9 @@ from typing import Iterator, Sequence
 import pytest
 import rclpy
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor, TimeoutException
+from rclpy.executors import SingleThreadedExecutor
 
+from visual_tracking.demo.stepping import run_ready_callbacks
 from visual_tracking.paths import config_file
 
 #: The simulated rig's parameter file.
@@ -79,17 +80,6 @@ class RosSession:
         for node in self.nodes:
             node.destroy_node()
         self.context.try_shutdown()
-
-
-def run_ready_callbacks(executor) -> None:
-    """Run every callback that is ready, and those that this makes ready, until none is."""
-    while True:
-        try:
-            handler, _, _ = executor.wait_for_ready_callbacks(timeout_sec=0.0)
-        except TimeoutException:
-            return
-        handler()
-        handler.result()  # raises what the callback raised
 
 
 def step_team(session, simulator, until: float, step: float = 1.0 / 60.0) -> None:

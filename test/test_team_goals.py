@@ -18,6 +18,7 @@ import rclpy
 from rclpy.parameter import Parameter
 from ros_harness import rig_arguments, step_team
 
+from visual_tracking.demo.goals import FIELD, scripted_goals
 from visual_tracking.nodes.controller_node import ControllerNode
 from visual_tracking.nodes.messages import stamp_to_seconds, yaw_quaternion
 from visual_tracking.nodes.sim_robot_node import SimRobotNode
@@ -89,3 +90,21 @@ def test_a_crossing_swap_keeps_min_separation(ros_session):
     # The target: at least 0.9 min_separation between the true robots.
     assert closest >= 0.9 * MIN_SEPARATION
     assert all(error <= 0.05 for error in ends.values())
+
+
+def test_the_demo_strategy_crosses_paths_twice_towards_free_places():
+    rounds = scripted_goals(np.random.default_rng(0), ['r1', 'r2', 'r3'])
+    assert [len(goals) for goals in rounds] == [3, 3, 3, 3]
+    places = [np.array(goal.position) for goal in rounds[0]]
+    centre = np.mean(FIELD, axis=0)
+    for goal, place in zip(rounds[1], places):
+        np.testing.assert_allclose(goal.position, 2.0 * centre - place)  # the mirror image
+    for goal, place in zip(rounds[2], places):
+        np.testing.assert_allclose(goal.position, place)  # and back
+    for goals in rounds:
+        points = [goal.position for goal in goals]
+        assert min(math.dist(a, b) for i, a in enumerate(points) for b in points[i + 1:]) > 0.5
+    # The way there and back of any two robots cross: segments through the centre.
+    for goal, place in zip(rounds[1], places):
+        middle = 0.5 * (np.array(goal.position) + place)
+        np.testing.assert_allclose(middle, centre, atol=1e-12)

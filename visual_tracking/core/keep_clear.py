@@ -80,7 +80,7 @@ def closest_approach(camera: GroundPlaneCamera, plan: GoalPlan, switch: float,
                      tracks: Sequence[Track], since: Optional[float] = None,
                      step: float = 0.05) -> Optional[Approach]:
     """
-    The closest the plan, started at clock ``switch``, comes to any track; None if none.
+    Return the closest the plan, started at clock ``switch``, comes to any track (or None).
 
     From clock ``since`` (default ``switch``): a robot waiting for a delayed start rests at
     its start meanwhile, and must be clear there too.
@@ -172,7 +172,7 @@ def _detours(approach: Approach, min_separation: float) -> list[np.ndarray]:
 
 
 def _with_detour(plan: GoalPlan, time: float, detour: np.ndarray) -> list[PoseTarget]:
-    """The plan's targets with ``detour`` inserted in the leg that is driven at ``time``."""
+    """Return the plan's targets with ``detour`` inserted in the leg driven at ``time``."""
     leg = int(np.clip(np.searchsorted(plan.floor_spline.breaks, time, side='right') - 1,
                       0, len(plan.targets) - 1))
     targets = list(plan.targets)

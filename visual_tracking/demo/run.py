@@ -12,6 +12,8 @@ A team rig (``--robots 3``: config/soccer_rig_3.yaml; or ``--rig FILE`` whose ca
 names ``robots``) runs the camera and the simulator once and a controller and a trajectory
 node per robot ``N`` in namespace ``/N``; all references start together, and each robot's
 metrics, samples and node logs go to ``OUTPUT/N/``, beside one figure and one MCAP file.
+``--robots 3 --goals`` drives the team by runtime goals instead
+(:mod:`visual_tracking.demo.goals`).
 """
 
 from __future__ import annotations
@@ -62,6 +64,10 @@ def _arguments(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument('--real-time-factor', type=float, default=1.0,
                         help='simulated seconds per wall second')
     parser.add_argument('--timeout', type=float, default=180.0, help='wall-clock limit (s)')
+    parser.add_argument('--goals', action='store_true',
+                        help='a team driven by runtime goals from a scripted strategy, in one '
+                        'process on simulated time (demo/goals.py)')
+    parser.add_argument('--seed', type=int, default=0, help="the strategy's seed (--goals)")
     return parser.parse_args(argv)
 
 
@@ -72,6 +78,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     output = Path(args.output)
     output.mkdir(parents=True, exist_ok=True)
     domain = args.domain_id if args.domain_id is not None else 100 + os.getpid() % 100
+    if args.goals:
+        if not robot_prefixes(rig)[0]:
+            print('vt-demo: --goals needs a team rig (--robots 3)', file=sys.stderr)
+            return 2
+        # One process: its nodes talk to each other and to no one else.
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'
+        os.environ['ROS_DOMAIN_ID'] = str(domain)
+        from visual_tracking.demo.goals import run_goals
+        return run_goals(rig, output, args.seed)
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     os.environ['ROS_DOMAIN_ID'] = str(domain)
     # Raw frames between processes need a shared-memory segment larger than one frame.
