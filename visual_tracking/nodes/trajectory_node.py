@@ -123,6 +123,8 @@ TRAJECTORY_PARAMETERS = [
 
 #: ``header.frame_id`` of goals given in the image (px, image angles).
 IMAGE_FRAME = 'image'
+#: How much (s) of a running reference's past is still published.
+KEPT_PAST = 1.0
 #: How often (s) a goal's progress is checked.
 GOAL_CHECK_PERIOD = 0.05
 #: A stop during a goal brakes to rest at least this far ahead (m): the planner needs a leg.
@@ -147,6 +149,8 @@ class Odometry2D:
 
     position: tuple[float, float]
     heading: Optional[float]
+    moving: bool
+    """Whether the robot is still told to move (a goal is reached only at rest)."""
 
 
 def _yaw_given(pose: Pose) -> bool:
@@ -216,11 +220,12 @@ class TrajectoryNode(Node):
     def _apply(self, changed: dict) -> None:
         if 'trajectory_file' in changed:
             name = changed['trajectory_file']
-            self.reference = self._candidates.pop(name)
+            loaded = self._candidates.pop(name)
             self._end_goal(GoalStatus.STATUS_CANCELED, f'replaced by trajectory file {name!r}')
-            if self.reference is None:
-                self.stop()
+            if loaded is None:
+                self.stop()  # no file: the current reference (if any) stops, goals may come
                 return
+            self.reference = loaded
             self.get_logger().info(f'loaded trajectory {name} '
                                    f'({self.reference.duration:.2f} s)')
             if self.parameters['autostart']:
@@ -247,6 +252,12 @@ class TrajectoryNode(Node):
             return
         knots = knot_times(self.reference.duration, self.parameters['knot_spacing'],
                            getattr(self.reference, 'breaks', ()))
+        if self._start is not None:
+            # A reference replanned all game long keeps its t = 0: only the recent past of
+            # it is sent, or the message would grow with every goal.
+            past = self._now() - self._start - KEPT_PAST
+            knots = np.concatenate([[past], knots[knots > past]]) if (
+                past > 0.0 and knots[-2] > past) else knots
         start = None if self._start is None else seconds_to_stamp(self._start)
         frame = self.parameters['frame_id']
         self.reference_publisher.publish(reference_message(self.reference, knots, start, frame))
@@ -287,8 +298,10 @@ class TrajectoryNode(Node):
     def _on_odometry(self, message: Odometry) -> None:
         pose = message.pose
         known = pose.covariance[35] < UNKNOWN_VARIANCE
+        twist = message.twist.twist
         self.odometry = Odometry2D((pose.pose.position.x, pose.pose.position.y),
-                                   quaternion_yaw(pose.pose.orientation) if known else None)
+                                   quaternion_yaw(pose.pose.orientation) if known else None,
+                                   twist.linear.x != 0.0 or twist.angular.z != 0.0)
 
     # Goals ------------------------------------------------------------------------------
 
@@ -440,8 +453,9 @@ class TrajectoryNode(Node):
         if goal.status != GoalStatus.STATUS_EXECUTING or now < goal.end:
             return
         error = self._goal_error(goal.target)
-        if error is not None and (error[0] <= self.parameters['xy_goal_tolerance']
-                                  and error[1] <= self.parameters['yaw_goal_tolerance']):
+        if error is not None and not self.odometry.moving and (
+                error[0] <= self.parameters['xy_goal_tolerance']
+                and error[1] <= self.parameters['yaw_goal_tolerance']):
             self._end_goal(GoalStatus.STATUS_SUCCEEDED,
                            f'goal reached: {error[0] * 1e3:.1f} mm, {error[1]:.3f} rad off')
         elif now >= goal.end + self.parameters['goal_timeout']:
