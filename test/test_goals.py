@@ -259,3 +259,27 @@ def test_an_empty_path_is_refused(rig):
     path.header.frame_id = 'floor'
     assert send(session, probe, path, probe.path).status == GoalStatus.STATUS_ABORTED
     assert trajectory.goal is None
+
+
+def test_a_goal_in_the_image_frame_is_planned_to_its_floor_point(rig):
+    session, _, trajectory, controller, probe = rig
+    camera = controller.supervisor.camera
+    floor_goal, floor_heading = np.array([0.4, 0.7]), 0.9
+    pixel = camera.project(floor_goal)
+    # A floor direction d is seen as F d (eq 7).
+    seen = camera.jacobian(pixel) @ np.array([math.cos(floor_heading), math.sin(floor_heading)])
+    image_heading = math.atan2(seen[1], seen[0])
+    message = pose_message(*pixel, image_heading, frame='image')
+    assert send(session, probe, message).status == GoalStatus.STATUS_ACCEPTED
+    np.testing.assert_allclose(trajectory.goal.target.position, floor_goal, atol=1e-9)
+    assert trajectory.goal.target.heading == pytest.approx(floor_heading, abs=1e-9)
+
+
+def test_start_at_sets_when_the_next_goal_starts(rig):
+    session, simulator, trajectory, _, probe = rig
+    publisher = probe.create_publisher(Time, 'start_at', 10)
+    publisher.publish(Time(sec=3, nanosec=500_000_000))
+    assert session.spin_until(lambda: trajectory._next_start is not None, timeout=5.0)
+    send(session, probe, pose_message(0.5, 0.7, 0.6))
+    assert trajectory.goal.switch == pytest.approx(3.5)
+    assert trajectory._start == pytest.approx(3.5)
