@@ -50,6 +50,8 @@ setup(
             'vt-rig = visual_tracking.nodes.rig:main',
             'vt-record = visual_tracking.demo.record:main',
             'vt-report = visual_tracking.demo.report:main',
+            'vt-start = visual_tracking.nodes.start:main',
+            'vt-bench-goals = visual_tracking.sim.goal_bench:main',
         ],
     },
 )

@@ -58,25 +58,30 @@ camera_node:
     max_area_px: 20000.0
     publish_debug_image: false
 
-# Per robot: the reference it follows, started start_delay after the node came up. With
+# Per robot: the reference it follows, started start_delay after the node came up (or at the
+# stamp `vt-start` publishes on /team/start_at: the launch files, vt-rig and vt-demo remap every
+# robot's start_at there; a parameter file cannot hold a remap). With
 # use_sim_time a node's clock reads 0 until /clock arrives, so all three references start at
 # t = 2 s of simulated time; on wall time they start up to the launch jitter apart, which the
 # formation tolerates (the test allows 2 s of skew).
 /r1/trajectory_node:
   ros__parameters:
     trajectory_file: soccer_r1.yaml          # shipped in config/
+    keep_clear_of: [/r2/reference, /r3/reference]   # goals keep min_separation from these
     knot_spacing: 0.05                       # s
     start_delay: 2.0                         # s
 
 /r2/trajectory_node:
   ros__parameters:
     trajectory_file: soccer_r2.yaml
+    keep_clear_of: [/r1/reference, /r3/reference]
     knot_spacing: 0.05
     start_delay: 2.0
 
 /r3/trajectory_node:
   ros__parameters:
     trajectory_file: soccer_r3.yaml
+    keep_clear_of: [/r1/reference, /r2/reference]
     knot_spacing: 0.05
     start_delay: 2.0
 

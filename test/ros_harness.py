@@ -11,6 +11,7 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
+from visual_tracking.demo.stepping import run_ready_callbacks
 from visual_tracking.nodes.unknown_parameters import PARAMETERS_KEY
 from visual_tracking.paths import config_file
 import yaml
@@ -104,6 +105,18 @@ class RosSession:
         for node in self.nodes:
             node.destroy_node()
         self.context.try_shutdown()
+
+
+def step_team(session, simulator, until: float, step: float = 1.0 / 60.0) -> None:
+    """
+    Advance the simulated rig to ``until`` s, letting every node react after each step.
+
+    Eight nodes have more callbacks per step than a fixed number of spins would run: each
+    step runs all that are ready, so no node falls behind the simulated clock.
+    """
+    while simulator.sim_time < until:
+        simulator.advance(step)
+        run_ready_callbacks(session.executor)
 
 
 @contextmanager

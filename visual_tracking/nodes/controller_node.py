@@ -18,8 +18,13 @@ minus estimate in px, ``z`` = its norm) and, on ``/diagnostics`` as ``<node>: tr
 (diagnostic_msgs/DiagnosticArray at 1 Hz and on every change of state), the state, the
 present tracking error (px), the progress along the reference (fraction done, time to go),
 the counts of dropped measurements, of faults and of recoveries (``rejoin``, ``re_anchor``).
-When it plans a transition back to the reference (:mod:`visual_tracking.core.rejoin`) it
-publishes the curve on ``rejoin_path`` (nav_msgs/Path, px, latched) for Foxglove or RViz.
+Every step it publishes ``odometry`` (nav_msgs/Odometry, frame ``floor_frame_id``, child
+``base_frame_id``): the estimate predicted to now, on the floor (m, with its covariance), and
+the command applied as the twist. A new ``reference`` with the same start stamp that, now,
+is where the tracked one is and moves as it does is swapped in without a restart (the
+estimate is kept); any other restarts tracking. When it plans a transition back to the
+reference (:mod:`visual_tracking.core.rejoin`) it publishes the curve on ``rejoin_path``
+(nav_msgs/Path, px, latched) for Foxglove or RViz.
 A ``marker_pose`` whose yaw variance is at most ``max_heading_variance`` carries a measured
 heading, which the controller starts from and uses at low speed.
 """
@@ -31,7 +36,7 @@ import math
 
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseWithCovarianceStamped, Twist, TwistStamped, Vector3Stamped
-from nav_msgs.msg import Path
+from nav_msgs.msg import Odometry, Path
 import numpy as np
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -45,8 +50,9 @@ from visual_tracking.core.supervisor import (CommandLimits, Output, SafetyConfig
 from visual_tracking.core.timing import CONTROL_TRIGGERS, FrameTiming, WATCHDOG_SAMPLES
 from visual_tracking.nodes.health import HealthyNode
 from visual_tracking.nodes.messages import (BASE_FRAME, heading_from_pose, namespaced_frame,
-                                            path_message, reference_from_message,
-                                            seconds_to_stamp, stamp_to_seconds)
+                                            odometry_message, path_message,
+                                            reference_from_message, seconds_to_stamp,
+                                            stamp_to_seconds)
 from visual_tracking.nodes.parameters import (check_homography, declare, homography_spec,
                                               ParameterSpec, settings_from, settings_specs)
 from visual_tracking.nodes.runner import spin_node
@@ -81,7 +87,9 @@ CONTROLLER_PARAMETERS = [
                   'default)', read_only=True),
     ParameterSpec('base_frame_id', BASE_FRAME, 'frame_id of TwistStamped commands; unset: '
                   f'<namespace>/{BASE_FRAME} in a namespace (r1/{BASE_FRAME}), {BASE_FRAME} '
-                  'at the root', read_only=True),
+                  'at the root; also child_frame_id of odometry', read_only=True),
+    ParameterSpec('floor_frame_id', 'floor', 'frame_id of odometry (the floor, in m)',
+                  read_only=True),
 ]
 
 
@@ -105,6 +113,7 @@ class ControllerNode(HealthyNode):
             TwistStamped if stamped else Twist, 'cmd_vel', 10)
         self.error_publisher = self.create_publisher(Vector3Stamped, 'tracking_error', 10)
         self.rejoin_publisher = self.create_publisher(Path, 'rejoin_path', LATCHED)
+        self.odometry_publisher = self.create_publisher(Odometry, 'odometry', 10)
         self._frame_id = 'camera'
         self.create_subscription(PoseWithCovarianceStamped, 'marker_pose', self._on_marker, 10)
         self.create_subscription(MultiDOFJointTrajectory, 'reference', self._on_reference,
@@ -164,10 +173,12 @@ class ControllerNode(HealthyNode):
         start = stamp_to_seconds(message.header.stamp)
         self._frame_id = message.header.frame_id or self._frame_id
         running = start > 0.0
-        self.supervisor.set_reference(reference if running else None, start if running else None)
+        continued = self.supervisor.take_reference(reference if running else None,
+                                                   start if running else None, self._now())
         self.get_logger().info(
             f'reference of {reference.duration:.2f} s ' +
-            (f'starts at t = {start:.3f} s' if running else 'stopped'))
+            (f'starts at t = {start:.3f} s' if running else 'stopped') +
+            (', continuing the tracked one (estimate kept)' if continued else ''))
 
     def _step(self) -> None:
         """Run the supervisor now and publish what it decides."""
@@ -177,6 +188,11 @@ class ControllerNode(HealthyNode):
         if self.supervisor.state != previous:
             self._log_transition(previous)
         self.last_output = output
+        estimate = self.supervisor.estimate(self._last_step)
+        if estimate is not None:
+            self.odometry_publisher.publish(odometry_message(
+                seconds_to_stamp(self._last_step), self.parameters['floor_frame_id'],
+                self.parameters['base_frame_id'], estimate))
         if output is not None:
             self._publish_command(output)
             self.timing.command(self._last_step)
