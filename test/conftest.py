@@ -49,7 +49,11 @@ def no_hard_exit(monkeypatch):
     process by a test that goes wrong, that would end pytest with exit code 0 and a partial
     run that looks like a pass.
     """
+    test_process, hard_exit = os.getpid(), os._exit
+
     def refuse(code):
+        if os.getpid() != test_process:
+            hard_exit(code)  # a forked worker (multiprocessing, flake8's jobs) ends as usual
         raise RuntimeError(f'os._exit({code}) called in the test process')
     monkeypatch.setattr(os, '_exit', refuse)
 

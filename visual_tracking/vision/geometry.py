@@ -29,7 +29,6 @@ from visual_tracking.vision.camera_info import DISTORTION_MODELS
 from visual_tracking.vision.result import Detection
 
 
-
 def undistort_image_point(image_point: np.ndarray, camera_matrix: np.ndarray,
                           distortion: np.ndarray,
                           distortion_model: str = 'plumb_bob') -> np.ndarray:

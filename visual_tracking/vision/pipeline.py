@@ -17,8 +17,8 @@ import numpy as np
 from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
 from visual_tracking.core.settings import setting
 from visual_tracking.vision.aruco import ArucoMarkerDetector
-from visual_tracking.vision.detection import ColourPatchDetector, ColourPatchParameters
 from visual_tracking.vision.camera_info import DISTORTION_MODELS
+from visual_tracking.vision.detection import ColourPatchDetector, ColourPatchParameters
 from visual_tracking.vision.geometry import PointCorrection
 from visual_tracking.vision.hsv import Frame, HsvRange
 from visual_tracking.vision.patch import PatchGate
