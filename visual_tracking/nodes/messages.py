@@ -10,7 +10,7 @@ image heading about the optical axis, and the covariance is in px^2 and rad^2.
 from __future__ import annotations
 
 import math
-from typing import Optional
+from typing import Optional, TYPE_CHECKING
 
 from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import (PoseStamped, PoseWithCovarianceStamped, Quaternion, Transform,
@@ -22,8 +22,10 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectory
 
 from visual_tracking.core.floor_pose import FloorPose
 from visual_tracking.core.hermite import HermiteReference
-from visual_tracking.core.supervisor import Estimate
 from visual_tracking.vision.camera_info import camera_intrinsics, CameraIntrinsics
+
+if TYPE_CHECKING:  # pragma: no cover - the annotation only: trajectory_node loads no controller
+    from visual_tracking.core.supervisor import Estimate
 
 #: Variance (rad^2) reported for a heading the marker does not measure: "unknown".
 UNKNOWN_VARIANCE = 1e9
