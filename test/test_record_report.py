@@ -27,7 +27,7 @@ from ros_harness import short_rig
 from std_msgs.msg import String
 
 from visual_tracking.demo.processes import node_command
-from visual_tracking.demo.record import TopicRecorder
+from visual_tracking.demo.record import main as record_main, TopicRecorder
 from visual_tracking.demo.recorded import GROUND_TRUTH, MEASURED
 from visual_tracking.demo.recording import McapRecorder, read_messages
 from visual_tracking.demo.report import read_runs
@@ -233,3 +233,60 @@ def test_a_stamped_command_is_placed_at_its_stamp(tmp_path, reference):
     run = read_runs(path, 0.1)[''][MEASURED]
     _, _, commands = run.at_samples()
     assert commands[:, 1].tolist() == [float(k % 2) for k in range(1, 101)]
+
+
+def test_a_team_s_commands_to_its_bases_are_each_robot_s(tmp_path, reference):
+    # As real_team.launch.py runs it: each controller publishes on
+    # /rN/diff_drive_controller/cmd_vel, beside the camera's /rN/marker_pose.
+    path = tmp_path / 'run.mcap'
+    recorder = McapRecorder(path)
+    knots = np.linspace(0.0, reference.duration, 251)
+    steps = {'r1': 0.01, 'r2': 0.03}
+    for robot in steps:
+        recorder.record(f'/{robot}/reference', reference_message(
+            reference, knots, seconds_to_stamp(START), 'image'), int(START * 1e9))
+    for k in range(101):
+        seconds = START + 0.1 * k
+        point, _, _ = reference.evaluate(np.array([0.1 * k]))
+        for robot, step in steps.items():
+            recorder.record(f'/{robot}/marker_pose', marker_pose_message(
+                seconds_to_stamp(seconds), 'image', tuple(point[0]), 1.0, None, 0.0),
+                int(seconds * 1e9))
+            command = TwistStamped()
+            command.header.stamp = seconds_to_stamp(seconds)
+            command.twist.linear.x = step * k
+            recorder.record(f'/{robot}/diff_drive_controller/cmd_vel', command,
+                            int(seconds * 1e9))
+    recorder.close()
+    runs = read_runs(path, 0.1)
+    assert set(runs) == {'r1/', 'r2/'}
+    # Each robot's own commands: v grows by its own step each sample.
+    for robot, step in steps.items():
+        run = runs[f'{robot}/'][MEASURED]
+        assert run.metrics()['SAdU_v'] == pytest.approx(step * 99, rel=1e-6), robot
+
+
+@pytest.mark.ros(domain_id=171)
+def test_vt_record_records_the_command_topic_it_is_given(ros_session, tmp_path):
+    session = ros_session
+    source = session.add(rclpy.create_node('team_base', context=session.context))
+    to_base = source.create_publisher(TwistStamped, 'r1/diff_drive_controller/cmd_vel', 10)
+    recorder_node = session.add(rclpy.create_node('vt_record', context=session.context))
+    recorder = TopicRecorder(recorder_node, tmp_path / 'run.mcap', ['r1/'],
+                             cmd_vel_topic='diff_drive_controller/cmd_vel')
+    assert session.spin_until(lambda: to_base.get_subscription_count() == 1)
+    to_base.publish(TwistStamped())
+    assert session.spin_until(
+        lambda: recorder.counts['/r1/diff_drive_controller/cmd_vel'] == 1)
+    recorder.close()
+    assert [topic for topic, _, _ in read_messages(tmp_path / 'run.mcap')] == [
+        '/r1/diff_drive_controller/cmd_vel']
+
+
+@pytest.mark.parametrize('topic', ['/r1/diff_drive_controller/cmd_vel', '~/cmd_vel',
+                                   'diff drive/cmd_vel'])
+def test_vt_record_refuses_a_command_topic_it_cannot_find_per_robot(tmp_path, capsys, topic):
+    assert record_main(['--output', str(tmp_path / 'run1'), '--robots', 'r1',
+                        '--cmd-vel-topic', topic]) == 2
+    assert '--cmd-vel-topic' in capsys.readouterr().err
+    assert not (tmp_path / 'run1').exists()

@@ -3,7 +3,8 @@
 
 It records each robot's poses, reference, commands, goal state and odometry, and every
 diagnostics topic, subscribing to each topic as it appears with the type and QoS its
-publishers offer (``cmd_vel`` may be Twist or TwistStamped). Messages are logged on the
+publishers offer (``cmd_vel`` may be Twist or TwistStamped; ``--cmd-vel-topic`` names a base's
+own, e.g. ``diff_drive_controller/cmd_vel``, in each robot's namespace). Messages are logged on the
 node's clock: the wall clock, or ``/clock`` when run with ``-p use_sim_time:=true``. The
 demo's observer records with the same :class:`TopicRecorder`; ``vt-report`` reads the file.
 """
@@ -18,10 +19,12 @@ from typing import Callable, Optional, Sequence
 
 import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import InvalidTopicNameException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.utilities import remove_ros_args
+from rclpy.validate_topic_name import validate_topic_name
 
 from visual_tracking.demo.recording import McapRecorder, message_class
 from visual_tracking.nodes.parameters import check_robot_names
@@ -62,10 +65,13 @@ class TopicRecorder:
     """Records the rig's topics to an MCAP file on ``node``'s clock; :meth:`close` ends it."""
 
     def __init__(self, node: Node, path: str | Path, prefixes: Sequence[str] = ('',),
-                 listener: Optional[Listener] = None) -> None:
+                 listener: Optional[Listener] = None, cmd_vel_topic: str = 'cmd_vel') -> None:
         self._node = node
         self._mcap = McapRecorder(path)
-        self._wanted = {f'/{prefix}{topic}' for prefix in prefixes for topic in ROBOT_TOPICS}
+        # A real base takes its commands further down the robot's namespace
+        # (diff_drive_controller/cmd_vel); they are recorded under that name.
+        topics = [cmd_vel_topic if topic == 'cmd_vel' else topic for topic in ROBOT_TOPICS]
+        self._wanted = {f'/{prefix}{topic}' for prefix in prefixes for topic in topics}
         self._listener = listener
         self._subscriptions = {}
         self.counts: Counter[str] = Counter()
@@ -113,7 +119,23 @@ def _arguments(argv: Sequence[str]) -> argparse.Namespace:
     parser.add_argument('--robots', nargs='*', default=[],
                         help='robot names (their topics under N/); none: one robot, root '
                         'namespace')
+    parser.add_argument('--cmd-vel-topic', default='cmd_vel',
+                        help="each robot's command topic, in its namespace, as the controllers "
+                        'publish it (real_team.launch.py: diff_drive_controller/cmd_vel); '
+                        'default cmd_vel')
     return parser.parse_args(argv)
+
+
+def _refuse_cmd_vel_topic(topic: str) -> Optional[str]:
+    """Return why ``topic`` cannot be each robot's command topic, or None."""
+    try:
+        validate_topic_name(topic)
+    except InvalidTopicNameException as error:
+        return f'--cmd-vel-topic {topic!r}: {str(error).splitlines()[0]}'
+    if topic.startswith(('/', '~')):
+        return (f"--cmd-vel-topic {topic!r} is not relative: it is looked up in each robot's "
+                'namespace (e.g. diff_drive_controller/cmd_vel)')
+    return None
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -121,6 +143,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = _arguments(remove_ros_args(argv))
     refusal = check_robot_names(args.robots)
+    if refusal is None:
+        refusal = _refuse_cmd_vel_topic(args.cmd_vel_topic)
     path = Path(args.output) / 'run.mcap'
     if refusal is None and path.exists():
         refusal = f'{path} exists; give another --output'
@@ -130,7 +154,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     path.parent.mkdir(parents=True, exist_ok=True)
     rclpy.init(args=['vt-record', *argv])
     node = rclpy.create_node('vt_record')
-    recorder = TopicRecorder(node, path, [f'{name}/' for name in args.robots] or [''])
+    recorder = TopicRecorder(node, path, [f'{name}/' for name in args.robots] or [''],
+                             cmd_vel_topic=args.cmd_vel_topic)
     clock = 'simulated time (/clock)' if node.get_parameter('use_sim_time').value else 'wall clock'
     print(f'vt-record: recording to {path} on the {clock}; Ctrl-C stops', flush=True)
     try:

@@ -99,6 +99,20 @@ def _controller_prefix(status_name: str) -> str | None:
     return f'{namespace}/' if namespace else ''
 
 
+def _commanded_robot(prefix: str, robots: Mapping[str, _RobotRecording]) -> str:
+    """
+    Return the robot whose commands a ``cmd_vel`` under ``prefix`` (``r1/``, ``''``) are.
+
+    ``vt-record --cmd-vel-topic diff_drive_controller/cmd_vel`` records a real base's
+    ``/r1/diff_drive_controller/cmd_vel``: it is r1's, the deepest robot (a prefix with a
+    reference or poses) whose namespace holds it.
+    """
+    owners = [robot for robot, recording in robots.items()
+              if prefix.startswith(robot)
+              and (recording.reference is not None or any(recording.positions.values()))]
+    return max(owners, key=len, default=prefix)
+
+
 def read_runs(path: str | Path, sample_time: float | Mapping[str, float] | None = None
               ) -> dict[str, dict[str, RecordedRun]]:
     """
@@ -109,6 +123,8 @@ def read_runs(path: str | Path, sample_time: float | Mapping[str, float] | None 
     its commands (``ValueError`` when that is not positive).
     """
     robots: dict[str, _RobotRecording] = {}
+    # Assigned once every robot is known: a base's command topic may be deeper in its namespace.
+    commands = []
     for topic, message, log_time in read_messages(path):
         if type(message).__name__ == 'DiagnosticArray':
             for status in message.status:
@@ -120,7 +136,13 @@ def read_runs(path: str | Path, sample_time: float | Mapping[str, float] | None 
             continue
         namespace, _, name = topic.strip('/').rpartition('/')
         prefix = f'{namespace}/' if namespace else ''
+        if name == 'cmd_vel':
+            commands.append((prefix, message, log_time))
+            continue
         robots.setdefault(prefix, _RobotRecording()).add(name, message, log_time * 1e-9)
+    for prefix, message, log_time in commands:
+        robots.setdefault(_commanded_robot(prefix, robots), _RobotRecording()).add(
+            'cmd_vel', message, log_time * 1e-9)
     found = {prefix: robot.runs(sample_time.get(prefix) if isinstance(sample_time, Mapping)
                                 else sample_time)
              for prefix, robot in sorted(robots.items())}
