@@ -8,7 +8,8 @@ placeholder homography. camera_node runs in the root namespace on ``image_topic`
 image_transport names it); per robot N of :data:`ROBOTS` a controller_node and a
 trajectory_node run in namespace ``/N``. Each controller's ``cmd_vel`` (TwistStamped, frame
 ``N/base_link``) goes to ``/N/<cmd_vel_topic>``: diff_drive_controller's ``~/cmd_vel`` when
-each robot's controller_manager runs in ``/N``.
+each robot's controller_manager runs in ``/N``. Every trajectory_node's ``start_at`` is
+``/team/start_at``: ``vt-start`` starts every reference on one stamp.
 
     ros2 run usb_cam usb_cam_node_exe --ros-args -p pixel_format:=mjpeg2rgb
     ros2 launch visual_tracking real_team.launch.py params_file:=/path/to/my_team.yaml
@@ -39,9 +40,10 @@ def generate_launch_description() -> LaunchDescription:
                  name='controller_node', namespace=f'/{robot}', parameters=[params_file],
                  remappings=[('cmd_vel', LaunchConfiguration('cmd_vel_topic'))],
                  output='screen'),
+            # A team starts on one stamp: vt-start publishes it on /team/start_at.
             Node(package='visual_tracking', executable='trajectory_node',
                  name='trajectory_node', namespace=f'/{robot}', parameters=[params_file],
-                 output='screen'),
+                 remappings=[('start_at', '/team/start_at')], output='screen'),
         ]
     return LaunchDescription([
         DeclareLaunchArgument('params_file', default_value=template,

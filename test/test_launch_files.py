@@ -23,6 +23,7 @@ import xml.etree.ElementTree as ElementTree
 import pytest
 import setuptools
 
+from visual_tracking.nodes.team_start import TEAM_START_TOPIC
 from visual_tracking.nodes.unknown_parameters import (is_shared_section, read_params_file,
                                                       section_matches)
 import yaml
@@ -476,3 +477,11 @@ def test_the_robots_argument_is_split_into_ros_names():
     for wrong in ('r-1', '1r', 'r1,r1'):
         with pytest.raises(ValueError, match='robots'):
             robot_names(wrong)
+
+
+def test_the_real_team_starts_on_one_stamp():
+    """vt-start publishes the team's start on /team/start_at, as on the simulated team."""
+    found = read_launch((LAUNCH / 'real_team.launch.py').read_text(encoding='utf-8'))
+    references = [node for node in found.nodes if node.name == 'trajectory_node']
+    assert [node.namespace for node in references] == [PER_ROBOT]
+    assert [node.remappings for node in references] == [(('start_at', TEAM_START_TOPIC),)]
