@@ -17,6 +17,7 @@ from ros_harness import rig_arguments
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from visual_tracking.demo.processes import node_command
+from visual_tracking.nodes import start as vt_start
 from visual_tracking.nodes.messages import stamp_to_seconds
 from visual_tracking.nodes.rig import team_trajectory_node
 from visual_tracking.nodes.start import publish_start
@@ -67,3 +68,40 @@ def test_vt_start_publishes_now_plus_its_delay_on_the_team_topic(ros_session):
     printed = float(output.split('t = ')[1].split(' s')[0])
     assert stamp_to_seconds(heard[0]) == pytest.approx(printed, abs=1e-3)
     assert stamp_to_seconds(heard[0]) == pytest.approx(time.time() + 2.5, abs=3.0)
+
+
+def test_the_start_waits_for_every_robot_of_the_team(ros_session):
+    # A robot discovered after the first one (a loaded machine) still hears the start.
+    session = ros_session
+    probe = session.add(rclpy.create_node('probe', context=session.context))
+    heard = {'r1': [], 'r2': []}
+    robots = [session.add(rclpy.create_node(f'{name}_start', context=session.context))
+              for name in heard]
+    robots[0].create_subscription(Time, TEAM_START_TOPIC, heard['r1'].append, 10)
+    spins = []
+
+    def spin():
+        spins.append(None)
+        if len(spins) == 5:
+            robots[1].create_subscription(Time, TEAM_START_TOPIC, heard['r2'].append, 10)
+        session.executor.spin_once(timeout_sec=0.05)
+
+    start, listeners = publish_start(probe, 1.0, spin=spin, listeners=2)
+    assert listeners == 2
+    assert session.spin_until(lambda: all(heard.values()))
+    assert [stamp_to_seconds(stamps[0]) for stamps in heard.values()] == [
+        pytest.approx(start, abs=1e-3)] * 2
+
+
+def test_a_team_not_all_found_is_not_started(ros_session, monkeypatch):
+    monkeypatch.setattr(vt_start, 'DISCOVERY_WAIT', 0.5)  # the one robot is found at once
+    session = ros_session
+    probe = session.add(rclpy.create_node('probe', context=session.context))
+    robot = session.add(rclpy.create_node('r1_start', context=session.context))
+    heard = []
+    robot.create_subscription(Time, TEAM_START_TOPIC, heard.append, 10)
+    start, listeners = publish_start(probe, 1.0, spin=lambda: session.executor.spin_once(
+        timeout_sec=0.05), listeners=3)
+    assert (start, listeners) == (None, 1)
+    session.spin_until(lambda: heard, timeout=1.0)
+    assert heard == []
