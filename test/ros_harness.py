@@ -30,6 +30,26 @@ def discovery_variables(domain_id: int, discovery: str = 'OFF') -> dict:
     return {'ROS_AUTOMATIC_DISCOVERY_RANGE': discovery, 'ROS_DOMAIN_ID': str(domain_id)}
 
 
+def refusal_runner(monkeypatch, capfd, domain_id: int):
+    """
+    Return ``run(main, *ros_arguments)``: a node's ``main`` that must refuse to start.
+
+    It runs in this process on its own DDS domain, and returns the stderr after checking
+    exit code 2 and that the refusal is a message, not a traceback.
+    """
+    for name, value in discovery_variables(domain_id).items():
+        monkeypatch.setenv(name, value)
+
+    def run(main, *ros_arguments) -> str:
+        with pytest.raises(SystemExit) as stopped:
+            main(['node', '--ros-args', *ros_arguments])
+        stderr = capfd.readouterr().err
+        assert stopped.value.code == 2, stderr
+        assert 'Traceback' not in stderr
+        return stderr
+    return run
+
+
 def rig_arguments(*overrides: str, rig: str = SIM_RIG) -> list:
     """``cli_args`` loading the parameter file ``rig``, plus ``name:=value`` overrides."""
     arguments = ['--ros-args', '--params-file', rig]

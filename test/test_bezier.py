@@ -1,7 +1,8 @@
 """Tests of Bernstein-Bezier curves and splines (paper, section 4: eqs 41-61)."""
 
-from math import comb, factorial
+from math import comb
 
+from bezier_truth import eq43_44
 import numpy as np
 import pytest
 
@@ -23,15 +24,6 @@ def bernstein_sum(points, lam):
     order = len(points) - 1
     return sum(comb(order, i) * lam ** i * (1.0 - lam) ** (order - i) * np.asarray(points[i])
                for i in range(order + 1))
-
-
-def eq43_44(points, derivative, at_end):
-    """Return eq 43 (lambda -> 0) or 44 (lambda -> 1): d-th lambda-derivative at an end."""
-    order = len(points) - 1
-    first = order if at_end else derivative
-    total = sum((-1) ** i * comb(derivative, i) * np.asarray(points[first - i])
-                for i in range(derivative + 1))
-    return comb(order, derivative) * factorial(derivative) * total
 
 
 def motion_properties(velocity, acceleration):

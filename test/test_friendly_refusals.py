@@ -10,7 +10,7 @@ import re
 import pytest
 from rcl_interfaces.msg import ParameterType
 from rclpy.parameter import Parameter
-from ros_harness import discovery_variables, rig_arguments
+from ros_harness import refusal_runner, rig_arguments
 
 from visual_tracking.nodes import camera_node, rig
 from visual_tracking.nodes.controller_node import ControllerNode
@@ -81,16 +81,7 @@ def test_a_team_node_takes_integers_for_its_robots_float_parameters(tmp_path, ro
 @pytest.fixture
 def refusal(monkeypatch, capfd):
     """Run a node's ``main`` with ROS arguments; return its stderr, asserting exit code 2."""
-    for name, value in discovery_variables(DOMAIN).items():
-        monkeypatch.setenv(name, value)
-
-    def run(main, *ros_arguments):
-        with pytest.raises(SystemExit) as stopped:
-            main(['node', '--ros-args', *ros_arguments])
-        stderr = capfd.readouterr().err
-        assert stopped.value.code == 2, stderr
-        return stderr
-    return run
+    return refusal_runner(monkeypatch, capfd, DOMAIN)
 
 
 def test_a_key_of_a_robot_not_in_robots_says_so_and_lists_robots(refusal, tmp_path):

@@ -1,15 +1,15 @@
 """
 Tests of the goal planner (core/goal_planner.py) against truth computed here.
 
-Continuity is checked with the paper's end-point derivatives (eqs 43-44) written out below,
-the limits by finite differences of the planned floor path on a fine grid (the robot's own
-kinematics, eq 2), the view by projecting that path, and the timing against the closed-form
-time-optimal straight-line drive.
+Continuity is checked with the paper's end-point derivatives (eqs 43-44, written out in
+test/bezier_truth.py), the limits by finite differences of the planned floor path on a fine
+grid (the robot's own kinematics, eq 2), the view by projecting that path, and the timing
+against the closed-form time-optimal straight-line drive.
 """
 
 import math
-from math import comb, factorial
 
+from bezier_truth import eq43_44
 import numpy as np
 import pytest
 
@@ -43,15 +43,6 @@ def planner(camera):
     """Return a planner with the default limits, fraction and margin."""
     return GoalPlanner(camera, IMAGE_SIZE, LIMITS,
                        PlannerConfig(limit_fraction=FRACTION, view_margin=MARGIN))
-
-
-def eq43_44(points, derivative, at_end):
-    """Return eq 43 (lambda -> 0) or 44 (lambda -> 1): d-th lambda-derivative at an end."""
-    order = len(points) - 1
-    first = order if at_end else derivative
-    total = sum((-1) ** i * comb(derivative, i) * np.asarray(points[first - i])
-                for i in range(derivative + 1))
-    return comb(order, derivative) * factorial(derivative) * total
 
 
 def end_motion(segment, at_end):

@@ -8,7 +8,7 @@ ends it with ``SystemExit(2)`` before it spins, and its message is read from std
 import re
 
 import pytest
-from ros_harness import discovery_variables, rig_arguments, SIM_RIG
+from ros_harness import refusal_runner, rig_arguments, SIM_RIG
 
 from visual_tracking.nodes import (camera_node, controller_node, sim_robot_node,
                                    trajectory_node)
@@ -26,17 +26,7 @@ pytestmark = pytest.mark.ros(domain_id=DOMAIN)
 @pytest.fixture
 def refusal(monkeypatch, capfd):
     """Run a node's ``main`` with ROS arguments; return its stderr, asserting exit code 2."""
-    for name, value in discovery_variables(DOMAIN).items():
-        monkeypatch.setenv(name, value)
-
-    def run(main, *ros_arguments):
-        with pytest.raises(SystemExit) as stopped:
-            main(['node', '--ros-args', *ros_arguments])
-        stderr = capfd.readouterr().err
-        assert stopped.value.code == 2, stderr
-        assert 'Traceback' not in stderr
-        return stderr
-    return run
+    return refusal_runner(monkeypatch, capfd, DOMAIN)
 
 
 def params_file(tmp_path, text):

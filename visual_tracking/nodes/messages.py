@@ -81,6 +81,24 @@ def quaternion_yaw(orientation: Quaternion) -> float:
                       1.0 - 2.0 * (orientation.y ** 2 + orientation.z ** 2))
 
 
+def _planar_pose(target, position: tuple[float, float], position_covariance: np.ndarray,
+                 heading: Optional[float], heading_variance: float) -> None:
+    """
+    Fill ``target`` (a geometry_msgs/PoseWithCovariance) with a pose on a plane.
+
+    z, roll and pitch, and a heading that is None, are unknown: yaw 0 with
+    ``UNKNOWN_VARIANCE``; ``position_covariance`` is the 2x2 of x, y.
+    """
+    target.pose.position.x = float(position[0])
+    target.pose.position.y = float(position[1])
+    target.pose.orientation = yaw_quaternion(heading if heading is not None else 0.0)
+    covariance = np.zeros((6, 6))
+    covariance[:2, :2] = position_covariance
+    covariance[2, 2] = covariance[3, 3] = covariance[4, 4] = UNKNOWN_VARIANCE
+    covariance[5, 5] = heading_variance if heading is not None else UNKNOWN_VARIANCE
+    target.covariance = covariance.ravel().tolist()
+
+
 def marker_pose_message(stamp: Time, frame_id: str, image_point: tuple[float, float],
                         position_variance: float, heading: Optional[float],
                         heading_variance: float) -> PoseWithCovarianceStamped:
@@ -88,14 +106,8 @@ def marker_pose_message(stamp: Time, frame_id: str, image_point: tuple[float, fl
     message = PoseWithCovarianceStamped()
     message.header.stamp = stamp
     message.header.frame_id = frame_id
-    message.pose.pose.position.x = float(image_point[0])
-    message.pose.pose.position.y = float(image_point[1])
-    message.pose.pose.orientation = yaw_quaternion(heading if heading is not None else 0.0)
-    covariance = np.zeros((6, 6))
-    covariance[0, 0] = covariance[1, 1] = position_variance
-    covariance[2, 2] = covariance[3, 3] = covariance[4, 4] = UNKNOWN_VARIANCE
-    covariance[5, 5] = heading_variance if heading is not None else UNKNOWN_VARIANCE
-    message.pose.covariance = covariance.ravel().tolist()
+    _planar_pose(message.pose, image_point, position_variance * np.eye(2), heading,
+                 heading_variance)
     return message
 
 
@@ -104,16 +116,9 @@ def floor_pose_message(stamp: Time, frame_id: str, pose: FloorPose) -> PoseWithC
     message = PoseWithCovarianceStamped()
     message.header.stamp = stamp
     message.header.frame_id = frame_id
-    message.pose.pose.position.x = float(pose.position[0])
-    message.pose.pose.position.y = float(pose.position[1])
-    measured = pose.heading is not None
-    message.pose.pose.orientation = yaw_quaternion(pose.heading if measured else 0.0)
-    covariance = np.zeros((6, 6))
-    covariance[:2, :2] = pose.covariance
-    covariance[2, 2] = covariance[3, 3] = covariance[4, 4] = UNKNOWN_VARIANCE
-    covariance[5, 5] = pose.heading_variance if measured and (
-        pose.heading_variance is not None) else UNKNOWN_VARIANCE
-    message.pose.covariance = covariance.ravel().tolist()
+    heading_variance = pose.heading_variance
+    _planar_pose(message.pose, pose.position, pose.covariance, pose.heading,
+                 UNKNOWN_VARIANCE if heading_variance is None else heading_variance)
     return message
 
 
@@ -132,15 +137,7 @@ def odometry_message(stamp: Time, frame_id: str, child_frame_id: str,
     message.header.frame_id = frame_id
     message.child_frame_id = child_frame_id
     pose = estimate.floor
-    message.pose.pose.position.x = float(pose.position[0])
-    message.pose.pose.position.y = float(pose.position[1])
-    known = pose.heading is not None
-    message.pose.pose.orientation = yaw_quaternion(pose.heading if known else 0.0)
-    covariance = np.zeros((6, 6))
-    covariance[:2, :2] = pose.covariance
-    covariance[2, 2] = covariance[3, 3] = covariance[4, 4] = UNKNOWN_VARIANCE
-    covariance[5, 5] = 0.0 if known else UNKNOWN_VARIANCE
-    message.pose.covariance = covariance.ravel().tolist()
+    _planar_pose(message.pose, pose.position, pose.covariance, pose.heading, 0.0)
     message.twist.twist.linear.x = float(estimate.linear_velocity)
     message.twist.twist.angular.z = float(estimate.angular_velocity)
     return message
