@@ -18,6 +18,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseWithCovarianceStamped, TwistStamped
 import pytest
 import rclpy
+from rclpy.node import Node
 from rclpy.parameter import Parameter
 from ros_harness import discovery_variables, rig_arguments, SIM_RIG
 from rosgraph_msgs.msg import Clock as ClockMessage
@@ -218,3 +219,48 @@ def test_every_node_exits_soon_after_sigint_beside_a_cpu_hog(ros_session, tmp_pa
     assert {name: process.returncode for name, process in processes.items()} == dict.fromkeys(
         processes, 0), logs
     assert not any('Traceback' in log for log in logs.values()), logs
+
+
+def test_a_teardown_that_hangs_is_ended_within_two_seconds(monkeypatch, capfd):
+    """
+    A teardown stuck after Ctrl-C (here: a stop command that takes 4 s) ends the process.
+
+    It is ended TEARDOWN_GRACE s after the stop request, within the 2 s a node has, naming the
+    phase it was stuck in; a teardown that finishes in time is not cut short.
+    """
+    for name, value in discovery_variables(DOMAIN_ID).items():
+        monkeypatch.setenv(name, value)
+    stopped, ended = [], []
+
+    def end(code):
+        ended.append((code, time.monotonic() - stopped[0]))
+
+    class Stuck(Node):
+        def on_shutdown(self):
+            time.sleep(4.0)
+
+    def interrupt():
+        stopped.append(time.monotonic())
+        os.kill(os.getpid(), signal.SIGINT)
+
+    def create(nodes):
+        node = Stuck('stuck')
+        nodes.append(node)
+        node.create_timer(0.05, lambda: stopped or interrupt())
+    monkeypatch.setattr(runner.os, '_exit', end)
+    runner.spin_nodes('stuck', create, ['stuck'])
+    assert len(ended) == 1
+    code, after = ended[0]
+    assert code == 0
+    # Ended by the deadline, not by the end of the stuck stop command (no wall bound here:
+    # the machine is shared; TEARDOWN_GRACE < 2 s is the bound by construction).
+    assert runner.TEARDOWN_GRACE <= after < 4.0
+    assert runner.TEARDOWN_GRACE < 2.0
+    assert 'still sending the stop commands (on_shutdown)' in capfd.readouterr().err
+    # A teardown in time is not cut short.
+    ended.clear()
+    stopped.clear()
+    runner.spin_nodes('unguarded', lambda nodes: nodes.append(rclpy.create_node('quick')) or (
+        nodes[0].create_timer(0.05, lambda: stopped or interrupt())), ['quick'])
+    time.sleep(runner.TEARDOWN_GRACE + 0.2)
+    assert ended == []

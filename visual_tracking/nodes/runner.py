@@ -136,14 +136,20 @@ def spin_nodes(name: str, create: Callable[[list[Node]], None], args: Optional[l
         print(f'{name}: {error}', file=sys.stderr)
         raise SystemExit(2) from None
     finally:
+        teardown = _Teardown(name, stop.is_set())
         if spinner is not None:
+            teardown.phase = 'stopping the executor'
             _stop_executor(spinner)
+        teardown.phase = 'sending the stop commands (on_shutdown)'
         for node in nodes:
             if rclpy.ok() and hasattr(node, 'on_shutdown'):
                 node.on_shutdown()
+        teardown.phase = 'destroying the nodes'
         for node in nodes:
             node.destroy_node()
+        teardown.phase = 'shutting ROS down'
         rclpy.try_shutdown()
+        teardown.done()
         for number, handler in previous.items():
             signal.signal(number, handler)
 
@@ -165,6 +171,39 @@ def _spin_until(stop: threading.Event, spinner: Executor, name: str) -> None:
         except Exception:  # noqa: B902 - one failed callback is not the end of the nodes
             print(f'{name}: a callback failed, still running:\n{traceback.format_exc()}',
                   file=sys.stderr, flush=True)
+
+
+#: Seconds from a stop request to the end of the teardown, at most: then the process ends.
+TEARDOWN_GRACE = 1.5
+
+
+class _Teardown:
+    """
+    Bound the teardown after SIGINT or SIGTERM: past TEARDOWN_GRACE s, end the process.
+
+    Every node must be gone within 2 s of Ctrl-C, also under load. A teardown stuck in the
+    middleware (DDS deleting its endpoints while its peers go too) would otherwise keep the
+    process until its parent kills it; the phase it was stuck in is printed, so that the
+    cause can be found. A robot whose stop command was not sent still stops on its drive's
+    command timeout.
+    """
+
+    def __init__(self, name: str, asked: bool) -> None:
+        self.name = name
+        self.phase = 'starting'
+        self._deadline = threading.Timer(TEARDOWN_GRACE, self._abandon)
+        self._deadline.daemon = True
+        if asked:
+            self._deadline.start()
+
+    def done(self) -> None:
+        self._deadline.cancel()
+
+    def _abandon(self) -> None:
+        print(f'{self.name}: still {self.phase} {TEARDOWN_GRACE:g} s after the stop request: '
+              'ending the process', file=sys.stderr, flush=True)
+        sys.stdout.flush()
+        os._exit(0)
 
 
 def end_process() -> NoReturn:
