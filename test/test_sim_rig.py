@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from visual_tracking.core.robot import integrate_unicycle
-from visual_tracking.sim.rig import (CameraSettings, DriveLimits, FrameFaults, RobotSetup,
-                                     SimulatedRig, UNLIMITED_DRIVE)
+from visual_tracking.sim.simulated_rig import (CameraSettings, DriveLimits, FrameFaults,
+                                               RobotSetup, SimulatedRig, UNLIMITED_DRIVE)
 from visual_tracking.vision.detection import ColourPatchDetector, ColourPatchParameters
 from visual_tracking.vision.hsv import HsvRange
 from visual_tracking.vision.patch import PatchGate

@@ -11,7 +11,7 @@ Gaussian noise: vision bypassed). ``ground_truth`` (geometry_msgs/PoseStamped, f
 m) and ``ground_truth_image`` (geometry_msgs/PointStamped, px) give the truth at every
 capture. ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, ``<node>: health``) reports a
 failed callback, and a missing ``/clock`` while it follows one (nodes/health.py). The
-simulation itself is :mod:`visual_tracking.sim.rig`; this node packs messages.
+simulation itself is :mod:`visual_tracking.sim.simulated_rig`; this node packs messages.
 
 Robots: ``robots`` (string array, read-only) names them. Empty (the default): one robot, set
 by ``initial_pose``, ``marker_radius`` and ``marker_colour_bgr``, on the topics ``cmd_vel``,
@@ -61,8 +61,8 @@ from visual_tracking.nodes.parameters import (check_homography, declare, homogra
                                               ParameterSpec, robots_spec, settings_from,
                                               settings_specs)
 from visual_tracking.nodes.runner import spin_node
-from visual_tracking.sim.rig import (Advance, CameraSettings, DriveLimits, FrameFaults,
-                                     RobotSetup, SimulatedRig)
+from visual_tracking.sim.simulated_rig import (Advance, CameraSettings, DriveLimits,
+                                               FrameFaults, RobotSetup, SimulatedRig)
 from visual_tracking.vision.render import ArucoMarker, DiscMarker, Marker, SceneRenderer
 
 #: The largest id of the DICT_4X4_50 tags a robot may carry.

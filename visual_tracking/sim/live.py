@@ -3,8 +3,8 @@ The supervised loop on clock time, with a camera of its own rate and injected fa
 
 Where :mod:`visual_tracking.sim.simulator` reproduces the paper's discrete experiment, this
 runs what the ROS nodes run: the supervisor of controller_node on the rig of sim_robot_node.
-One robot on :class:`~visual_tracking.sim.rig.SimulatedRig` (an ideal drive, direct marker
-measurements) is captured at ``frame_rate``; its frames reach the
+One robot on :class:`~visual_tracking.sim.simulated_rig.SimulatedRig` (an ideal drive, direct
+marker measurements) is captured at ``frame_rate``; its frames reach the
 :class:`~visual_tracking.core.supervisor.TrackingSupervisor` after a latency, with the rig's
 faults injected on the way (drops, outliers, a marker loss, latency jitter, NaN poses,
 out-of-order and duplicated stamps); the supervisor steps as controller_node's
@@ -30,8 +30,8 @@ import numpy as np
 from visual_tracking.core.supervisor import (CommandLimits, Output, SafetyConfig,
                                              TrackingSupervisor)
 from visual_tracking.core.timing import CONTROL_TRIGGERS, WATCHDOG_SAMPLES
-from visual_tracking.sim.rig import (CameraSettings, FrameFaults, RobotSetup, SAME_INSTANT,
-                                     SimulatedRig, UNLIMITED_DRIVE)
+from visual_tracking.sim.simulated_rig import (CameraSettings, FrameFaults, RobotSetup,
+                                               SAME_INSTANT, SimulatedRig, UNLIMITED_DRIVE)
 from visual_tracking.sim.simulator import Experiment, true_image_point
 
 #: The faults of :func:`run_live` are the rig's; this name stays for its many callers.
