@@ -47,7 +47,7 @@ setup(
             'vt-bench-latency = visual_tracking.demo.latency_bench:main',
             'vt-bench-camera-rate = visual_tracking.demo.camera_rate_bench:main',
             'vt-bench-rig = visual_tracking.demo.rig_bench:main',
-            'vt-rig = visual_tracking.nodes.rig:main',
+            'vt-rig = visual_tracking.nodes.composition:main',
             'vt-record = visual_tracking.demo.record:main',
             'vt-report = visual_tracking.demo.report:main',
             'vt-start = visual_tracking.nodes.start:main',
