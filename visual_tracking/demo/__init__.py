@@ -4,7 +4,7 @@ The demo and the tools that drive the nodes: everything that starts, records or 
 * :mod:`.run` -- ``vt-demo`` (also ``python -m visual_tracking.demo``): the closed loop on the
   simulated rig, every node in a process of its own (``--robots 3``: the soccer team);
 * :mod:`.processes` -- starting the nodes as ``ros2 run`` would, and stopping them;
-* :mod:`.rig` -- reading a node's parameter from the rig's ROS parameter file;
+* :mod:`.params_file` -- reading a node's parameter from the rig's ROS parameter file;
 * :mod:`.observer` -- the demo's observer node, which records the run and starts it;
 * :mod:`.record` -- ``vt-record``: recording a run, simulated or real, to MCAP;
 * :mod:`.report` -- ``vt-report``: the metrics and figure of a recording (also vt-demo's);

@@ -17,7 +17,7 @@ import subprocess
 import sys
 from typing import Sequence
 
-from visual_tracking.demo.rig import node_parameter
+from visual_tracking.demo.params_file import node_parameter
 from visual_tracking.nodes.team_start import TEAM_START_REMAP
 
 #: The rig's nodes, in the order they are started.
