@@ -7,8 +7,8 @@ from scipy.spatial.transform import Rotation
 
 from visual_tracking.core import camera as camera_model
 from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
+from visual_tracking.file_schema import parse_homography, ScenarioError, Section
 from visual_tracking.paths import config_file
-from visual_tracking.scenario import parse_homography, ScenarioError, Section
 import yaml
 
 estimate_homography = camera_model.estimate_homography

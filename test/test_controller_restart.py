@@ -29,13 +29,13 @@ from ros_harness import rig_arguments, SIM_RIG
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
+from visual_tracking.file_schema import load_yaml
 from visual_tracking.nodes.camera_node import CameraNode
 from visual_tracking.nodes.controller_node import ControllerNode
 from visual_tracking.nodes.messages import reference_from_message, stamp_to_seconds
 from visual_tracking.nodes.sim_robot_node import SimRobotNode
 from visual_tracking.nodes.trajectory_node import TrajectoryNode
 from visual_tracking.paths import config_file
-from visual_tracking.scenario import load_yaml
 
 pytestmark = pytest.mark.ros
 

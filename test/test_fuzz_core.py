@@ -16,8 +16,8 @@ from hypothesis.extra import numpy as hnp
 import numpy as np
 import pytest
 from visual_tracking.core.supervisor import CommandLimits, SafetyConfig, TrackingSupervisor
+from visual_tracking.file_schema import ScenarioError
 from visual_tracking.paths import config_file
-from visual_tracking.scenario import ScenarioError
 from visual_tracking.sim.scenario import load_scenario, parse_scenario
 from visual_tracking.vision.image_conversion import (BYTES_PER_PIXEL, image_fields_to_bgr,
                                                      ImageFormatError)

@@ -1,7 +1,7 @@
 """
 Module boundaries: reading a trajectory needs neither the simulator nor the controller.
 
-``visual_tracking.scenario`` holds the schema and the trajectory/camera parsing;
+``visual_tracking.file_schema`` holds the schema and the trajectory/camera parsing;
 ``visual_tracking.sim.scenario`` builds the simulator's ``Experiment`` on top of it. Each
 import runs in a fresh interpreter, so modules other tests loaded cannot hide a dependency.
 """
@@ -30,7 +30,7 @@ def imported_modules(module: str) -> list[str]:
 
 
 @pytest.mark.parametrize('module', [
-    'visual_tracking.scenario',
+    'visual_tracking.file_schema',
     pytest.param('visual_tracking.nodes.trajectory_node', marks=pytest.mark.ros),  # loads rclpy
 ])
 def test_trajectory_readers_import_neither_simulator_nor_controller(module):

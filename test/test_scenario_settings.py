@@ -6,8 +6,8 @@ import pytest
 from visual_tracking.core.controller import ControllerConfig
 from visual_tracking.core.limits import CommandLimits
 from visual_tracking.core.rejoin import RejoinConfig
+from visual_tracking.file_schema import ScenarioError
 from visual_tracking.paths import config_file
-from visual_tracking.scenario import ScenarioError
 from visual_tracking.sim.scenario import parse_scenario
 import yaml
 

@@ -11,8 +11,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from visual_tracking.file_schema import ScenarioError
 from visual_tracking.paths import config_file
-from visual_tracking.scenario import ScenarioError
 from visual_tracking.sim.cli import simulate_main
 from visual_tracking.sim.scenario import load_scenario, parse_scenario
 from visual_tracking.sim.simulator import simulate

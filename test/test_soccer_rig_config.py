@@ -2,8 +2,8 @@
 config/soccer_rig_3.yaml: three references that keep apart, in view and in limits.
 
 The references are read as the nodes read them: each ``/N/trajectory_node`` section's
-``trajectory_file`` with :func:`~visual_tracking.scenario.load_trajectory` and the homography
-the node is given, which yields the image path (px); the rig's
+``trajectory_file`` with :func:`~visual_tracking.file_schema.load_trajectory` and the
+homography the node is given, which yields the image path (px); the rig's
 :class:`~visual_tracking.core.camera.GroundPlaneCamera` maps it back to the floor (m), where
 distances and speeds are judged. Parameter names are checked against the nodes' spec tables
 (ros tests: they import the nodes), the per-robot ``N.*`` keys of camera_node and
@@ -17,10 +17,10 @@ import numpy as np
 import pytest
 
 from visual_tracking.core.camera import GroundPlaneCamera
+from visual_tracking.file_schema import load_trajectory
 from visual_tracking.nodes.unknown_parameters import (PARAMETERS_KEY, ROS_OWN_PARAMETERS,
                                                       section_matches)
 from visual_tracking.paths import config_file
-from visual_tracking.scenario import load_trajectory
 from visual_tracking.vision.hsv import HsvRange, HsvThreshold
 import yaml
 

@@ -10,6 +10,7 @@ import re
 import pytest
 from ros_harness import refusal_runner, rig_arguments, SIM_RIG
 
+from visual_tracking.file_schema import ScenarioError
 from visual_tracking.nodes import (camera_node, controller_node, sim_robot_node,
                                    trajectory_node)
 from visual_tracking.nodes.controller_node import ControllerNode
@@ -17,7 +18,6 @@ from visual_tracking.nodes.parameters import ParameterRefusal
 from visual_tracking.nodes.trajectory_node import resolve_trajectory_file, TrajectoryNode
 from visual_tracking.nodes.unknown_parameters import check_node_parameters
 from visual_tracking.paths import config_file
-from visual_tracking.scenario import ScenarioError
 
 DOMAIN = 131
 pytestmark = pytest.mark.ros(domain_id=DOMAIN)

@@ -18,8 +18,8 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from visual_tracking.demo.processes import node_command
 from visual_tracking.nodes import start as vt_start
-from visual_tracking.nodes.messages import stamp_to_seconds
 from visual_tracking.nodes.composition import team_trajectory_node
+from visual_tracking.nodes.messages import stamp_to_seconds
 from visual_tracking.nodes.start import publish_start
 from visual_tracking.nodes.team_start import TEAM_START_TOPIC
 from visual_tracking.nodes.trajectory_node import LATCHED

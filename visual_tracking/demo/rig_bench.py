@@ -40,9 +40,9 @@ import time
 from typing import Sequence
 
 from visual_tracking.core.controller import ControllerConfig
+from visual_tracking.demo.params_file import node_parameter
 from visual_tracking.demo.processes import (node_command, robot_prefixes, start_nodes,
                                             stop_nodes)
-from visual_tracking.demo.params_file import node_parameter
 from visual_tracking.nodes.unknown_parameters import PARAMETERS_KEY
 from visual_tracking.paths import config_file
 import yaml

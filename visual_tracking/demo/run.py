@@ -27,8 +27,8 @@ import sys
 from typing import Sequence
 
 from visual_tracking.core.controller import ControllerConfig
-from visual_tracking.demo.processes import node_names, robot_prefixes, start_nodes, stop_nodes
 from visual_tracking.demo.params_file import node_parameter
+from visual_tracking.demo.processes import node_names, robot_prefixes, start_nodes, stop_nodes
 from visual_tracking.paths import config_file
 
 #: The shipped simulated rigs, by number of robots.

@@ -57,6 +57,7 @@ from visual_tracking.core.goal_planner import (floor_state, FloorState, GoalPlan
 from visual_tracking.core.hermite import knot_times
 from visual_tracking.core.keep_clear import plan_clear_of, Track
 from visual_tracking.core.limits import CommandLimits
+from visual_tracking.file_schema import load_trajectory, ScenarioError
 from visual_tracking.nodes.health import HealthyNode
 from visual_tracking.nodes.messages import (path_message, quaternion_yaw,
                                             reference_from_message, reference_message,
@@ -67,7 +68,6 @@ from visual_tracking.nodes.parameters import (check_homography, declare, homogra
                                               settings_specs)
 from visual_tracking.nodes.runner import spin_node
 from visual_tracking.paths import config_file
-from visual_tracking.scenario import load_trajectory, ScenarioError
 
 LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                      reliability=ReliabilityPolicy.RELIABLE)

@@ -11,8 +11,8 @@ from typing import Sequence
 
 import numpy as np
 
+from visual_tracking.file_schema import ScenarioError
 from visual_tracking.paths import config_file
-from visual_tracking.scenario import ScenarioError
 from visual_tracking.sim import experiments
 from visual_tracking.sim.scenario import load_scenario
 from visual_tracking.sim.simulator import simulate, SimulationError, SimulationResult

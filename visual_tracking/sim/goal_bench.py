@@ -30,8 +30,8 @@ from visual_tracking.core.goal_planner import (floor_state, FloorState, GoalPlan
                                                GoalRefused, PlannerConfig, PoseTarget,
                                                straight_line_time)
 from visual_tracking.core.limits import CommandLimits
+from visual_tracking.file_schema import load_yaml
 from visual_tracking.paths import config_file
-from visual_tracking.scenario import load_yaml
 
 IMAGE_SIZE = (640, 480)
 

@@ -2,9 +2,9 @@
 Scenario files for the closed-loop simulation: YAML in, a validated ``Experiment`` out.
 
 The shared schema helpers, the trajectory and the camera homography are read by
-:mod:`visual_tracking.scenario` (free of the simulator, for ``trajectory_node``); this module
-adds the keys only a simulation has (camera noise and delay, the robot, the controller and
-Kalman tuning, repeats). The keys are documented in ``config/paper_scenario.yaml``.
+:mod:`visual_tracking.file_schema` (free of the simulator, for ``trajectory_node``); this
+module adds the keys only a simulation has (camera noise and delay, the robot, the controller
+and Kalman tuning, repeats). The keys are documented in ``config/paper_scenario.yaml``.
 """
 
 from __future__ import annotations
@@ -17,8 +17,8 @@ from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
 from visual_tracking.core.controller import ControllerConfig
 from visual_tracking.core.limits import CommandLimits, UNLIMITED
 from visual_tracking.core.rejoin import RejoinConfig
-from visual_tracking.scenario import (load_yaml, parse_homography, parse_trajectory,
-                                      ScenarioError, Section, setting_keys, TRAJECTORY_KEYS)
+from visual_tracking.file_schema import (load_yaml, parse_homography, parse_trajectory,
+                                         ScenarioError, Section, setting_keys, TRAJECTORY_KEYS)
 from visual_tracking.sim.simulator import Experiment
 import yaml
 
