@@ -32,7 +32,7 @@ sim_robot_node:
     marker_noise_variance: 2.0            # px^2, for publish_marker_pose
     publish_clock: true                   # this node owns simulated time
     # real_time_factor: simulated s per wall s (default 1.0; vt-demo --real-time-factor)
-    physics_step: 0.01                    # s
+    tick: 0.01                            # s: simulated clock period
     cmd_timeout: 0.5                      # s
     use_sim_time: false
 

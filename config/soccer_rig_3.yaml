@@ -37,7 +37,7 @@ sim_robot_node:
     drop_probability: 0.0
     publish_image: true
     publish_clock: true                      # this node owns simulated time
-    physics_step: 0.01                       # s
+    tick: 0.01                               # s: simulated clock period
     cmd_timeout: 0.5                         # s
     use_sim_time: false
 

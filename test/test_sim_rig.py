@@ -50,7 +50,8 @@ def test_every_robot_integrates_exactly_like_the_unicycle(camera):
 
 
 def test_speed_limits_clip_each_command(camera):
-    limits = DriveLimits(cmd_timeout=10.0, max_linear_velocity=0.1, max_angular_velocity=0.2)
+    limits = DriveLimits(cmd_timeout=10.0, drive_max_linear_velocity=0.1,
+                         drive_max_angular_velocity=0.2)
     rig = _rig(camera, limits=limits)
     rig.command(0, 5.0, -3.0)
     rig.advance(0.5)

@@ -104,7 +104,9 @@ SIM_PARAMETERS = [
     ParameterSpec('real_time_factor', 1.0, 'simulated seconds per wall second with '
                   'publish_clock; 0: advanced only by advance() (tests)', 0.0, 1000.0,
                   read_only=True),
-    ParameterSpec('physics_step', 0.01, 'integration step (s)', 1e-4, 1.0, read_only=True),
+    ParameterSpec('tick', 0.01, 'the simulated clock advances and /clock is published this '
+                  'often (s); frames are captured on their own instants and the drive is '
+                  'integrated exactly, whatever the tick', 1e-4, 1.0, read_only=True),
     *settings_specs(DriveLimits),
     ParameterSpec('cmd_vel_stamped', True, 'subscribe cmd_vel as geometry_msgs/TwistStamped '
                   "(as Jazzy's diff_drive_controller); false: Twist", read_only=True),
@@ -163,12 +165,12 @@ class SimRobotNode(HealthyNode):
             self.create_subscription(command_type, f'{topic}cmd_vel',
                                      lambda message, index=index: self._on_command(message,
                                                                                    index), 10)
-        step = values['physics_step']
+        tick = values['tick']
         if not self.owns_clock:
-            self.create_timer(step, self._follow_clock)
+            self.create_timer(tick, self._follow_clock)
         elif values['real_time_factor'] > 0.0:
             wall = Clock(clock_type=ClockType.STEADY_TIME)
-            self.create_timer(step / values['real_time_factor'], lambda: self.advance(step),
+            self.create_timer(tick / values['real_time_factor'], lambda: self.advance(tick),
                               clock=wall)
         if self.owns_clock:
             self._publish_clock()

@@ -16,7 +16,8 @@ declared and
 * warns about a section that names none of this package's nodes (``controler_node:``): its
   values reach no node, so a misspelt section name would otherwise leave a node on defaults;
 * refuses a renamed parameter (:data:`RENAMED_PARAMETERS`) wherever it is given, naming
-  the new name, when the node declares that;
+  the new name, when the node declares that (in a wildcard section only warns about an old
+  name that another node still declares);
 * warns about a ``-p`` value that a parameter file section overrides (rcl gives ``-p`` the
   rank of a ``/**:`` value, and a node's own section beats it).
 
@@ -54,7 +55,14 @@ NODE_NAMES = ('camera_node', 'controller_node', 'trajectory_node', 'sim_robot_no
 #: Parameters of this package that were renamed: old name -> new name. A node that declares
 #: the new name refuses the old one wherever it is given (a wildcard section too), since
 #: dropping it would silently change what the node does.
-RENAMED_PARAMETERS = {'publish_twist_stamped': 'cmd_vel_stamped'}
+RENAMED_PARAMETERS = {'publish_twist_stamped': 'cmd_vel_stamped', 'physics_step': 'tick',
+                      'max_linear_velocity': 'drive_max_linear_velocity',
+                      'max_angular_velocity': 'drive_max_angular_velocity'}
+
+#: Old names of :data:`RENAMED_PARAMETERS` that another node still declares (sim_robot_node's
+#: drive clip took new names; controller_node keeps its command limits): in a shared section
+#: such a value may be meant for that other node, so there it is only warned about.
+RENAMED_BUT_STILL_DECLARED = frozenset({'max_linear_velocity', 'max_angular_velocity'})
 
 #: ROS's precedence rule, said wherever a value loses to another.
 PRECEDENCE_RULE = ("a -p value counts as a '/**' value: a node's own section of a "
@@ -269,7 +277,8 @@ def find_unknown_parameters(node_name: str, declared: Iterable[str],
     ``parameter_overrides``) is an error; one given only in wildcard sections is a warning.
     Each line names the parameter, the closest declared name (a required one in ``missing``,
     not given, first) and its place; a name in :data:`RENAMED_PARAMETERS` whose new name the
-    node declares is an error wherever it was given, and says it was renamed; for
+    node declares says it was renamed, and is an error wherever it was given unless another
+    node still declares it (:data:`RENAMED_BUT_STILL_DECLARED`); for
     ``N.<setting>`` of a robot ``N`` not in ``robots`` (the node's, None when it has none),
     that ``N`` is not in ``robots`` instead.
     """
@@ -297,7 +306,8 @@ def find_unknown_parameters(node_name: str, declared: Iterable[str],
         renamed = RENAMED_PARAMETERS.get(name) in declared
         hint = (f'renamed to {RENAMED_PARAMETERS[name]}' if renamed else
                 robot_hint(name, declared, robots) or suggestion(name, declared, missing))
-        own = [place for place in places[name] if renamed or not place.shared]
+        refused_anywhere = renamed and name not in RENAMED_BUT_STILL_DECLARED
+        own = [place for place in places[name] if refused_anywhere or not place.shared]
         if own or not places[name]:
             # Given some other way (parameter_overrides, an unreadable file): still unused.
             elsewhere = _Place('given, not in any parameter file or -p rule found', False)

@@ -2,11 +2,12 @@
 A simulated rig free of ROS: robots on the floor under one overhead camera, with faults.
 
 Robots: each is a unicycle (eq 2) under its last command ``(v, omega)``, clipped to
-``|v| <= max_linear_velocity`` (m/s) and ``|omega| <= max_angular_velocity`` (rad/s) and
-integrated exactly by :func:`~visual_tracking.core.robot.integrate_unicycle` (constant inputs
-give a circular arc). A command older than ``cmd_timeout`` s stops the robot at that very
-instant, as diff_drive_controller does. Robots pass through each other: there are no
-collisions, and where two markers overlap in the image the later robot's is drawn on top.
+``|v| <= drive_max_linear_velocity`` (m/s) and ``|omega| <= drive_max_angular_velocity``
+(rad/s) and integrated exactly by :func:`~visual_tracking.core.robot.integrate_unicycle`
+(constant inputs give a circular arc). A command older than ``cmd_timeout`` s stops the
+robot at that very instant, as diff_drive_controller does. Robots pass through each other:
+there are no collisions, and where two markers overlap in the image the later robot's is drawn
+on top.
 
 Camera: frames are captured at ``t_k = t_0 + k / camera_rate`` (s), all robots at once,
 through the TRUE homography ``H``. A capture's truth is every robot's floor pose and image
@@ -66,14 +67,17 @@ class DriveLimits:
 
     cmd_timeout: float = setting(0.5, 'robot stops when cmd_vel is older than this', 's',
                                  1e-3, 60.0)
-    max_linear_velocity: float = setting(2.0, 'robot speed limit', 'm/s', 1e-3, 100.0)
-    max_angular_velocity: float = setting(20.0, 'robot turn-rate limit', 'rad/s', 1e-3,
-                                          1000.0)
+    #: The drive's own clip, named apart from controller_node's command limits
+    #: (``max_linear_velocity``), which a shared parameter file section gives the controller.
+    drive_max_linear_velocity: float = setting(2.0, 'robot speed limit', 'm/s', 1e-3, 100.0)
+    drive_max_angular_velocity: float = setting(20.0, 'robot turn-rate limit', 'rad/s', 1e-3,
+                                                1000.0)
 
     def clip(self, linear: float, angular: float) -> tuple[float, float]:
         """Return ``(v, omega)`` clipped to the speed limits (m/s, rad/s)."""
-        return (min(max(linear, -self.max_linear_velocity), self.max_linear_velocity),
-                min(max(angular, -self.max_angular_velocity), self.max_angular_velocity))
+        return (min(max(linear, -self.drive_max_linear_velocity), self.drive_max_linear_velocity),
+                min(max(angular, -self.drive_max_angular_velocity),
+                    self.drive_max_angular_velocity))
 
 
 #: An ideal drive: every command held until the next, at any speed (the supervised loop).
