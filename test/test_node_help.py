@@ -17,7 +17,7 @@ from ros_harness import discovery_variables, rig_arguments
 from visual_tracking.nodes.camera_node import CAMERA_PARAMETERS
 from visual_tracking.nodes.controller_node import CONTROLLER_PARAMETERS
 from visual_tracking.nodes.runner import wants_help
-from visual_tracking.nodes.sim_robot_node import SIM_PARAMETERS
+from visual_tracking.nodes.sim_robot_node import HELP_PARAMETERS
 from visual_tracking.nodes.trajectory_node import TRAJECTORY_PARAMETERS
 
 #: Not starting DDS is what --help is checked for; the specs and the nodes still load rclpy.
@@ -27,7 +27,7 @@ pytestmark = pytest.mark.ros
 BIN = Path(sys.executable).parent
 #: The node console scripts and the parameter specs their ``main`` passes to ``spin_node``.
 SPECS = {'camera_node': CAMERA_PARAMETERS, 'controller_node': CONTROLLER_PARAMETERS,
-         'sim_robot_node': SIM_PARAMETERS, 'trajectory_node': TRAJECTORY_PARAMETERS}
+         'sim_robot_node': HELP_PARAMETERS, 'trajectory_node': TRAJECTORY_PARAMETERS}
 #: rcl refuses this domain id at init (not an integer).
 NO_ROS = dict(os.environ, ROS_DOMAIN_ID='abc')
 

@@ -18,14 +18,11 @@ by ``initial_pose``, ``marker_radius`` and ``marker_colour_bgr``, on the topics 
 ``ground_truth``, ``ground_truth_image`` and ``marker_pose``. ``robots: [r1, r2]``: a team
 under the one camera (``image_raw``), each robot N on ``N/cmd_vel``, ``N/ground_truth``,
 ``N/ground_truth_image`` and ``N/marker_pose`` (relative names: the node's namespace comes
-first), with read-only parameters of its own. Names are ROS name tokens (letters, digits,
-underscores, not starting with a digit), each once; the node refuses to start otherwise.
-
-- ``N.initial_pose``: double[3], start pose x (m), y (m), phi (rad); unset: initial_pose
-- ``N.marker_radius``: double in [0.001, 1], disc radius (m); unset: marker_radius
-- ``N.marker_colour_bgr``: integer[3], each in [0, 255]; unset: marker_colour_bgr
-- ``N.aruco_id``: integer in [-1, 49]; >= 0: the robot carries that DICT_4X4_50 tag,
-  2 * N.marker_radius wide, instead of the disc; default -1
+first), with read-only parameters of its own, ``N.*`` in the table below. Names are ROS name
+tokens (letters, digits, underscores, not starting with a digit), each once; the node refuses
+to start otherwise. A robot's tag (``N.aruco_id``) is of ``aruco_dictionary``, camera_node's
+parameter of the same name (a ``/**:`` value gives both nodes the one dictionary); its ids
+are that dictionary's (the table gives the default's).
 
 A parameter file may write them ``r1.initial_pose: [...]`` or nest them under ``r1:``; a key
 of a robot not in ``robots`` is refused as unknown.
@@ -63,10 +60,9 @@ from visual_tracking.nodes.parameters import (check_homography, declare, homogra
 from visual_tracking.nodes.runner import spin_node
 from visual_tracking.sim.simulated_rig import (Advance, CameraSettings, DriveLimits,
                                                FrameFaults, RobotSetup, SimulatedRig)
+from visual_tracking.vision.aruco import DEFAULT_DICTIONARY, dictionary_problem, dictionary_size
 from visual_tracking.vision.render import ArucoMarker, DiscMarker, Marker, SceneRenderer
 
-#: The largest id of the DICT_4X4_50 tags a robot may carry.
-_LAST_ARUCO_ID = 49
 #: The rendered marker's defaults are the renderer's own.
 _MARKER = DiscMarker()
 ROBOTS = robots_spec('under the simulated camera, all in its one image_raw')
@@ -76,13 +72,17 @@ MARKER_RADIUS = ParameterSpec('marker_radius', _MARKER.radius_m, 'radius of the 
                               'on the robot (m)', 1e-3, 1.0, read_only=True)
 MARKER_COLOUR = ParameterSpec('marker_colour_bgr', list(_MARKER.colour_bgr), 'marker colour, '
                               '0..255 B, G, R', 0, 255, length=3, read_only=True)
+ARUCO_DICTIONARY = ParameterSpec('aruco_dictionary', DEFAULT_DICTIONARY, 'cv2.aruco '
+                                 "dictionary of the robots' tags, as camera_node's",
+                                 read_only=True, check=dictionary_problem)
 #: Only per robot (``N.aruco_id``): a team may tell its robots apart by tag.
-ARUCO_ID = ParameterSpec('aruco_id', -1, 'DICT_4X4_50 tag id the robot carries instead of the '
-                         'disc, 2 * marker_radius wide; -1: the disc', -1, _LAST_ARUCO_ID,
-                         read_only=True)
-#: The parameters that --help lists (``robots`` and ``N.*``: in the module docstring).
+ARUCO_ID = ParameterSpec('aruco_id', -1, 'id in aruco_dictionary of the tag the robot carries '
+                         'instead of the disc, 2 * marker_radius wide; -1: the disc', -1,
+                         dictionary_size(DEFAULT_DICTIONARY) - 1, read_only=True)
+#: The parameters of the node itself; each robot's (``N.*``) are :func:`robot_specs`.
 SIM_PARAMETERS = [
     ROBOTS,
+    ARUCO_DICTIONARY,
     homography_spec('of the simulated camera (the TRUE one)', read_only=True,
                     check=check_homography),
     INITIAL_POSE,
@@ -117,20 +117,30 @@ SIM_PARAMETERS = [
 ]
 
 
-def robot_specs(name: str) -> list[ParameterSpec]:
-    """Return robot ``name``'s parameters ``name.*``; unset, each takes the plain one's value."""
+def robot_specs(name: str, dictionary: str = DEFAULT_DICTIONARY) -> list[ParameterSpec]:
+    """
+    Return robot ``name``'s parameters ``name.*``; unset, each takes the plain one's value.
+
+    ``name.aruco_id`` takes an id of ``dictionary`` (the node's ``aruco_dictionary``).
+    """
     return [replace(spec, name=f'{name}.{spec.name}', inherits=spec.name)
             for spec in (INITIAL_POSE, MARKER_RADIUS, MARKER_COLOUR)] + [
-        replace(ARUCO_ID, name=f'{name}.{ARUCO_ID.name}')]
+        replace(ARUCO_ID, name=f'{name}.{ARUCO_ID.name}',
+                maximum=dictionary_size(dictionary) - 1)]
+
+
+#: What --help lists: the node's parameters, then a robot's as ``N.*``.
+HELP_PARAMETERS = [*SIM_PARAMETERS, *robot_specs('N')]
 
 
 def robot_marker(values: dict) -> Marker:
-    """Build the marker that ``marker_radius``, ``marker_colour_bgr`` and ``aruco_id`` give."""
+    """Build the marker that ``marker_radius``, ``marker_colour_bgr``, ``aruco_id`` give."""
     radius = values[MARKER_RADIUS.name]
     tag = values.get(ARUCO_ID.name, ARUCO_ID.default)
     if tag >= 0:
         # A quiet zone a fifth of the side, as on the renderer's default tag.
-        return ArucoMarker(side_m=2.0 * radius, marker_id=tag, quiet_m=0.4 * radius)
+        return ArucoMarker(side_m=2.0 * radius, marker_id=tag, quiet_m=0.4 * radius,
+                           dictionary=values[ARUCO_DICTIONARY.name])
     return DiscMarker(radius, tuple(values[MARKER_COLOUR.name]))
 
 
@@ -139,14 +149,17 @@ class SimRobotNode(HealthyNode):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('sim_robot_node', **kwargs)
-        names = list(declare(self, [ROBOTS], complete=False)['robots'])
+        # The team and the dictionary first: the robots' parameters depend on them.
+        structure = declare(self, [ROBOTS, ARUCO_DICTIONARY], complete=False)
+        names, dictionary = list(structure[ROBOTS.name]), structure[ARUCO_DICTIONARY.name]
         # Accepted runtime changes land in self.parameters and act from the next step. The
         # robots' own are declared in the same call: a refusal then knows every name.
-        self.parameters = declare(self, [spec for spec in SIM_PARAMETERS if spec is not ROBOTS]
-                                  + [spec for name in names for spec in robot_specs(name)],
-                                  apply=self._apply)
+        self.parameters = declare(
+            self, [spec for spec in SIM_PARAMETERS if spec not in (ROBOTS, ARUCO_DICTIONARY)]
+            + [spec for name in names for spec in robot_specs(name, dictionary)],
+            apply=self._apply)
         values = self.parameters
-        values[ROBOTS.name] = names
+        values[ROBOTS.name], values[ARUCO_DICTIONARY.name] = names, dictionary
         self.names = names or ['']
         self.owns_clock = values['publish_clock']
         self.rig = self._build_rig(self._robot_setups(names))
@@ -295,4 +308,4 @@ class SimRobotNode(HealthyNode):
 
 def main(args=None) -> None:
     """Entry point of ``ros2 run visual_tracking sim_robot_node``."""
-    spin_node(SimRobotNode, args, SIM_PARAMETERS)
+    spin_node(SimRobotNode, args, HELP_PARAMETERS)

@@ -50,7 +50,7 @@ from ruamel.yaml.representer import RoundTripRepresenter
 from visual_tracking.core.camera import (estimate_homography, HomographyEstimate,
                                          leave_one_out_errors)
 from visual_tracking.nodes.unknown_parameters import PARAMETERS_KEY
-from visual_tracking.vision.aruco import ArucoMarkerDetector
+from visual_tracking.vision.aruco import ArucoMarkerDetector, DEFAULT_DICTIONARY
 import yaml
 
 #: The nodes that declare a ``homography`` parameter for the real camera. sim_robot_node
@@ -108,7 +108,7 @@ def aruco_point_pairs(markers_path: str, image_path: str) -> tuple:
     if not isinstance(spec, dict):
         raise CalibrationInputError(f'{markers_path}: expected a mapping')
     markers = spec.get('markers', spec)
-    dictionary = spec.get('dictionary', 'DICT_4X4_50')
+    dictionary = spec.get('dictionary', DEFAULT_DICTIONARY)
     try:
         floor = {int(key): [float(value) for value in position]
                  for key, position in markers.items() if key != 'dictionary'}

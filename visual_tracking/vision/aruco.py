@@ -10,6 +10,7 @@ printed tag) at the centre, from the homography that maps the unit square to the
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Optional
 
 import cv2
 import numpy as np
@@ -20,6 +21,31 @@ from visual_tracking.vision.result import Detection, FULL_FRAME, not_found, WIND
 
 #: Tag corners in tag coordinates (x right, y down), in cv2.aruco's corner order.
 _SQUARE = np.float32([[-1, -1], [1, -1], [1, 1], [-1, 1]])
+#: The dictionary of camera_node's ``aruco_dictionary``, sim_robot_node's tags and vt-calibrate
+#: by default.
+DEFAULT_DICTIONARY = 'DICT_4X4_50'
+
+
+def dictionary_problem(dictionary: str) -> Optional[str]:
+    """Return why ``dictionary`` names no cv2.aruco predefined dictionary, or None."""
+    if not (isinstance(dictionary, str) and dictionary.startswith('DICT_')
+            and isinstance(getattr(cv2.aruco, dictionary, None), int)):
+        return (f'dictionary must name a cv2.aruco predefined dictionary such as '
+                f'{DEFAULT_DICTIONARY}, got {dictionary!r}')
+    return None
+
+
+def predefined_dictionary(dictionary: str) -> cv2.aruco.Dictionary:
+    """Return the cv2.aruco predefined dictionary named ``dictionary`` (``ValueError``: none)."""
+    problem = dictionary_problem(dictionary)
+    if problem is not None:
+        raise ValueError(problem)
+    return cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, dictionary))
+
+
+def dictionary_size(dictionary: str) -> int:
+    """Return how many tags ``dictionary`` holds: its ids are 0 .. size - 1."""
+    return predefined_dictionary(dictionary).bytesList.shape[0]
 
 
 def tag_centre_and_heading(corners: np.ndarray) -> tuple:
@@ -34,12 +60,9 @@ def tag_centre_and_heading(corners: np.ndarray) -> tuple:
 class ArucoMarkerDetector:
     """Detects one ArUco tag (``marker_id``, or the largest tag when it is None)."""
 
-    def __init__(self, dictionary: str = 'DICT_4X4_50', marker_id: int | None = None,
+    def __init__(self, dictionary: str = DEFAULT_DICTIONARY, marker_id: int | None = None,
                  image_size: Sequence[int] | None = None) -> None:
-        code = getattr(cv2.aruco, dictionary, None)
-        if not dictionary.startswith('DICT_') or not isinstance(code, int):
-            raise ValueError(f'dictionary must name a cv2.aruco predefined dictionary such as '
-                             f'DICT_4X4_50, got {dictionary!r}')
+        tags = predefined_dictionary(dictionary)
         if marker_id is not None and (int(marker_id) != marker_id or marker_id < 0):
             raise ValueError(f'marker_id must be an integer >= 0 or None, got {marker_id!r}')
         self.dictionary = dictionary
@@ -47,8 +70,7 @@ class ArucoMarkerDetector:
         self.image_size = None if image_size is None else tuple(image_size)
         parameters = cv2.aruco.DetectorParameters()
         parameters.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
-        self._detector = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(code),
-                                                 parameters)
+        self._detector = cv2.aruco.ArucoDetector(tags, parameters)
 
     def detect_all(self, image: np.ndarray) -> tuple:
         """All tags in a BGR image: ``(ids (N,), corners (N, 4, 2) px)``; empty on bad input."""

@@ -16,7 +16,7 @@ import numpy as np
 
 from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
 from visual_tracking.core.settings import setting
-from visual_tracking.vision.aruco import ArucoMarkerDetector
+from visual_tracking.vision.aruco import ArucoMarkerDetector, DEFAULT_DICTIONARY
 from visual_tracking.vision.camera_info import DISTORTION_MODELS
 from visual_tracking.vision.detection import ColourPatchDetector, ColourPatchParameters
 from visual_tracking.vision.geometry import PointCorrection
@@ -72,7 +72,7 @@ class PipelineConfig:
     open_px: int = setting(3, 'morphological opening kernel, 0: off', 'px', 0, 51)
     coarse_factor: int = setting(4, 'shrink factor of the full-frame search (below the marker '
                                  'diameter in px)', '', 1, 16)
-    aruco_dictionary: str = setting('DICT_4X4_50', 'cv2.aruco dictionary name')
+    aruco_dictionary: str = setting(DEFAULT_DICTIONARY, 'cv2.aruco dictionary name')
     aruco_id: int = setting(-1, 'ArUco id to track (-1: any)', '', -1, 100000)
     tracking: bool = setting(True, 'search a window around the last detection first')
     motion_margin_px: float = setting(24.0, 'tracking window margin for motion between frames',

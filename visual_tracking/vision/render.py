@@ -35,6 +35,7 @@ import cv2
 import numpy as np
 
 from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
+from visual_tracking.vision.aruco import DEFAULT_DICTIONARY, predefined_dictionary
 
 #: Vertices of the polygon that stands for a disc (its centroid is the disc's centre).
 _DISC_VERTICES = 64
@@ -68,7 +69,7 @@ class ArucoMarker:
 
     side_m: float = 0.1
     marker_id: int = 7
-    dictionary: str = 'DICT_4X4_50'
+    dictionary: str = DEFAULT_DICTIONARY
     quiet_m: float = 0.02
 
 
@@ -280,10 +281,7 @@ class SceneRenderer:
     def _tag_texture(self, marker: ArucoMarker) -> np.ndarray:
         key = (marker.dictionary, marker.marker_id, marker.side_m, marker.quiet_m)
         if key not in self._tags:
-            name = getattr(cv2.aruco, marker.dictionary, None)
-            if not isinstance(name, int):
-                raise ValueError(f'unknown ArUco dictionary {marker.dictionary!r}')
-            dictionary = cv2.aruco.getPredefinedDictionary(name)
+            dictionary = predefined_dictionary(marker.dictionary)
             modules = dictionary.markerSize + 2
             tag = cv2.aruco.generateImageMarker(dictionary, marker.marker_id,
                                                 modules * _TAG_PX_PER_MODULE)
