@@ -10,20 +10,41 @@ without ``robots``, whose nodes stay in the root namespace.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 import shutil
 import signal
 import subprocess
 import sys
-from typing import Sequence
+from typing import Optional, Sequence
 
 from visual_tracking.demo.params_file import node_parameter
 from visual_tracking.nodes.team_start import TEAM_START_REMAP
+from visual_tracking.paths import config_file
 
 #: The rig's nodes, in the order they are started.
 NODES = ('controller_node', 'camera_node', 'trajectory_node', 'sim_robot_node')
 #: Those of :data:`NODES` that run once per robot, in the robot's namespace.
 ROBOT_NODES = ('controller_node', 'trajectory_node')
+
+
+def use_ros_domain(domain_id: Optional[int], discovery: str = 'LOCALHOST') -> int:
+    """
+    Set this process's ROS environment for a run on one domain; return its ROS_DOMAIN_ID.
+
+    ``domain_id`` None takes one from the process id (100..199), so that runs side by side
+    stay apart. ``LOCALHOST`` lets the node processes started here find each other (they
+    inherit the environment), ``OFF`` keeps the nodes to this process. Call it before rclpy
+    is imported: rclpy reads the environment at import.
+    """
+    domain = domain_id if domain_id is not None else 100 + os.getpid() % 100
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = discovery
+    os.environ['ROS_DOMAIN_ID'] = str(domain)
+    if discovery == 'LOCALHOST':
+        # Raw frames between processes need a shared-memory segment larger than one frame.
+        os.environ.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE',
+                              str(config_file('fastdds_large_data.xml')))
+    return domain
 
 
 def node_command(name: str) -> list[str]:

@@ -42,7 +42,7 @@ from typing import Sequence
 from visual_tracking.core.controller import ControllerConfig
 from visual_tracking.demo.params_file import node_parameter
 from visual_tracking.demo.processes import (node_command, robot_prefixes, start_nodes,
-                                            stop_nodes)
+                                            stop_nodes, use_ros_domain)
 from visual_tracking.nodes.unknown_parameters import PARAMETERS_KEY
 from visual_tracking.paths import config_file
 import yaml
@@ -326,12 +326,7 @@ def _arguments(argv: Sequence[str] | None) -> argparse.Namespace:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmark; exit 0 when every run completed (the goal is reported, not enforced)."""
     args = _arguments(argv)
-    domain = args.domain_id if args.domain_id is not None else 100 + os.getpid() % 100
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    os.environ['ROS_DOMAIN_ID'] = str(domain)
-    # Raw frames between processes need a shared-memory segment larger than one frame.
-    os.environ.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE',
-                          str(config_file('fastdds_large_data.xml')))
+    use_ros_domain(args.domain_id)
     with tempfile.TemporaryDirectory(prefix='vt-bench-rig-') as temporary:
         folder = Path(args.output or temporary)
         folder.mkdir(parents=True, exist_ok=True)

@@ -28,7 +28,8 @@ from typing import Sequence
 
 from visual_tracking.core.controller import ControllerConfig
 from visual_tracking.demo.params_file import node_parameter
-from visual_tracking.demo.processes import node_names, robot_prefixes, start_nodes, stop_nodes
+from visual_tracking.demo.processes import (node_names, robot_prefixes, start_nodes,
+                                            stop_nodes, use_ros_domain)
 from visual_tracking.paths import config_file
 
 #: The shipped simulated rigs, by number of robots.
@@ -77,21 +78,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     rig = Path(args.rig) if args.rig else config_file(RIGS[args.robots])
     output = Path(args.output)
     output.mkdir(parents=True, exist_ok=True)
-    domain = args.domain_id if args.domain_id is not None else 100 + os.getpid() % 100
     if args.goals:
         if not robot_prefixes(rig)[0]:
             print('vt-demo: --goals needs a team rig (--robots 3)', file=sys.stderr)
             return 2
         # One process: its nodes talk to each other and to no one else.
-        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'
-        os.environ['ROS_DOMAIN_ID'] = str(domain)
+        use_ros_domain(args.domain_id, 'OFF')
         from visual_tracking.demo.goals import run_goals
         return run_goals(rig, output, args.seed)
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    os.environ['ROS_DOMAIN_ID'] = str(domain)
-    # Raw frames between processes need a shared-memory segment larger than one frame.
-    os.environ.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE',
-                          str(config_file('fastdds_large_data.xml')))
+    domain = use_ros_domain(args.domain_id)
     # rclpy reads the environment at import.
     from visual_tracking.demo.observer import observe
     prefixes = robot_prefixes(rig)
