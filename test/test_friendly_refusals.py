@@ -12,7 +12,7 @@ from rcl_interfaces.msg import ParameterType
 from rclpy.parameter import Parameter
 from ros_harness import refusal_runner, rig_arguments
 
-from visual_tracking.nodes import camera_node, rig
+from visual_tracking.nodes import camera_node, composition
 from visual_tracking.nodes.controller_node import ControllerNode
 from visual_tracking.nodes.sim_robot_node import SimRobotNode
 from visual_tracking.paths import config_file
@@ -105,7 +105,7 @@ def test_a_robot_key_without_robots_says_robots_is_empty(refusal):
 
 def test_vt_rig_help_lists_the_nodes_and_the_sections_they_read(capsys):
     with pytest.raises(SystemExit) as stopped:
-        rig.main(['vt-rig', '--help'])
+        composition.main(['vt-rig', '--help'])
     assert stopped.value.code == 0
     lines = [line.split() for line in capsys.readouterr().out.splitlines()]
     rows = {line[0]: line for line in lines if line}
