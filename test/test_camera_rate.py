@@ -18,7 +18,7 @@ from visual_tracking.core.controller import ControllerConfig
 from visual_tracking.core.settings import with_settings
 from visual_tracking.core.supervisor import CommandLimits, SafetyConfig, State
 from visual_tracking.core.timing import CONTROL_TRIGGERS, WATCHDOG_SAMPLES
-from visual_tracking.demo import camera_rate_bench as bench
+from visual_tracking.bench import camera_rate as bench
 from visual_tracking.paths import config_file
 from visual_tracking.sim import live
 from visual_tracking.sim.live import Faults

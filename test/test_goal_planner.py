@@ -19,7 +19,7 @@ from visual_tracking.core.goal_planner import (floor_state, FloorState, GoalPlan
                                                GoalRefused, PlannerConfig, PoseTarget,
                                                straight_line_time)
 from visual_tracking.core.limits import CommandLimits
-from visual_tracking.sim.goal_bench import bench
+from visual_tracking.bench.goals import bench
 
 #: The simulated rig's camera (config/sim_rig.yaml, config/soccer_rig_3.yaml): 640 x 480 px.
 HOMOGRAPHY = np.array([[249.5670992, 94.11764706, 320.0], [0.0, -105.8823529, 416.4705882],

@@ -9,10 +9,9 @@ The demo and the tools that drive the nodes: everything that starts, records or 
 * :mod:`.record` -- ``vt-record``: recording a run, simulated or real, to MCAP;
 * :mod:`.report` -- ``vt-report``: the metrics and figure of a recording (also vt-demo's);
 * :mod:`.recording` -- MCAP files that Foxglove and rosbag2 open, and reading them back;
-* :mod:`.recorded` -- metrics of a recorded run (eqs 64-65), ROS-free;
-* :mod:`.latency_bench` -- ``vt-bench-latency``: image stamp -> ``cmd_vel`` latency;
-* :mod:`.camera_rate_bench` -- ``vt-bench-camera-rate``: control at 30 fps vs the paper's timer;
-* :mod:`.rig_bench` -- ``vt-bench-rig``: memory and command timing of a team in one process.
+* :mod:`.recorded` -- metrics of a recorded run (eqs 64-65), ROS-free.
+
+The benchmarks that drive the nodes are in :mod:`visual_tracking.bench`.
 
 Nothing is imported here: the demo sets the ROS environment before anything imports rclpy.
 """

@@ -1,1 +1,1 @@
-"""Console tools: calibration, colour thresholds, detection benchmark."""
+"""Console tools: calibration, colour thresholds."""

@@ -1,5 +1,7 @@
 """
-``vt-bench-rig``: what a simulated team costs in one process (``vt-rig``) and in many.
+``vt-bench-team``: what a simulated team costs in one process (``vt-rig``) and in many.
+
+``vt-bench-rig`` is its old name, kept for one release.
 
 For each team size N (default 1, 3 and 6 robots) it writes a parameter file: sim_rig.yaml's
 camera and simulator for N robots ``r1`` ... ``rN``, each carrying DICT_4X4_50 tag ``k`` (ids
@@ -39,6 +41,7 @@ import tempfile
 import time
 from typing import Sequence
 
+from visual_tracking.bench.report import run_renamed
 from visual_tracking.core.controller import ControllerConfig
 from visual_tracking.demo.processes import (node_command, robot_prefixes, start_nodes,
                                             stop_nodes)
@@ -138,7 +141,7 @@ class Probe:
 
         self.context = Context()
         rclpy.init(args=[], context=self.context)
-        self.node = rclpy.create_node('rig_bench_probe', context=self.context,
+        self.node = rclpy.create_node('team_bench_probe', context=self.context,
                                       parameter_overrides=[Parameter('use_sim_time',
                                                                      value=True)])
         self.robots = list(robots)
@@ -310,7 +313,7 @@ def memory_table(runs: dict[int, tuple[dict, dict]]) -> list[str]:
 
 
 def _arguments(argv: Sequence[str] | None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(prog='vt-bench-rig',
+    parser = argparse.ArgumentParser(prog='vt-bench-team',
                                      description=__doc__.strip().splitlines()[0])
     parser.add_argument('--robots', type=int, nargs='+', default=[1, 3, 6],
                         help='team sizes (1 is needed for the cost per added robot)')
@@ -332,7 +335,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     # Raw frames between processes need a shared-memory segment larger than one frame.
     os.environ.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE',
                           str(config_file('fastdds_large_data.xml')))
-    with tempfile.TemporaryDirectory(prefix='vt-bench-rig-') as temporary:
+    with tempfile.TemporaryDirectory(prefix='vt-bench-team-') as temporary:
         folder = Path(args.output or temporary)
         folder.mkdir(parents=True, exist_ok=True)
         runs = {count: bench(folder, count, args.seconds) for count in args.robots}
@@ -344,10 +347,15 @@ def main(argv: Sequence[str] | None = None) -> int:
               f'{"met" if worst <= GOAL_MIB else "NOT met"} ({worst:.1f} MiB at most)')
     failed = [count for count, pair in runs.items() if not all(run['complete'] for run in pair)]
     if failed:
-        print(f'vt-bench-rig: incomplete runs for {failed} robots (exit codes: '
+        print(f'vt-bench-team: incomplete runs for {failed} robots (exit codes: '
               + '; '.join(f'{run["codes"]}' for count in failed for run in runs[count])
               + '); --output DIR keeps the logs', file=sys.stderr)
     return 1 if failed else 0
+
+
+def old_name_main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``vt-bench-rig``, the old name of ``vt-bench-team``."""
+    return run_renamed('vt-bench-rig', 'vt-bench-team', main, argv)
 
 
 if __name__ == '__main__':

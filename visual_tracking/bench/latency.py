@@ -19,15 +19,14 @@ itself (``source:=0``).
 from __future__ import annotations
 
 import argparse
-import json
 import os
-from pathlib import Path
 import time
 from typing import Sequence
 
 from geometry_msgs.msg import TwistStamped
 import numpy as np
 
+from visual_tracking.bench.report import add_json_option, report
 from visual_tracking.paths import config_file
 
 
@@ -158,7 +157,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--rate', type=float, default=20.0, help='frames per second')
     parser.add_argument('--size', default='640x480', help='image size WIDTHxHEIGHT (px); '
                         "the paper scenario's camera and reference are scaled to it")
-    parser.add_argument('--json', metavar='OUT')
+    add_json_option(parser)
     args = parser.parse_args(argv)
     size = tuple(int(side) for side in args.size.lower().split('x'))
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'
@@ -180,7 +179,4 @@ def main(argv: Sequence[str] | None = None) -> int:
                   f'over {len(values)}')
     print('(capture stamp -> cmd_vel received through camera_node and controller_node as '
           'shipped; timer mode includes the wait for the control timer)')
-    print(json.dumps(figures))
-    if args.json:
-        Path(args.json).write_text(json.dumps(figures, indent=2))
-    return 0
+    return report('vt-bench-latency', figures, args.json)

@@ -17,14 +17,13 @@ Figures are medians (and the worst), because single timings on a shared machine 
 from __future__ import annotations
 
 import argparse
-import json
 import math
-from pathlib import Path
 import time
 from typing import Optional, Sequence
 
 import numpy as np
 
+from visual_tracking.bench.report import add_json_option, report
 from visual_tracking.core.camera import GroundPlaneCamera
 from visual_tracking.core.goal_planner import (floor_state, FloorState, GoalPlanner,
                                                GoalRefused, PlannerConfig, PoseTarget,
@@ -93,13 +92,13 @@ def bench(requests: int, seed: int) -> dict:
             'time_to_goal_over_straight_line_bound': summary(ratios)}
 
 
-def main(argv: Optional[Sequence[str]] = None) -> None:
+def main(argv: Optional[Sequence[str]] = None) -> int:
     """Entry point of ``vt-bench-goals [--requests N] [--seed S] [--json OUT]``."""
     parser = argparse.ArgumentParser(prog='vt-bench-goals',
                                      description=__doc__.strip().splitlines()[0])
     parser.add_argument('--requests', type=int, default=50, help='random requests (default 50)')
     parser.add_argument('--seed', type=int, default=0, help='random seed (default 0)')
-    parser.add_argument('--json', type=Path, help='also write the figures to this file')
+    add_json_option(parser)
     options = parser.parse_args(argv)
     if options.requests < 1:
         parser.error('--requests must be >= 1')
@@ -117,5 +116,4 @@ def main(argv: Optional[Sequence[str]] = None) -> None:
     if ratio is not None:
         print(f'time to goal / straight-line time-optimal bound: median {ratio["median"]:.2f}, '
               f'worst {ratio["max"]:.2f} (target: median <= 1.5)')
-    if options.json is not None:
-        options.json.write_text(json.dumps(figures, indent=2))
+    return report('vt-bench-goals', figures, options.json)

@@ -1,5 +1,7 @@
 """
-``vt-bench``: cost of one controller step and of a whole simulated run.
+``vt-bench-controller``: cost of one controller step and of a whole simulated run.
+
+``vt-bench`` is its old name, kept for one release.
 
 The controller step (estimator + MPC + compensator, ``correct`` and ``step``) is timed on
 the paper's scenario, sample by sample, and compared with the same step whose MPC input is
@@ -11,14 +13,13 @@ timings on a shared machine are noisy.
 from __future__ import annotations
 
 import argparse
-import json
-from pathlib import Path
 import time
 from typing import Sequence
 
 import numpy as np
 from scipy.optimize import minimize
 
+from visual_tracking.bench.report import add_json_option, report, run_renamed
 from visual_tracking.core.controller import VisualServoController
 from visual_tracking.core.mpc import ErrorMPC
 from visual_tracking.paths import config_file
@@ -87,10 +88,11 @@ def time_controller_steps(experiment: Experiment, runs: int, numerical: bool = F
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Print the controller step and whole-run figures; ``--json OUT`` writes them."""
-    parser = argparse.ArgumentParser(prog='vt-bench', description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog='vt-bench-controller',
+                                     description=__doc__.strip().splitlines()[0])
     parser.add_argument('--scenario', default=None, help='default: the paper scenario')
     parser.add_argument('--runs', type=int, default=40, help='runs for the analytic timing')
-    parser.add_argument('--json', metavar='OUT')
+    add_json_option(parser)
     args = parser.parse_args(argv)
     scenario = load_scenario(args.scenario or config_file('paper_scenario.yaml'))
     experiment = scenario.experiment
@@ -119,7 +121,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f'same step with the QP solved numerically: median {numerical:.1f} us '
           f'({speedup:.0f}x slower; largest command gap {gap:.2e})')
     print(f'whole {simulated:.1f} s run simulated: median {run_ms:.2f} ms')
-    print(json.dumps(figures))
-    if args.json:
-        Path(args.json).write_text(json.dumps(figures, indent=2))
-    return 0
+    return report('vt-bench-controller', figures, args.json)
+
+
+def old_name_main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``vt-bench``, the old name of ``vt-bench-controller``."""
+    return run_renamed('vt-bench', 'vt-bench-controller', main, argv)

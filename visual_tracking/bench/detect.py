@@ -20,13 +20,13 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Callable, Sequence
-import json
 import sys
 import time
 
 import cv2
 import numpy as np
 
+from visual_tracking.bench.report import add_json_option, report
 from visual_tracking.core.camera import homography_from_camera, intrinsic_matrix
 from visual_tracking.vision.detection import ColourPatchDetector, ColourPatchParameters
 from visual_tracking.vision.hsv import HsvRange, HsvThreshold
@@ -296,7 +296,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog='vt-bench-detect', description=__doc__.split('\n')[0])
     parser.add_argument('--frames', type=int, default=50, help='distinct frames per case')
     parser.add_argument('--repeats', type=int, default=10, help='timing passes over them')
-    parser.add_argument('--json', metavar='OUT', help='also write the results as JSON')
+    add_json_option(parser)
     parser.add_argument('--robots', type=int, nargs='*', action='extend', metavar='N',
                         help='time a team of N robots instead (a list, or repeated; alone: '
                         f'{" ".join(map(str, DEFAULT_ROBOTS))}; 1 is always timed)')
@@ -319,14 +319,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                                args.repeats) for width, height in sizes}
         print(_team_table(team))
         results = {'team': team}
-    if args.json:
-        try:
-            with open(args.json, 'w', encoding='utf-8') as stream:
-                json.dump(results, stream, indent=2)
-        except OSError as error:
-            print(f'vt-bench-detect: cannot write {args.json}: {error}', file=sys.stderr)
-            return 1
-    return 0
+    return report('vt-bench-detect', results, args.json)
 
 
 if __name__ == '__main__':
