@@ -12,7 +12,7 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
 from visual_tracking.demo.stepping import run_ready_callbacks
-from visual_tracking.nodes.unknown_parameters import PARAMETERS_KEY
+from visual_tracking.parameter_files import PARAMETERS_KEY
 from visual_tracking.paths import config_file
 import yaml
 

@@ -14,15 +14,16 @@ import dataclasses
 import numpy as np
 import pytest
 
+from visual_tracking.bench import camera_rate as bench
 from visual_tracking.core.controller import ControllerConfig
 from visual_tracking.core.settings import with_settings
 from visual_tracking.core.supervisor import CommandLimits, SafetyConfig, State
 from visual_tracking.core.timing import CONTROL_TRIGGERS, WATCHDOG_SAMPLES
-from visual_tracking.bench import camera_rate as bench
 from visual_tracking.paths import config_file
 from visual_tracking.sim import live
 from visual_tracking.sim.live import Faults
 from visual_tracking.sim.scenario import load_scenario
+import yaml
 
 TIMER, CAMERA_RATE, _ = bench.CASES
 #: Clock time (s) of a 1 s marker loss: after the start transient (the reference starts at 1 s).
@@ -46,7 +47,7 @@ def timer_run():
 @pytest.fixture(scope='module')
 def camera():
     """Return the camera rate rig's frame rate (Hz) and latency (s)."""
-    section = bench.rig_section(bench.CAMERA_RATE_RIG, 'sim_robot_node')
+    section = bench.rig_parameters(bench.CAMERA_RATE_RIG, 'sim_robot_node')
     return section['camera_rate'], section['camera_latency']
 
 
@@ -143,3 +144,16 @@ def test_a_latency_longer_than_the_coast_window_still_starts_tracking():
     assert errors[len(errors) // 2:].mean() < 1.0
     assert run.supervisor.counters.dropped['too_old'] <= 6  # the 0.2 s in flight at the start
     assert State.MARKER_LOST not in {output.state for output in run.outputs if output}
+
+
+def test_a_case_reads_the_shared_homography_as_the_node_does():
+    shared = yaml.safe_load(config_file(bench.CAMERA_RATE_RIG).read_text())['/**']
+    assert bench.controller_parameters(CAMERA_RATE)['homography'] == \
+        shared['ros__parameters']['homography']
+
+
+def test_a_value_the_node_would_refuse_stops_the_case(monkeypatch):
+    values = dict(bench.controller_parameters(CAMERA_RATE), horizon=0)
+    monkeypatch.setattr(bench, 'controller_parameters', lambda case: values)
+    with pytest.raises(ValueError, match='horizon must be >= 1'):
+        bench.run_case(CAMERA_RATE, 0)

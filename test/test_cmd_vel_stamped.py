@@ -18,8 +18,8 @@ from ros_harness import rig_arguments, SIM_RIG
 
 from visual_tracking.nodes.controller_node import ControllerNode
 from visual_tracking.nodes.messages import namespaced_frame, stamp_to_seconds
-from visual_tracking.nodes.unknown_parameters import (check_node_parameters, is_shared_section,
-                                                      read_params_file)
+from visual_tracking.nodes.unknown_parameters import check_node_parameters
+from visual_tracking.parameter_files import is_shared_section, read_params_file
 
 pytestmark = pytest.mark.ros(domain_id=213)
 ROOT = Path(__file__).resolve().parents[1]

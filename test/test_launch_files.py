@@ -24,8 +24,7 @@ import pytest
 import setuptools
 
 from visual_tracking.nodes.team_start import TEAM_START_TOPIC
-from visual_tracking.nodes.unknown_parameters import (is_shared_section, read_params_file,
-                                                      section_matches)
+from visual_tracking.parameter_files import is_shared_section, read_params_file, section_matches
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -19,7 +19,8 @@ from visual_tracking.nodes.camera_node import CameraNode
 from visual_tracking.nodes.controller_node import ControllerNode
 from visual_tracking.nodes.parameters import ParameterRefusal
 from visual_tracking.nodes.trajectory_node import TrajectoryNode
-from visual_tracking.nodes.unknown_parameters import check_node_parameters, PARAMETERS_KEY
+from visual_tracking.nodes.unknown_parameters import check_node_parameters
+from visual_tracking.parameter_files import PARAMETERS_KEY
 from visual_tracking.paths import config_file
 import yaml
 

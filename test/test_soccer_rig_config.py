@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 
 from visual_tracking.core.camera import GroundPlaneCamera
-from visual_tracking.nodes.unknown_parameters import (PARAMETERS_KEY, ROS_OWN_PARAMETERS,
-                                                      section_matches)
+from visual_tracking.nodes.unknown_parameters import ROS_OWN_PARAMETERS
+from visual_tracking.parameter_files import PARAMETERS_KEY, section_matches
 from visual_tracking.paths import config_file
 from visual_tracking.scenario import load_trajectory
 from visual_tracking.vision.hsv import HsvRange, HsvThreshold

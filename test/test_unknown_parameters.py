@@ -7,16 +7,15 @@ import subprocess
 import sys
 import threading
 import time
-from types import SimpleNamespace
 
 import pytest
 
 from visual_tracking.nodes.unknown_parameters import (check_node_parameters,
                                                       find_overridden_rules,
                                                       find_unknown_parameters,
-                                                      find_unmatched_sections,
-                                                      parse_ros_arguments, read_params_file,
-                                                      section_matches)
+                                                      find_unmatched_sections)
+from visual_tracking.parameter_files import (parse_ros_arguments, read_params_file,
+                                             section_matches)
 
 CONTROLLER = ['sample_time', 'horizon', 'measurement_variance', 'max_linear_velocity',
               'use_sim_time', 'cmd_vel_stamped']
@@ -253,8 +252,7 @@ class _FakeLogger:
 class _FakeNode:
     """The few Node methods check_node_parameters uses, to test it without DDS."""
 
-    def __init__(self, overrides, declared):
-        self._parameter_overrides = {name: SimpleNamespace(value=1.0) for name in overrides}
+    def __init__(self, declared):
         self._declared = dict.fromkeys(declared)
         self.logger = _FakeLogger()
 
@@ -271,13 +269,13 @@ class _FakeNode:
 def test_check_node_parameters_raises_on_errors_and_logs_shared_ones(tmp_path):
     own = write(tmp_path, 'controller_node:\n  ros__parameters:\n    sample_tme: 0.1\n', 'a.yaml')
     shared = write(tmp_path, '/**:\n  ros__parameters:\n    camera_rate: 20.0\n', 'b.yaml')
-    node = _FakeNode(['sample_tme', 'camera_rate'], CONTROLLER)
+    node = _FakeNode(CONTROLLER)
     with pytest.raises(ValueError, match=r'(?s)cannot start.*sample_tme: unknown.*sample_time'):
         check_node_parameters(node, ['x', '--ros-args', '--params-file', shared],
                               cli_args=['--ros-args', '--params-file', own])
     assert len(node.logger.warnings) == 1
     assert 'camera_rate' in node.logger.warnings[0]
-    quiet = _FakeNode(['camera_rate'], CONTROLLER)
+    quiet = _FakeNode(CONTROLLER)
     check_node_parameters(quiet, ['--ros-args', '--params-file', shared])
     assert len(quiet.logger.warnings) == 1
 

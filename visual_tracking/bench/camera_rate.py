@@ -31,13 +31,13 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from visual_tracking.core.controller import ControllerConfig
-from visual_tracking.core.limits import CommandLimits
-from visual_tracking.core.rejoin import RejoinConfig
-from visual_tracking.core.settings import with_settings
-from visual_tracking.core.supervisor import SafetyConfig
+from visual_tracking.core.camera import GroundPlaneCamera
+from visual_tracking.core.settings import refused_settings, settings_from
+from visual_tracking.core.supervisor import refused_supervisor_settings, supervisor_settings
+from visual_tracking.parameter_files import file_parameters
 from visual_tracking.paths import config_file
 from visual_tracking.sim.live import Faults, LiveRun, run_live
+from visual_tracking.sim.rig import CameraSettings
 from visual_tracking.sim.scenario import load_scenario
 import yaml
 
@@ -53,7 +53,6 @@ START_TIME = 1.0
 PAPER_RIG, CAMERA_RATE_RIG = 'sim_rig.yaml', 'sim_rig_30fps.yaml'
 #: controller_node's timing parameters: a case takes them from its timing rig.
 TIMING = ('sample_time', 'control_trigger')
-REJOIN_PREFIX = 'rejoin.'
 #: The camera of the simulated runs, unless a test injects faults.
 FAULT_FREE = Faults()
 #: Simulated seconds between vt-demo starting the reference and its t = 0 (case_rig).
@@ -118,16 +117,15 @@ def transient_figures(times: np.ndarray, truth: np.ndarray, reference: np.ndarra
                    float(error[instants >= duration / 2.0 - 1e-9].mean()))
 
 
-def rig_section(name: str, node: str) -> dict[str, Any]:
-    """Return the parameters in ``node``'s own section of the shipped rig file ``name``."""
-    document = yaml.safe_load(config_file(name).read_text(encoding='utf-8'))
-    return dict(document[node]['ros__parameters'])
+def rig_parameters(name: str, node: str) -> dict[str, Any]:
+    """Return what the shipped rig file ``name`` gives the node ``node`` (/**: included)."""
+    return file_parameters([config_file(name)], f'/{node}')
 
 
 def controller_parameters(case: Case) -> dict[str, Any]:
     """Return controller_node's parameters in ``case``: its tuning rig's, its timing rig's Ts."""
-    values = rig_section(case.tuning, 'controller_node')
-    timing = rig_section(case.timing, 'controller_node')
+    values = rig_parameters(case.tuning, 'controller_node')
+    timing = rig_parameters(case.timing, 'controller_node')
     values.update({name: timing.get(name, 'timer') for name in TIMING})
     return values
 
@@ -150,21 +148,26 @@ def run_case(case: Case, seed: int, faults: Faults = FAULT_FREE) -> LiveRun:
     """
     Run ``case`` on the paper scenario with run_live, on the camera rate rig's camera.
 
-    The controller's tuning, limits, safety and rejoin settings are the case's
-    controller_node parameters (the shipped rigs give them all in that section).
+    The controller believes the case's homography, and its tuning, limits, safety and rejoin
+    settings are the case's controller_node parameters, checked and mapped to the
+    supervisor's settings as the node maps them; the camera's rate and latency are the
+    rig's sim_robot_node's. Raises ``ValueError`` naming a value the nodes would refuse.
     """
     values = controller_parameters(case)
-    camera = rig_section(CAMERA_RATE_RIG, 'sim_robot_node')
-    rejoin = {name[len(REJOIN_PREFIX):]: value for name, value in values.items()
-              if name.startswith(REJOIN_PREFIX)}
+    camera_values = rig_parameters(CAMERA_RATE_RIG, 'sim_robot_node')
+    refused = (refused_supervisor_settings(values)
+               + refused_settings(CameraSettings(), camera_values))
+    if refused:
+        raise ValueError(f'{case.label}: {"; ".join(refused)}')
+    controller, limits, safety, rejoin = supervisor_settings(values)
+    camera = settings_from(CameraSettings(), camera_values)
     experiment = dataclasses.replace(
         load_scenario(config_file('paper_scenario.yaml')).experiment,
-        controller=with_settings(ControllerConfig(), values),
-        rejoin=with_settings(RejoinConfig(), rejoin))
+        controller_camera=GroundPlaneCamera(np.reshape(values['homography'], (3, 3))),
+        controller=controller, rejoin=rejoin)
     return run_live(experiment, np.random.default_rng(seed), faults,
-                    frame_rate=camera['camera_rate'], latency=camera['camera_latency'],
-                    start_time=START_TIME, limits=with_settings(CommandLimits(), values),
-                    safety=with_settings(SafetyConfig(), values),
+                    frame_rate=camera.camera_rate, latency=camera.camera_latency,
+                    start_time=START_TIME, limits=limits, safety=safety,
                     trigger=values['control_trigger'])
 
 

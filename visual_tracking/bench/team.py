@@ -46,7 +46,7 @@ from visual_tracking.core.controller import ControllerConfig
 from visual_tracking.demo.processes import (node_command, robot_prefixes, start_nodes,
                                             stop_nodes)
 from visual_tracking.demo.rig import node_parameter
-from visual_tracking.nodes.unknown_parameters import PARAMETERS_KEY
+from visual_tracking.parameter_files import PARAMETERS_KEY
 from visual_tracking.paths import config_file
 import yaml
 

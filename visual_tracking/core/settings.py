@@ -103,3 +103,22 @@ def with_settings(defaults: Config, values: Mapping[str, Any]) -> Config:
             value = float(value)
         converted[item.name] = value
     return replace(defaults, **converted)
+
+
+def settings_from(defaults: Config, values: Mapping[str, Any], prefix: str = '') -> Config:
+    """Return ``defaults`` with the settings that ``values`` (parameters by name) give."""
+    names = {item.name for item, _ in settings_of(type(defaults))}
+    return with_settings(defaults, {name: values[prefix + name] for name in names
+                                    if prefix + name in values})
+
+
+def refused_settings(defaults: Config, values: Mapping[str, Any], prefix: str = '') -> list[str]:
+    """Why each setting of ``defaults`` given in ``values`` (by name) cannot be: a line each."""
+    lines = []
+    for item, rule in settings_of(type(defaults)):
+        name = prefix + item.name
+        if name in values:
+            reason = rule.reason_to_refuse(values[name], getattr(defaults, item.name))
+            if reason is not None:
+                lines.append(f'{name} {reason}')
+    return lines

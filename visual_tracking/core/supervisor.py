@@ -55,7 +55,7 @@ from collections import Counter
 from dataclasses import dataclass, field
 from enum import Enum
 import math
-from typing import Optional
+from typing import Any, Mapping, Optional
 
 import numpy as np
 
@@ -67,7 +67,7 @@ from visual_tracking.core.floor_pose import floor_pose, FloorPose
 from visual_tracking.core.limits import CommandLimits
 from visual_tracking.core.reanchor import ReanchorRule, Screening
 from visual_tracking.core.rejoin import RejoinConfig, RejoinTrigger, TransitionReference
-from visual_tracking.core.settings import setting
+from visual_tracking.core.settings import refused_settings, setting, settings_from
 
 
 @dataclass(frozen=True)
@@ -598,3 +598,27 @@ class TrackingSupervisor:
         self.state = state
         self._last_sample = None
         return None
+
+
+#: RejoinConfig's settings are named ``rejoin.distance``, ``rejoin.policy``, ... beside the
+#: other configs' own names: controller_node's parameters, as the supervisor's settings.
+REJOIN_PREFIX = 'rejoin.'
+#: The supervisor's configs in :class:`TrackingSupervisor`'s order, each with its prefix.
+SUPERVISOR_SETTINGS = ((ControllerConfig, ''), (CommandLimits, ''), (SafetyConfig, ''),
+                       (RejoinConfig, REJOIN_PREFIX))
+
+
+def supervisor_settings(values: Mapping[str, Any]) -> tuple:
+    """
+    Return the supervisor's configs, TrackingSupervisor's order, from ``values`` by name.
+
+    The names are controller_node's parameters; the defaults fill what ``values`` lacks.
+    Check the values first with :func:`refused_supervisor_settings`.
+    """
+    return tuple(settings_from(config(), values, prefix) for config, prefix in SUPERVISOR_SETTINGS)
+
+
+def refused_supervisor_settings(values: Mapping[str, Any]) -> list[str]:
+    """Why each of the supervisor's settings in ``values`` (by name) cannot be: a line each."""
+    return [line for config, prefix in SUPERVISOR_SETTINGS
+            for line in refused_settings(config(), values, prefix)]

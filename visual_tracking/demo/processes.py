@@ -19,9 +19,12 @@ from typing import Sequence
 
 from visual_tracking.demo.rig import node_parameter
 from visual_tracking.nodes.team_start import TEAM_START_REMAP
+from visual_tracking.nodes.unknown_parameters import NODE_NAMES
 
-#: The rig's nodes, in the order they are started.
-NODES = ('controller_node', 'camera_node', 'trajectory_node', 'sim_robot_node')
+#: The rig's nodes, in the order they are started: controller_node first, sim_robot_node
+#: (the camera and the clock) last.
+NODES = tuple(sorted(NODE_NAMES, key=lambda node: (node != 'controller_node',
+                                                   node == 'sim_robot_node')))
 #: Those of :data:`NODES` that run once per robot, in the robot's namespace.
 ROBOT_NODES = ('controller_node', 'trajectory_node')
 

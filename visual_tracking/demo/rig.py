@@ -5,24 +5,16 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from visual_tracking.nodes.unknown_parameters import PARAMETERS_KEY, section_matches
-import yaml
+from visual_tracking.parameter_files import file_parameters
 
 
 def node_parameter(path: str | Path, node_name: str, name: str, default: Any) -> Any:
     """
     Return the value the file ``path`` gives parameter ``name`` of node ``node_name``.
 
-    ``node_name`` is fully qualified (``/controller_node``). Every top-level section that
-    applies to the node counts, wildcards (``/**:``) included, and a later section overrides
-    an earlier one, as rclpy merges them; ``default`` when no section gives the parameter.
+    ``node_name`` is fully qualified (``/controller_node``); the file is resolved for it as
+    rclpy would (:mod:`visual_tracking.parameter_files`). ``default`` when the file gives the
+    parameter no value.
     """
-    with open(path, encoding='utf-8') as stream:
-        document = yaml.safe_load(stream) or {}
-    value = default
-    for section, content in document.items():
-        parameters = content.get(PARAMETERS_KEY) if isinstance(content, dict) else None
-        if (isinstance(parameters, dict) and name in parameters
-                and section_matches(str(section), node_name)):
-            value = parameters[name]
-    return value
+    value = file_parameters([path], node_name).get(name)
+    return default if value is None else value

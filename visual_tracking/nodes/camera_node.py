@@ -52,6 +52,7 @@ from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 
 from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
 from visual_tracking.core.floor_pose import floor_pose
+from visual_tracking.core.settings import settings_from
 from visual_tracking.nodes.health import HealthyNode
 from visual_tracking.nodes.image_messages import image_message
 from visual_tracking.nodes.messages import (camera_info_message, floor_pose_message,
@@ -60,7 +61,7 @@ from visual_tracking.nodes.messages import (camera_info_message, floor_pose_mess
                                             stamp_to_seconds)
 from visual_tracking.nodes.parameters import (check_homography, declare, homography_spec,
                                               ParameterRefusal, ParameterSpec, robots_spec,
-                                              settings_from, settings_specs)
+                                              settings_specs)
 from visual_tracking.nodes.runner import spin_node
 from visual_tracking.vision.camera_info import (CameraInfoError, CameraIntrinsics,
                                                 read_camera_info_url)

@@ -45,8 +45,9 @@ from visual_tracking.core.camera import GroundPlaneCamera
 from visual_tracking.core.controller import ControllerConfig, ControlStep
 from visual_tracking.core.mpc import ErrorMPC
 from visual_tracking.core.rejoin import RejoinConfig
-from visual_tracking.core.supervisor import (CommandLimits, Output, SafetyConfig, State,
-                                             TrackingSupervisor)
+from visual_tracking.core.settings import settings_from
+from visual_tracking.core.supervisor import (CommandLimits, Output, REJOIN_PREFIX, SafetyConfig,
+                                             State, supervisor_settings, TrackingSupervisor)
 from visual_tracking.core.timing import CONTROL_TRIGGERS, FrameTiming, WATCHDOG_SAMPLES
 from visual_tracking.nodes.health import HealthyNode
 from visual_tracking.nodes.messages import (BASE_FRAME, heading_from_pose, namespaced_frame,
@@ -54,15 +55,13 @@ from visual_tracking.nodes.messages import (BASE_FRAME, heading_from_pose, names
                                             reference_from_message, seconds_to_stamp,
                                             stamp_to_seconds)
 from visual_tracking.nodes.parameters import (check_homography, declare, homography_spec,
-                                              ParameterSpec, settings_from, settings_specs)
+                                              ParameterSpec, settings_specs)
 from visual_tracking.nodes.runner import spin_node
 
 LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                      reliability=ReliabilityPolicy.RELIABLE)
 #: In measurement mode a frame interval this far (relative) from sample_time is warned about.
 FRAME_RATE_TOLERANCE = 0.2
-#: RejoinConfig's settings are parameters ``rejoin.distance``, ``rejoin.policy``, ...
-REJOIN_PREFIX = 'rejoin.'
 #: The controller's part of ``/diagnostics``: ``<node>: tracking``.
 TRACKING_PART = 'tracking'
 
@@ -132,9 +131,7 @@ class ControllerNode(HealthyNode):
 
     def _configs(self, values: dict) -> tuple:
         """Build the supervisor's settings from parameter ``values`` (by name)."""
-        return (settings_from(ControllerConfig(), values), settings_from(CommandLimits(), values),
-                settings_from(SafetyConfig(), values),
-                settings_from(RejoinConfig(), values, REJOIN_PREFIX))
+        return supervisor_settings(values)
 
     @staticmethod
     def _controller_from(values: dict) -> ErrorMPC:

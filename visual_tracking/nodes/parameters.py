@@ -27,7 +27,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
-from visual_tracking.core.settings import Config, settings_of, with_settings
+from visual_tracking.core.settings import settings_of
 
 
 @dataclass(frozen=True)
@@ -187,13 +187,6 @@ def settings_specs(config_class: type, prefix: str = '') -> list[ParameterSpec]:
 def _one_of(name: str, choices: tuple[str, ...]) -> Callable[[Any], Optional[str]]:
     return lambda value: None if value in choices else (
         f'{name} must be one of {", ".join(choices)}, got {value!r}')
-
-
-def settings_from(defaults: Config, values: dict, prefix: str = '') -> Config:
-    """Return ``defaults`` with the settings that ``values`` (parameters by name) give."""
-    names = {item.name for item, _ in settings_of(type(defaults))}
-    return with_settings(defaults, {name: values[prefix + name] for name in names
-                                    if prefix + name in values})
 
 
 def check_homography(values: Sequence[float]) -> Optional[str]:

@@ -53,13 +53,13 @@ from rosgraph_msgs.msg import Clock as ClockMessage
 from sensor_msgs.msg import Image
 
 from visual_tracking.core.camera import GroundPlaneCamera
+from visual_tracking.core.settings import settings_from
 from visual_tracking.nodes.health import HealthyNode
 from visual_tracking.nodes.image_messages import image_message
 from visual_tracking.nodes.messages import (marker_pose_message,
                                             seconds_to_stamp, yaw_quaternion)
 from visual_tracking.nodes.parameters import (check_homography, declare, homography_spec,
-                                              ParameterSpec, robots_spec, settings_from,
-                                              settings_specs)
+                                              ParameterSpec, robots_spec, settings_specs)
 from visual_tracking.nodes.runner import spin_node
 from visual_tracking.sim.rig import (Advance, CameraSettings, DriveLimits, FrameFaults,
                                      RobotSetup, SimulatedRig)

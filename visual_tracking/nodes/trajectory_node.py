@@ -57,14 +57,14 @@ from visual_tracking.core.goal_planner import (floor_state, FloorState, GoalPlan
 from visual_tracking.core.hermite import knot_times
 from visual_tracking.core.keep_clear import plan_clear_of, Track
 from visual_tracking.core.limits import CommandLimits
+from visual_tracking.core.settings import settings_from
 from visual_tracking.nodes.health import HealthyNode
 from visual_tracking.nodes.messages import (path_message, quaternion_yaw,
                                             reference_from_message, reference_message,
                                             seconds_to_stamp, stamp_to_seconds,
                                             UNKNOWN_VARIANCE)
 from visual_tracking.nodes.parameters import (check_homography, declare, homography_spec,
-                                              ParameterRefusal, ParameterSpec, settings_from,
-                                              settings_specs)
+                                              ParameterRefusal, ParameterSpec, settings_specs)
 from visual_tracking.nodes.runner import spin_node
 from visual_tracking.paths import config_file
 from visual_tracking.scenario import load_trajectory, ScenarioError

@@ -25,28 +25,25 @@ unknown names come first in the one error, so that ``homograpy:`` is reported as
 misspelt ``homography`` rather than only as a missing one.
 
 :func:`find_unknown_parameters` is the rule itself, free of rclpy so it is testable without
-DDS. Section keys are matched against the node's fully qualified name as rclpy does: a key
-without a leading slash is taken from the root namespace, ``*`` stands for one name token and
-``**`` for any number of them.
+DDS. The names given for the node are read from its arguments with
+:mod:`visual_tracking.parameter_files`, resolved as rclpy resolves them (rclpy offers no
+public view of a node's overrides), and section keys are matched as rclpy matches them.
 """
 
 from __future__ import annotations
 
 import difflib
-import re
-from typing import (Any, Iterable, Iterator, Mapping, NamedTuple, Optional, Sequence,
-                    TYPE_CHECKING)
+from typing import Any, Iterable, Mapping, NamedTuple, Optional, Sequence, TYPE_CHECKING
 
-import yaml
+from visual_tracking.parameter_files import (is_shared_section, node_overrides,
+                                             parse_ros_arguments, read_params_file,
+                                             rule_section, rule_target, section_matches)
 
 if TYPE_CHECKING:  # pragma: no cover - only for the annotation; this module stays ROS-light.
     from rclpy.node import Node
 
 #: Parameters rclpy declares on every node by itself, whatever the node's own table says.
 ROS_OWN_PARAMETERS = frozenset({'use_sim_time', 'start_type_description_service'})
-
-#: The key under which a parameter file section holds a node's parameters.
-PARAMETERS_KEY = 'ros__parameters'
 
 #: This package's nodes: a section naming none of them (and no wildcard) reaches no node.
 NODE_NAMES = ('camera_node', 'controller_node', 'trajectory_node', 'sim_robot_node')
@@ -59,10 +56,6 @@ RENAMED_PARAMETERS = {'publish_twist_stamped': 'cmd_vel_stamped'}
 #: ROS's precedence rule, said wherever a value loses to another.
 PRECEDENCE_RULE = ("a -p value counts as a '/**' value: a node's own section of a "
                    "parameter file beats it, and a later '/**' value replaces it")
-
-#: ROS arguments (inside ``--ros-args``) that take the next argument as their value.
-_VALUE_FLAGS = frozenset({'-p', '--param', '--params-file', '-r', '--remap', '--log-level',
-                          '--log-config-file', '-e', '--enclave'})
 
 
 class Findings(NamedTuple):
@@ -77,141 +70,6 @@ class _Place(NamedTuple):
 
     where: str
     shared: bool
-
-
-class RosArguments(NamedTuple):
-    """The parameter sources in an argument list: parameter files and ``-p`` rules."""
-
-    params_files: list[str]
-    parameter_rules: list[str]
-
-
-def parse_ros_arguments(arguments: Optional[Sequence[str]]) -> RosArguments:
-    """
-    Find ``--params-file FILE`` and ``-p RULE`` in the ROS sections of ``arguments``.
-
-    Like rcl, only what follows ``--ros-args`` counts, up to a ``--`` (several such sections
-    may appear); anything else belongs to the program. Other ROS flags with a value are
-    stepped over so that their value is never taken for a flag.
-    """
-    found = RosArguments([], [])
-    in_ros_section = False
-    items = list(arguments or ())
-    index = 0
-    while index < len(items):
-        item = items[index]
-        index += 1
-        if item == '--ros-args':
-            in_ros_section = True
-        elif not in_ros_section:
-            continue
-        elif item == '--':
-            in_ros_section = False
-        elif item in _VALUE_FLAGS and index < len(items):
-            value = items[index]
-            index += 1
-            if item == '--params-file':
-                found.params_files.append(value)
-            elif item in ('-p', '--param'):
-                found.parameter_rules.append(value)
-    return found
-
-
-def section_pattern(section: str) -> re.Pattern:
-    """
-    Compile a parameter file section key into the regular expression rclpy matches it with.
-
-    rclpy prefixes a missing leading ``/`` and turns ``/*`` into one ``/token`` and ``/**``
-    into any number of them; the rest of the key is literal.
-    """
-    tokens = section.lstrip('/').split('/')
-    parts = []
-    for token in tokens:
-        if token == '**':
-            parts.append(r'(/\w+)*')
-        elif token == '*':
-            parts.append(r'(/\w+)')
-        else:
-            parts.append('/' + re.escape(token))
-    # ASCII: ROS names are [A-Za-z0-9_], as \w is in the C++ std::regex rclpy uses.
-    return re.compile(''.join(parts), re.ASCII)
-
-
-def section_matches(section: str, node_name: str) -> bool:
-    """Whether the parameter file section ``section`` applies to the node ``node_name``."""
-    return section_pattern(section).fullmatch(node_name) is not None
-
-
-def is_shared_section(section: str) -> bool:
-    """Whether a section key holds a wildcard, so it may address more than one node."""
-    return '*' in section
-
-
-def _raw_key(node: yaml.Node) -> Optional[str]:
-    """Return a mapping key as written, or None for a key that is not a plain scalar."""
-    return node.value if isinstance(node, yaml.ScalarNode) else None
-
-
-def _flatten(node: yaml.Node, prefix: str) -> Iterator[str]:
-    """Parameter names of a ``ros__parameters`` mapping: nested mappings joined with dots."""
-    if not isinstance(node, yaml.MappingNode):
-        if prefix:
-            yield prefix
-        return
-    for key_node, value_node in node.value:
-        key = _raw_key(key_node)
-        if key is None:
-            continue
-        name = f'{prefix}.{key}' if prefix else key
-        yield from _flatten(value_node, name)
-
-
-def _sections(node: yaml.Node, prefix: str = '') -> Iterator[tuple[str, list[str]]]:
-    """
-    Yield ``(section key, parameter names)`` for every ``ros__parameters`` in a document.
-
-    rcl also accepts the namespace as enclosing mappings (``r1: controller_node:
-    ros__parameters:``): the levels are joined with ``/`` into one section key.
-    """
-    if not isinstance(node, yaml.MappingNode):
-        return
-    for key_node, value_node in node.value:
-        key = _raw_key(key_node)
-        if key is None:
-            continue
-        if key == PARAMETERS_KEY:
-            if prefix:
-                yield prefix, list(_flatten(value_node, ''))
-        else:
-            yield from _sections(value_node, f'{prefix}/{key}' if prefix else key)
-
-
-def read_params_file(path: str) -> list[tuple[str, list[str]]]:
-    """
-    Read the sections of a parameter file: ``[(section key, parameter names), ...]``.
-
-    The YAML is composed, not constructed, so that keys stay the text that was written
-    (YAML 1.1 would read a parameter called ``on`` or ``no`` as a boolean). A file that cannot
-    be read gives no sections: rcl has already parsed it, and whatever it gave the node is
-    then still reported, without a section.
-    """
-    try:
-        with open(path, encoding='utf-8') as stream:
-            document = yaml.compose(stream, Loader=yaml.SafeLoader)
-    except (OSError, UnicodeDecodeError, yaml.YAMLError):
-        return []
-    return list(_sections(document)) if document is not None else []
-
-
-def _rule_name(rule: str) -> tuple[Optional[str], str]:
-    """
-    Split a ``-p`` rule ``[node:]name:=value`` into its node prefix (or None) and name.
-
-    rcl allows one node name token before a colon; without it the rule is for every node.
-    """
-    target = rule.split(':=', 1)[0]
-    node, separator, name = target.partition(':')
-    return (node, name) if separator else (None, target)
 
 
 def suggestion(name: str, declared: Iterable[str], missing: Iterable[str] = ()) -> str:
@@ -289,7 +147,7 @@ def find_unknown_parameters(node_name: str, declared: Iterable[str],
                     places[name].append(_Place(f"in {path}, section '{section}:'",
                                                is_shared_section(section)))
     for rule in parameter_rules:
-        node, name = _rule_name(rule)
+        node, name = rule_target(rule)
         if name in places and (node is None or section_matches(node, node_name)):
             places[name].append(_Place(f"on the command line ('-p {rule}')", False))
     findings = Findings([], [])
@@ -331,27 +189,6 @@ def find_unmatched_sections(params_files: Sequence[str]) -> list[str]:
     return lines
 
 
-def _rule_value(rule: str) -> Any:
-    """Read the value of a ``-p`` rule as rcl does: YAML (``true``, ``1.0``, ``[1, 2]``)."""
-    text = rule.split(':=', 1)[1] if ':=' in rule else ''
-    try:
-        value = yaml.safe_load(text)
-    except yaml.YAMLError:
-        return text
-    if isinstance(value, str):
-        # YAML 1.1 reads 1e-3 as text, rcl (YAML 1.2 style) as a float.
-        try:
-            return float(value)
-        except ValueError:
-            pass
-    return value
-
-
-def _plain(value: Any) -> Any:
-    """Make a parameter value comparable with ``==``: arrays (array.array, numpy) as lists."""
-    return list(value) if hasattr(value, '__len__') and not isinstance(value, str) else value
-
-
 def find_overridden_rules(node_name: str, values: Mapping[str, Any],
                           params_files: Sequence[str],
                           parameter_rules: Sequence[str]) -> list[str]:
@@ -365,20 +202,21 @@ def find_overridden_rules(node_name: str, values: Mapping[str, Any],
     """
     last: dict[str, str] = {}
     for rule in parameter_rules:
-        node, name = _rule_name(rule)
+        node, name = rule_target(rule)
         if node is None or section_matches(node, node_name):
             last[name] = rule
     lines = []
     for name, rule in last.items():
-        if name not in values or _plain(values[name]) == _plain(_rule_value(rule)):
+        wanted = rule_section(rule).parameters[name]
+        if name not in values or values[name] == wanted:
             continue
         sections = [f"section '{section}:' of {path}" for path in params_files
                     for section, names in read_params_file(path)
                     if name in names and section_matches(section, node_name)]
         if not sections:
             continue  # not lost to a parameter file: nothing to explain
-        lines.append(f'-p {rule} is overridden: {name} is {_plain(values[name])!r}, set by '
-                     f'{" and ".join(sections)}, not {_rule_value(rule)!r} ({PRECEDENCE_RULE}); '
+        lines.append(f'-p {rule} is overridden: {name} is {values[name]!r}, set by '
+                     f'{" and ".join(sections)}, not {wanted!r} ({PRECEDENCE_RULE}); '
                      'set it in that section instead')
     return lines
 
@@ -392,17 +230,18 @@ def check_node_parameters(node: Node, arguments: Optional[Sequence[str]],
     Call once the node is constructed, or once it refused its values: ``refused`` are then
     its reasons (one line each) and ``missing`` the required parameters not given. ``arguments``
     are the process arguments rclpy was initialised with (``sys.argv`` when it was given None)
-    and ``cli_args`` the node's own, if any: both only serve to locate the parameter files
-    and ``-p`` rules. Raises ``ValueError`` with every problem, one per line, unknown names
-    first, when there is any; logs and returns the warnings (shared unknown names, sections
-    that reach no node, overridden ``-p`` values) otherwise.
+    and ``cli_args`` the node's own, if any: the names given for the node are what they give
+    it, resolved as rclpy resolves them (:func:`node_overrides`; rclpy has no public view of
+    them), so a value given only in code (``parameter_overrides=``) is not checked. Raises
+    ``ValueError`` with every problem, one per line, unknown names first, when there is any;
+    logs and returns the warnings (shared unknown names, sections that reach no node,
+    overridden ``-p`` values) otherwise.
     """
-    # Private, but present since Foxy: every value rclpy gathered for this node by name.
-    overrides = getattr(node, '_parameter_overrides', {})
+    node_name = node.get_fully_qualified_name()
+    overrides = node_overrides(node_name, arguments, cli_args)
     sources = [parse_ros_arguments(arguments), parse_ros_arguments(cli_args)]
     params_files = [path for source in sources for path in source.params_files]
     rules = [rule for source in sources for rule in source.parameter_rules]
-    node_name = node.get_fully_qualified_name()
     missing = list(missing)
     declared = node.get_parameters_by_prefix('')
     robots = list(declared['robots'].value) if declared.get('robots') is not None else None
@@ -411,8 +250,7 @@ def check_node_parameters(node: Node, arguments: Optional[Sequence[str]],
     unmatched = find_unmatched_sections(params_files)
     warnings = ([f'parameter not declared by {node_name}, ignored (shared section): {line}'
                  for line in findings.warnings] + unmatched
-                + find_overridden_rules(node_name, {name: parameter.value for name, parameter
-                                                    in overrides.items()}, params_files, rules))
+                + find_overridden_rules(node_name, overrides, params_files, rules))
     # A value the node lacks may be in a section that reaches no node: say so beside it.
     problems = findings.errors + list(refused) + (unmatched if missing else [])
     warnings = [warning for warning in warnings if warning not in problems]

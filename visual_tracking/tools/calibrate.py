@@ -49,7 +49,7 @@ from ruamel.yaml.representer import RoundTripRepresenter
 
 from visual_tracking.core.camera import (estimate_homography, HomographyEstimate,
                                          leave_one_out_errors)
-from visual_tracking.nodes.unknown_parameters import PARAMETERS_KEY
+from visual_tracking.parameter_files import PARAMETERS_KEY
 from visual_tracking.vision.aruco import ArucoMarkerDetector
 import yaml
 
