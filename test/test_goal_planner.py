@@ -13,13 +13,13 @@ from bezier_truth import eq43_44
 import numpy as np
 import pytest
 
+from visual_tracking.bench.goals import bench
 from visual_tracking.core.bezier import BezierSpline, ProjectedReference, Waypoint
 from visual_tracking.core.camera import GroundPlaneCamera
 from visual_tracking.core.goal_planner import (floor_state, FloorState, GoalPlanner,
                                                GoalRefused, PlannerConfig, PoseTarget,
                                                straight_line_time)
 from visual_tracking.core.limits import CommandLimits
-from visual_tracking.bench.goals import bench
 
 #: The simulated rig's camera (config/sim_rig.yaml, config/soccer_rig_3.yaml): 640 x 480 px.
 HOMOGRAPHY = np.array([[249.5670992, 94.11764706, 320.0], [0.0, -105.8823529, 416.4705882],

@@ -84,7 +84,7 @@ def _write(folder: Path, name: str, text: str) -> str:
 
 
 def _plain(value):
-    """rclpy may hold arrays as array.array: compare them as lists."""
+    """Return a value to compare: rclpy may hold arrays as array.array, compare lists."""
     return list(value) if isinstance(value, (list, tuple)) or hasattr(value, 'typecode') \
         else value
 

@@ -186,7 +186,7 @@ def scalar_value(node: yaml.ScalarNode) -> Any:
 
 
 def _value(node: yaml.Node, where: str) -> Any:
-    """A parameter's value: a scalar, or a list of scalars of one type (None if empty)."""
+    """Return a parameter's value: a scalar, or a list of scalars of one type (None: empty)."""
     if isinstance(node, yaml.ScalarNode):
         if node.value == '' and node.style not in ("'", '"'):
             raise ParamsFileError(f'{where}: no value')
@@ -203,7 +203,7 @@ def _value(node: yaml.Node, where: str) -> Any:
 
 
 def _parameters(node: yaml.Node, prefix: str, where: str) -> Iterator[tuple[str, Any]]:
-    """The parameters of a ``ros__parameters`` mapping: nested mappings joined with dots."""
+    """Yield the parameters of a ``ros__parameters`` mapping, nested names joined with dots."""
     for key_node, value_node in node.value:
         name = f'{prefix}.{key_node.value}' if prefix else key_node.value
         if isinstance(value_node, yaml.MappingNode):
@@ -270,7 +270,7 @@ def rule_target(rule: str) -> tuple[Optional[str], str]:
 
 
 def rule_section(rule: str) -> Section:
-    """The section a ``-p`` rule adds: its node (``/**`` without one), its name, its value."""
+    """Return the section a ``-p`` rule adds: its node (``/**`` without one), name, value."""
     node, name = rule_target(rule)
     text = rule.split(':=', 1)[1] if ':=' in rule else ''
     where = f"'-p {rule}'"
@@ -283,7 +283,7 @@ def rule_section(rule: str) -> Section:
 
 
 def argument_sections(arguments: Optional[Sequence[str]]) -> list[Section]:
-    """The sections of every parameter file and ``-p`` rule of ``arguments``, in their order."""
+    """Return the sections of every parameter file and ``-p`` rule of ``arguments``, in order."""
     sections = []
     for flag, value in ros_parameter_arguments(arguments):
         sections.extend(read_sections(value) if flag == '--params-file' else

@@ -31,6 +31,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from visual_tracking.bench.report import add_json_option, report
 from visual_tracking.core.camera import GroundPlaneCamera
 from visual_tracking.core.settings import refused_settings, settings_from
 from visual_tracking.core.supervisor import refused_supervisor_settings, supervisor_settings
@@ -194,12 +195,16 @@ def wall_time_case(case: Case, output: Path) -> Figures | None:
     return transient_figures(table[:, 0], table[:, 3:5], table[:, 1:3], table[-1, 0])
 
 
+def summary(figures: Sequence[Figures]) -> dict[str, dict[str, float]]:
+    """Return the mean and the worst of each figure over the runs ``figures``."""
+    columns = {name: [getattr(item, name) for item in figures] for name in FIGURE_NAMES}
+    return {name: {'mean': float(np.mean(values)), 'worst': float(max(values))}
+            for name, values in columns.items()}
+
+
 def _row(label: str, figures: Sequence[Figures]) -> str:
     """Mean (and worst) of each figure over ``figures``."""
-    cells = []
-    for name in FIGURE_NAMES:
-        values = [getattr(item, name) for item in figures]
-        cells.append(f'{np.mean(values):8.2f} ({max(values):7.2f})')
+    cells = [f'{item["mean"]:8.2f} ({item["worst"]:7.2f})' for item in summary(figures).values()]
     return f'{label:<40}' + ''.join(f'{cell:>20}' for cell in cells)
 
 
@@ -217,25 +222,30 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--repeats', type=int, default=1, help='vt-demo runs per case')
     parser.add_argument('--output', default='camera_rate_bench',
                         help='folder for the vt-demo runs (rig file, logs, samples)')
+    add_json_option(parser)
     args = parser.parse_args(argv)
     print('px, true image point against the reference at t = 0.1 k s; mean (worst) over '
           'the runs')
     print(_header(f'simulated clock, {args.seeds} seeds'))
+    results: dict[str, Any] = {'seeds': args.seeds, 'simulated': {}}
     for case in CASES:
         figures = [simulated_figures(run_case(case, seed)) for seed in range(args.seeds)]
+        results['simulated'][case.name] = summary(figures)
         print(_row(case.label, figures), flush=True)
-    if not args.wall_time:
-        return 0
-    print(_header(f'real nodes, wall time, {args.repeats} runs'))
     failed = False
-    for case in CASES:
-        figures = [wall_time_case(case, Path(args.output) / f'run{repeat}')
-                   for repeat in range(args.repeats)]
-        done = [item for item in figures if item is not None]
-        if len(done) < len(figures):
-            failed = True
-            print(f'{case.label:<40}  vt-demo failed: see {args.output}/run*/{case.name}/',
-                  flush=True)
-        if done:
-            print(_row(case.label, done), flush=True)
-    return 1 if failed else 0
+    if args.wall_time:
+        print(_header(f'real nodes, wall time, {args.repeats} runs'))
+        results['wall_time'] = {}
+        for case in CASES:
+            figures = [wall_time_case(case, Path(args.output) / f'run{repeat}')
+                       for repeat in range(args.repeats)]
+            done = [item for item in figures if item is not None]
+            if len(done) < len(figures):
+                failed = True
+                print(f'{case.label:<40}  vt-demo failed: see {args.output}/run*/{case.name}/',
+                      flush=True)
+            if done:
+                results['wall_time'][case.name] = summary(done)
+                print(_row(case.label, done), flush=True)
+    written = report('vt-bench-camera-rate', results, args.json)
+    return 1 if failed else written

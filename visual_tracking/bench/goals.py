@@ -29,15 +29,15 @@ from visual_tracking.core.goal_planner import (floor_state, FloorState, GoalPlan
                                                GoalRefused, PlannerConfig, PoseTarget,
                                                straight_line_time)
 from visual_tracking.core.limits import CommandLimits
+from visual_tracking.parameter_files import file_parameters
 from visual_tracking.paths import config_file
-from visual_tracking.scenario import load_yaml
 
 IMAGE_SIZE = (640, 480)
 
 
 def rig_camera() -> GroundPlaneCamera:
-    """Return the camera of config/sim_rig.yaml (the soccer rig's too)."""
-    values = load_yaml(config_file('sim_rig.yaml'))['/**']['ros__parameters']['homography']
+    """Return the camera trajectory_node believes on config/sim_rig.yaml (the soccer rig's too)."""
+    values = file_parameters([config_file('sim_rig.yaml')], '/trajectory_node')['homography']
     return GroundPlaneCamera(np.reshape(values, (3, 3)))
 
 

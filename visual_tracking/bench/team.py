@@ -41,7 +41,7 @@ import tempfile
 import time
 from typing import Sequence
 
-from visual_tracking.bench.report import run_renamed
+from visual_tracking.bench.report import add_json_option, report, run_renamed
 from visual_tracking.core.controller import ControllerConfig
 from visual_tracking.demo.processes import (node_command, robot_prefixes, start_nodes,
                                             stop_nodes)
@@ -323,6 +323,7 @@ def _arguments(argv: Sequence[str] | None) -> argparse.Namespace:
                         help='ROS_DOMAIN_ID (default: from the process id, 100..199)')
     parser.add_argument('--output', default=None,
                         help='folder for parameter files and logs (default: a temporary one)')
+    add_json_option(parser)
     return parser.parse_args(argv)
 
 
@@ -350,7 +351,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f'vt-bench-team: incomplete runs for {failed} robots (exit codes: '
               + '; '.join(f'{run["codes"]}' for count in failed for run in runs[count])
               + '); --output DIR keeps the logs', file=sys.stderr)
-    return 1 if failed else 0
+    figures = {str(count): {'one_process_rss_mib': together['VmRSS'] / 1024,
+                            'one_process_peak_mib': together['VmHWM'] / 1024,
+                            'per_added_robot_mib': costs.get(count),
+                            'processes_rss_mib': apart['VmRSS'] / 1024,
+                            'processes_pss_mib': apart['Pss'] / 1024,
+                            'complete': count not in failed}
+               for count, (together, apart) in sorted(runs.items())}
+    written = report('vt-bench-team', figures, args.json)
+    return 1 if failed else written
 
 
 def old_name_main(argv: Sequence[str] | None = None) -> int:
