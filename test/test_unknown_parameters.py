@@ -13,7 +13,8 @@ import pytest
 from visual_tracking.nodes.unknown_parameters import (check_node_parameters,
                                                       find_overridden_rules,
                                                       find_unknown_parameters,
-                                                      find_unmatched_sections)
+                                                      find_unmatched_sections,
+                                                      ROS_OWN_PARAMETERS)
 from visual_tracking.parameter_files import (parse_ros_arguments, read_params_file,
                                              section_matches)
 
@@ -290,12 +291,14 @@ def test_the_section_rules_agree_with_rclpy(tmp_path, ros_session):
                                    for index, section in enumerate(sections)))
     for namespace in ('', '/r1', '/r1/a'):
         node = Node('controller_node', namespace=namespace, context=ros_session.context,
-                    cli_args=['--ros-args', '--params-file', path])
+                    cli_args=['--ros-args', '--params-file', path],
+                    automatically_declare_parameters_from_overrides=True)
         try:
             name = node.get_fully_qualified_name()
             expected = {f'p{index}' for index, section in enumerate(sections)
                         if section_matches(section, name)}
-            assert set(node._parameter_overrides) == expected, name
+            given = set(node.get_parameters_by_prefix('')) - ROS_OWN_PARAMETERS
+            assert given == expected, name
         finally:
             node.destroy_node()
 
