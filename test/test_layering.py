@@ -23,7 +23,8 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[1] / 'visual_tracking'
 
 #: The layer of each first name under ``visual_tracking`` (a subpackage or a module).
-LAYER_OF = {'core': 'core', 'file_schema': 'files', 'paths': 'files', 'vision': 'vision',
+LAYER_OF = {'core': 'core', 'file_schema': 'files', 'parameter_files': 'files', 'paths': 'files',
+            'vision': 'vision',
             'sim': 'sim', 'nodes': 'nodes', 'tools': 'tools', 'demo': 'demo',
             'bench': 'bench'}
 #: The layers each layer may import besides itself (ARCHITECTURE.md's table).

@@ -7,7 +7,6 @@ import subprocess
 import sys
 import threading
 import time
-from types import SimpleNamespace
 
 import pytest
 
@@ -15,8 +14,9 @@ from visual_tracking.nodes.unknown_parameters import (check_node_parameters,
                                                       find_overridden_rules,
                                                       find_unknown_parameters,
                                                       find_unmatched_sections,
-                                                      parse_ros_arguments, read_params_file,
-                                                      section_matches)
+                                                      ROS_OWN_PARAMETERS)
+from visual_tracking.parameter_files import (parse_ros_arguments, read_params_file,
+                                             section_matches)
 
 CONTROLLER = ['sample_time', 'horizon', 'measurement_variance', 'max_linear_velocity',
               'use_sim_time', 'cmd_vel_stamped']
@@ -253,8 +253,7 @@ class _FakeLogger:
 class _FakeNode:
     """The few Node methods check_node_parameters uses, to test it without DDS."""
 
-    def __init__(self, overrides, declared):
-        self._parameter_overrides = {name: SimpleNamespace(value=1.0) for name in overrides}
+    def __init__(self, declared):
         self._declared = dict.fromkeys(declared)
         self.logger = _FakeLogger()
 
@@ -271,13 +270,13 @@ class _FakeNode:
 def test_check_node_parameters_raises_on_errors_and_logs_shared_ones(tmp_path):
     own = write(tmp_path, 'controller_node:\n  ros__parameters:\n    sample_tme: 0.1\n', 'a.yaml')
     shared = write(tmp_path, '/**:\n  ros__parameters:\n    camera_rate: 20.0\n', 'b.yaml')
-    node = _FakeNode(['sample_tme', 'camera_rate'], CONTROLLER)
+    node = _FakeNode(CONTROLLER)
     with pytest.raises(ValueError, match=r'(?s)cannot start.*sample_tme: unknown.*sample_time'):
         check_node_parameters(node, ['x', '--ros-args', '--params-file', shared],
                               cli_args=['--ros-args', '--params-file', own])
     assert len(node.logger.warnings) == 1
     assert 'camera_rate' in node.logger.warnings[0]
-    quiet = _FakeNode(['camera_rate'], CONTROLLER)
+    quiet = _FakeNode(CONTROLLER)
     check_node_parameters(quiet, ['--ros-args', '--params-file', shared])
     assert len(quiet.logger.warnings) == 1
 
@@ -292,12 +291,14 @@ def test_the_section_rules_agree_with_rclpy(tmp_path, ros_session):
                                    for index, section in enumerate(sections)))
     for namespace in ('', '/r1', '/r1/a'):
         node = Node('controller_node', namespace=namespace, context=ros_session.context,
-                    cli_args=['--ros-args', '--params-file', path])
+                    cli_args=['--ros-args', '--params-file', path],
+                    automatically_declare_parameters_from_overrides=True)
         try:
             name = node.get_fully_qualified_name()
             expected = {f'p{index}' for index, section in enumerate(sections)
                         if section_matches(section, name)}
-            assert set(node._parameter_overrides) == expected, name
+            given = set(node.get_parameters_by_prefix('')) - ROS_OWN_PARAMETERS
+            assert given == expected, name
         finally:
             node.destroy_node()
 

@@ -57,6 +57,7 @@ from visual_tracking.core.goal_planner import (floor_state, FloorState, GoalPlan
 from visual_tracking.core.hermite import knot_times
 from visual_tracking.core.keep_clear import plan_clear_of, Track
 from visual_tracking.core.limits import CommandLimits
+from visual_tracking.core.settings import settings_from
 from visual_tracking.file_schema import load_trajectory, ScenarioError
 from visual_tracking.nodes.health import HealthyNode
 from visual_tracking.nodes.messages import (path_message, quaternion_yaw,
@@ -64,8 +65,7 @@ from visual_tracking.nodes.messages import (path_message, quaternion_yaw,
                                             seconds_to_stamp, stamp_to_seconds,
                                             UNKNOWN_VARIANCE)
 from visual_tracking.nodes.parameters import (check_homography, declare, homography_spec,
-                                              ParameterRefusal, ParameterSpec, settings_from,
-                                              settings_specs)
+                                              ParameterRefusal, ParameterSpec, settings_specs)
 from visual_tracking.nodes.runner import spin_node
 from visual_tracking.paths import config_file
 

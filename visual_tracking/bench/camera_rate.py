@@ -31,14 +31,15 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from visual_tracking.core.controller import ControllerConfig
-from visual_tracking.core.limits import CommandLimits
-from visual_tracking.core.rejoin import RejoinConfig
-from visual_tracking.core.settings import with_settings
-from visual_tracking.core.supervisor import SafetyConfig
+from visual_tracking.bench.report import add_json_option, report
+from visual_tracking.core.camera import GroundPlaneCamera
+from visual_tracking.core.settings import refused_settings, settings_from
+from visual_tracking.core.supervisor import refused_supervisor_settings, supervisor_settings
+from visual_tracking.parameter_files import file_parameters
 from visual_tracking.paths import config_file
 from visual_tracking.sim.live import Faults, LiveRun, run_live
 from visual_tracking.sim.scenario import load_scenario
+from visual_tracking.sim.simulated_rig import CameraSettings
 import yaml
 
 #: Figures are read at t = k GRID (s) of the reference: the paper's Ts.
@@ -53,7 +54,6 @@ START_TIME = 1.0
 PAPER_RIG, CAMERA_RATE_RIG = 'sim_rig.yaml', 'sim_rig_30fps.yaml'
 #: controller_node's timing parameters: a case takes them from its timing rig.
 TIMING = ('sample_time', 'control_trigger')
-REJOIN_PREFIX = 'rejoin.'
 #: The camera of the simulated runs, unless a test injects faults.
 FAULT_FREE = Faults()
 #: Simulated seconds between vt-demo starting the reference and its t = 0 (case_rig).
@@ -118,16 +118,15 @@ def transient_figures(times: np.ndarray, truth: np.ndarray, reference: np.ndarra
                    float(error[instants >= duration / 2.0 - 1e-9].mean()))
 
 
-def rig_section(name: str, node: str) -> dict[str, Any]:
-    """Return the parameters in ``node``'s own section of the shipped rig file ``name``."""
-    document = yaml.safe_load(config_file(name).read_text(encoding='utf-8'))
-    return dict(document[node]['ros__parameters'])
+def rig_parameters(name: str, node: str) -> dict[str, Any]:
+    """Return what the shipped rig file ``name`` gives the node ``node`` (/**: included)."""
+    return file_parameters([config_file(name)], f'/{node}')
 
 
 def controller_parameters(case: Case) -> dict[str, Any]:
     """Return controller_node's parameters in ``case``: its tuning rig's, its timing rig's Ts."""
-    values = rig_section(case.tuning, 'controller_node')
-    timing = rig_section(case.timing, 'controller_node')
+    values = rig_parameters(case.tuning, 'controller_node')
+    timing = rig_parameters(case.timing, 'controller_node')
     values.update({name: timing.get(name, 'timer') for name in TIMING})
     return values
 
@@ -150,21 +149,26 @@ def run_case(case: Case, seed: int, faults: Faults = FAULT_FREE) -> LiveRun:
     """
     Run ``case`` on the paper scenario with run_live, on the camera rate rig's camera.
 
-    The controller's tuning, limits, safety and rejoin settings are the case's
-    controller_node parameters (the shipped rigs give them all in that section).
+    The controller believes the case's homography, and its tuning, limits, safety and rejoin
+    settings are the case's controller_node parameters, checked and mapped to the
+    supervisor's settings as the node maps them; the camera's rate and latency are the
+    rig's sim_robot_node's. Raises ``ValueError`` naming a value the nodes would refuse.
     """
     values = controller_parameters(case)
-    camera = rig_section(CAMERA_RATE_RIG, 'sim_robot_node')
-    rejoin = {name[len(REJOIN_PREFIX):]: value for name, value in values.items()
-              if name.startswith(REJOIN_PREFIX)}
+    camera_values = rig_parameters(CAMERA_RATE_RIG, 'sim_robot_node')
+    refused = (refused_supervisor_settings(values)
+               + refused_settings(CameraSettings(), camera_values))
+    if refused:
+        raise ValueError(f'{case.label}: {"; ".join(refused)}')
+    controller, limits, safety, rejoin = supervisor_settings(values)
+    camera = settings_from(CameraSettings(), camera_values)
     experiment = dataclasses.replace(
         load_scenario(config_file('paper_scenario.yaml')).experiment,
-        controller=with_settings(ControllerConfig(), values),
-        rejoin=with_settings(RejoinConfig(), rejoin))
+        controller_camera=GroundPlaneCamera(np.reshape(values['homography'], (3, 3))),
+        controller=controller, rejoin=rejoin)
     return run_live(experiment, np.random.default_rng(seed), faults,
-                    frame_rate=camera['camera_rate'], latency=camera['camera_latency'],
-                    start_time=START_TIME, limits=with_settings(CommandLimits(), values),
-                    safety=with_settings(SafetyConfig(), values),
+                    frame_rate=camera.camera_rate, latency=camera.camera_latency,
+                    start_time=START_TIME, limits=limits, safety=safety,
                     trigger=values['control_trigger'])
 
 
@@ -191,12 +195,16 @@ def wall_time_case(case: Case, output: Path) -> Figures | None:
     return transient_figures(table[:, 0], table[:, 3:5], table[:, 1:3], table[-1, 0])
 
 
+def summary(figures: Sequence[Figures]) -> dict[str, dict[str, float]]:
+    """Return the mean and the worst of each figure over the runs ``figures``."""
+    columns = {name: [getattr(item, name) for item in figures] for name in FIGURE_NAMES}
+    return {name: {'mean': float(np.mean(values)), 'worst': float(max(values))}
+            for name, values in columns.items()}
+
+
 def _row(label: str, figures: Sequence[Figures]) -> str:
     """Mean (and worst) of each figure over ``figures``."""
-    cells = []
-    for name in FIGURE_NAMES:
-        values = [getattr(item, name) for item in figures]
-        cells.append(f'{np.mean(values):8.2f} ({max(values):7.2f})')
+    cells = [f'{item["mean"]:8.2f} ({item["worst"]:7.2f})' for item in summary(figures).values()]
     return f'{label:<40}' + ''.join(f'{cell:>20}' for cell in cells)
 
 
@@ -214,25 +222,30 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--repeats', type=int, default=1, help='vt-demo runs per case')
     parser.add_argument('--output', default='camera_rate_bench',
                         help='folder for the vt-demo runs (rig file, logs, samples)')
+    add_json_option(parser)
     args = parser.parse_args(argv)
     print('px, true image point against the reference at t = 0.1 k s; mean (worst) over '
           'the runs')
     print(_header(f'simulated clock, {args.seeds} seeds'))
+    results: dict[str, Any] = {'seeds': args.seeds, 'simulated': {}}
     for case in CASES:
         figures = [simulated_figures(run_case(case, seed)) for seed in range(args.seeds)]
+        results['simulated'][case.name] = summary(figures)
         print(_row(case.label, figures), flush=True)
-    if not args.wall_time:
-        return 0
-    print(_header(f'real nodes, wall time, {args.repeats} runs'))
     failed = False
-    for case in CASES:
-        figures = [wall_time_case(case, Path(args.output) / f'run{repeat}')
-                   for repeat in range(args.repeats)]
-        done = [item for item in figures if item is not None]
-        if len(done) < len(figures):
-            failed = True
-            print(f'{case.label:<40}  vt-demo failed: see {args.output}/run*/{case.name}/',
-                  flush=True)
-        if done:
-            print(_row(case.label, done), flush=True)
-    return 1 if failed else 0
+    if args.wall_time:
+        print(_header(f'real nodes, wall time, {args.repeats} runs'))
+        results['wall_time'] = {}
+        for case in CASES:
+            figures = [wall_time_case(case, Path(args.output) / f'run{repeat}')
+                       for repeat in range(args.repeats)]
+            done = [item for item in figures if item is not None]
+            if len(done) < len(figures):
+                failed = True
+                print(f'{case.label:<40}  vt-demo failed: see {args.output}/run*/{case.name}/',
+                      flush=True)
+            if done:
+                results['wall_time'][case.name] = summary(done)
+                print(_row(case.label, done), flush=True)
+    written = report('vt-bench-camera-rate', results, args.json)
+    return 1 if failed else written
