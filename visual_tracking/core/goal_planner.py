@@ -319,16 +319,50 @@ class GoalPlanner:
 
         None too if none is faster than ``within`` s (another variant's plan).
         """
-        limits, fraction = self.limits, self.config.limit_fraction
         positions = np.vstack([start.position] + [t.position for t in targets])
         chords = np.linalg.norm(np.diff(positions, axis=0), axis=1)
+        shapes = np.asarray(_REST_SHAPES)
+        if start.at_rest:
+            total, shape = self._scaled(start, targets, positions, chords, shapes)
+            if not total <= min(within, self.config.longest_plan):
+                return None
+            used, points, durations = self._usage(start, targets, positions, chords,
+                                                  np.array([total]), np.array([shape]))
+            if used[0] <= self.config.limit_fraction:
+                return total, float(used[0]), points[0], durations[0]
+            # Only the start's residual velocity (below FloorState.at_rest's threshold) does
+            # not scale: search as for a moving start.
+        return self._searched(start, targets, positions, chords, shapes, within)
+
+    def _scaled(self, start: FloorState, targets: tuple[PoseTarget, ...], positions: np.ndarray,
+                chords: np.ndarray, shapes: np.ndarray) -> tuple[float, float]:
+        """
+        The shortest feasible ``T`` (inf: none) from rest in closed form, and its shape.
+
+        From rest every end velocity is the plan's mean speed (or zero) and every end
+        acceleration scales as ``1 / T^2``, so the control points do not depend on ``T``:
+        stretching the plan by ``s`` divides speed and turn rates by ``s`` and accelerations
+        by ``s^2``. One evaluation per shape, at ``T = 1``, gives each shape's shortest ``T``.
+        """
+        fraction = self.config.limit_fraction
+        rates, accelerations = self._demands(start, targets, positions, chords,
+                                             np.ones(len(shapes)), shapes)[:2]
+        with np.errstate(invalid='ignore'):
+            totals = np.maximum(rates / fraction, np.sqrt(accelerations / fraction))
+        best = int(np.argmin(totals))
+        # A hair longer than the limit: the fraction then holds after rounding.
+        return float(totals[best]) * (1.0 + 1e-9), float(shapes[best])
+
+    def _searched(self, start: FloorState, targets: tuple[PoseTarget, ...],
+                  positions: np.ndarray, chords: np.ndarray, shapes: np.ndarray, within: float):
+        """:meth:`_fastest` by a search over ``T``: a moving start fixes velocity and acceleration."""
+        limits, fraction = self.limits, self.config.limit_fraction
         shortest = 0.5 * straight_line_time(float(np.linalg.norm(positions[-1] - positions[0])),
                                             fraction * limits.max_linear_velocity,
                                             fraction * limits.max_linear_acceleration)
         count = int(math.ceil(math.log(self.config.longest_plan / shortest)
                               / math.log(_COARSE_RATIO))) + 1
         totals = shortest * _COARSE_RATIO ** np.arange(max(count, 1))
-        shapes = np.asarray(_REST_SHAPES)
         # From the shortest up, a few durations at a time: most goals are feasible within
         # the first few, and the first feasible duration of any shape brackets the optimum
         # (a shape first feasible later cannot bisect below the one before it).
@@ -367,6 +401,21 @@ class GoalPlanner:
         Returns it with the candidates' control points ``(n, legs, b + 1, 2)`` and leg
         durations ``(n, legs)``.
         """
+        rates, accelerations, points, durations = self._demands(start, targets, positions,
+                                                                chords, totals, shapes)
+        return np.maximum(rates, accelerations), points, durations
+
+    def _demands(self, start: FloorState, targets: tuple[PoseTarget, ...],
+                 positions: np.ndarray, chords: np.ndarray, totals: np.ndarray,
+                 shapes: np.ndarray):
+        """
+        Largest fractions of the rate limits and of the acceleration limits per candidate.
+
+        The rates (speed, turn rate, turn between samples) scale as ``1 / T`` under a time
+        scaling of a fixed geometry, the accelerations (tangential, angular) as ``1 / T^2``.
+        Both are inf for a candidate out of view or with a non-finite figure. Returns them
+        with the control points ``(n, legs, b + 1, 2)`` and leg durations ``(n, legs)``.
+        """
         order = self.config.leg_order
         totals = np.asarray(totals, dtype=float)
         durations = totals[:, None] * (chords / chords.sum())[None, :]
@@ -375,6 +424,10 @@ class GoalPlanner:
         points = curve_points(
             (positions[:-1], velocities[:, :-1], accelerations[:, :-1]),
             (positions[1:], velocities[:, 1:], accelerations[:, 1:]), durations, order)
+        # At a rest end all of r'' is tangential acceleration, and it is largest there: the
+        # samples (midpoints, where r' != 0) start just after it.
+        rest_ends = accelerations[:, [0, -1]] if start.at_rest else accelerations[:, -1:]
+        rest_acceleration = np.linalg.norm(rest_ends, axis=-1).max(axis=1)
         span = durations[..., None, None]
         first, second, third = (self._operators[k] @ points / span ** k for k in (1, 2, 3))
         speed_squared = np.sum(first ** 2, axis=-1)
@@ -396,16 +449,19 @@ class GoalPlanner:
                  + np.cumsum(durations, axis=1)[..., None] - durations[..., None])
         turned = turn / np.diff(times.reshape(len(totals), -1), axis=1)
         limits = self.limits
-        usage = np.maximum(np.stack([
+        rates = np.maximum(np.maximum(
             speed / limits.max_linear_velocity,
+            np.abs(turn_rate) / limits.max_angular_velocity).max(axis=(1, 2)),
+            turned.max(axis=1) / limits.max_angular_velocity)
+        accelerations = np.maximum(np.maximum(
             np.abs(tangential) / limits.max_linear_acceleration,
-            np.abs(turn_rate) / limits.max_angular_velocity,
-            np.abs(turn_acceleration) / limits.max_angular_acceleration,
-        ]).max(axis=0).max(axis=(1, 2)), turned.max(axis=1) / limits.max_angular_velocity)
+            np.abs(turn_acceleration) / limits.max_angular_acceleration).max(axis=(1, 2)),
+            rest_acceleration / limits.max_linear_acceleration)
         floor = self._operators[0] @ points
         visible = self.in_view(floor).all(axis=(1, 2))
-        usage = np.where(visible & np.isfinite(usage), usage, np.inf)
-        return usage, points, durations
+        valid = visible & np.isfinite(rates) & np.isfinite(accelerations)
+        return (np.where(valid, rates, np.inf), np.where(valid, accelerations, np.inf),
+                points, durations)
 
     def _motion_at_points(self, start: FloorState, targets: tuple[PoseTarget, ...],
                           positions: np.ndarray, chords: np.ndarray, durations: np.ndarray,
