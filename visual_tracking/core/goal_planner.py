@@ -58,11 +58,17 @@ from visual_tracking.core.rejoin import curve_points
 from visual_tracking.core.settings import setting
 
 #: Rest-end shapes searched: |p_2 - p_0| as a fraction of the leg's chord.
-_REST_SHAPES = (0.08, 0.16, 0.26, 0.4, 0.6)
+_REST_FRACTIONS = (0.08, 0.16, 0.26, 0.4, 0.6)
+#: From rest, each pair of them for the start and the goal end (a closed form each).
+_REST_SHAPES = tuple((first, last) for first in _REST_FRACTIONS for last in _REST_FRACTIONS)
 #: Coarse search over the total duration: this ratio between candidates, then bisection.
 _COARSE_RATIO = 1.25
 _COARSE_CHUNK = 4
 _BISECTIONS = 5
+#: The chosen plan is checked on a grid this many times denser than the search's.
+_VERIFY = 16
+#: Stretches in time tried at most per plan (from rest the second one confirms the first).
+_STRETCHES = 6
 #: Waypoints closer than this (m) to the point before them are dropped (a leg needs length).
 _SAME_POINT = 1e-3
 #: A target this far (rad) off the starting direction needs a loop.
@@ -203,12 +209,26 @@ class GoalPlanner:
         self.image_size = (int(image_size[0]), int(image_size[1]))
         self.limits = limits
         self.config = config
+        self._grids: dict[int, tuple[np.ndarray, list[np.ndarray]]] = {}
+        # d^2 r / dlambda^2 and d^3 r / dlambda^3 at lambda = 0 and 1: at a rest end.
         order = config.leg_order
-        # Midpoints of `samples` intervals: never exactly at a rest end, where r' = 0.
-        self._lam = (np.arange(config.check_samples) + 0.5) / config.check_samples
-        # d^k r / dlambda^k at the samples, as one matrix per k acting on the control points.
-        self._operators = [bernstein_basis(order - k, self._lam)
-                           @ derivative_control_points(np.eye(order + 1), k) for k in range(4)]
+        self._end_operators = [derivative_control_points(np.eye(order + 1), k)[[0, -1]]
+                               for k in (2, 3)]
+
+    def _grid(self, samples: int) -> tuple[np.ndarray, list[np.ndarray]]:
+        """
+        Midpoints of ``samples`` intervals per leg and ``d^k r / dlambda^k`` there (k < 4).
+
+        Each derivative is one matrix acting on the control points, made once per density:
+        never exactly at a rest end, where ``r' = 0``.
+        """
+        if samples not in self._grids:
+            order = self.config.leg_order
+            lam = (np.arange(samples) + 0.5) / samples
+            self._grids[samples] = (lam, [bernstein_basis(order - k, lam)
+                                          @ derivative_control_points(np.eye(order + 1), k)
+                                          for k in range(4)])
+        return self._grids[samples]
 
     def in_view(self, floor_points: np.ndarray) -> np.ndarray:
         """Whether floor points (m, ``(..., 2)``) are seen ``view_margin`` px inside the image."""
@@ -317,45 +337,76 @@ class GoalPlanner:
         """
         (T, usage, points, durations) of the fastest feasible plan for ``targets``, or None.
 
-        None too if none is faster than ``within`` s (another variant's plan).
+        None too if none is faster than ``within`` s (another variant's plan). Stretching
+        (:meth:`_stretched`) finds it; the slower search over ``T`` is left for a moving
+        start whose stretches do not settle on a plan while no other variant has one.
         """
         positions = np.vstack([start.position] + [t.position for t in targets])
         chords = np.linalg.norm(np.diff(positions, axis=0), axis=1)
-        shapes = np.asarray(_REST_SHAPES)
-        if start.at_rest:
-            total, shape = self._scaled(start, targets, positions, chords, shapes)
-            if not total <= min(within, self.config.longest_plan):
+        found = self._stretched(start, targets, positions, chords, within)
+        if found is not None or math.isfinite(within):
+            return found
+        return self._searched(start, targets, positions, chords, np.asarray(_REST_FRACTIONS),
+                              within)
+
+    def _stretched(self, start: FloorState, targets: tuple[PoseTarget, ...],
+                   positions: np.ndarray, chords: np.ndarray, within: float):
+        """
+        :meth:`_fastest` by stretching each shape's plan until it just keeps the limits.
+
+        From rest every end velocity scales as ``1 / T`` and every end acceleration as
+        ``1 / T^2``, so the control points do not depend on ``T``: stretching the plan by
+        ``s`` divides speed and turn rates by ``s`` and accelerations by ``s^2``. One
+        evaluation (at any ``T``) gives the shortest feasible ``T`` in closed form; a second
+        confirms it. A moving start's fixed velocity and acceleration do not scale: the same
+        stretch, repeated, converges to the shortest ``T`` in a few steps. The plan chosen
+        is checked again on a grid :data:`_VERIFY` times as dense, and stretched by what
+        that finds.
+        """
+        fraction, longest = self.config.limit_fraction, min(within, self.config.longest_plan)
+        shapes = np.asarray(_REST_SHAPES if start.at_rest else _REST_FRACTIONS)
+        shares = chords / chords.sum()
+        totals = np.full(len(shapes), straight_line_time(
+            float(chords.sum()), fraction * self.limits.max_linear_velocity,
+            fraction * self.limits.max_linear_acceleration))
+        feasible = np.full(len(shapes), np.inf)
+        for _ in range(_STRETCHES):
+            stretch = self._stretch(start, targets, positions, chords,
+                                    totals[:, None] * shares, shapes)
+            feasible = np.where(stretch <= 1.0, np.minimum(feasible, totals), feasible)
+            finite = np.isfinite(stretch)
+            if np.all(~finite | ((stretch <= 1.0) & (stretch > 1.0 - 1e-6))):
+                break
+            # A hair longer than the limit: the fraction then holds after rounding.
+            totals = np.where(finite, totals * stretch * (1.0 + 1e-9), totals)
+        best = int(np.argmin(feasible))
+        total, shape = float(feasible[best]), shapes[best:best + 1]
+        samples = _VERIFY * self.config.check_samples
+        for _ in range(2):
+            if not total <= longest:
                 return None
-            used, points, durations = self._usage(start, targets, positions, chords,
-                                                  np.array([total]), np.array([shape]))
-            if used[0] <= self.config.limit_fraction:
-                return total, float(used[0]), points[0], durations[0]
-            # Only the start's residual velocity (below FloorState.at_rest's threshold) does
-            # not scale: search as for a moving start.
-        return self._searched(start, targets, positions, chords, shapes, within)
+            rates, accelerations, points, durations = self._demands(
+                start, targets, positions, chords, total * shares[None, :], shape, samples)
+            used = float(max(rates[0], accelerations[0]))
+            if used <= fraction:
+                return total, used, points[0], durations[0]
+            total *= max(rates[0] / fraction, math.sqrt(accelerations[0] / fraction)) * (
+                1.0 + 1e-9)
+        return None
 
-    def _scaled(self, start: FloorState, targets: tuple[PoseTarget, ...], positions: np.ndarray,
-                chords: np.ndarray, shapes: np.ndarray) -> tuple[float, float]:
-        """
-        The shortest feasible ``T`` (inf: none) from rest in closed form, and its shape.
-
-        From rest every end velocity is the plan's mean speed (or zero) and every end
-        acceleration scales as ``1 / T^2``, so the control points do not depend on ``T``:
-        stretching the plan by ``s`` divides speed and turn rates by ``s`` and accelerations
-        by ``s^2``. One evaluation per shape, at ``T = 1``, gives each shape's shortest ``T``.
-        """
+    def _stretch(self, start: FloorState, targets: tuple[PoseTarget, ...],
+                 positions: np.ndarray, chords: np.ndarray, durations: np.ndarray,
+                 shapes: np.ndarray, samples: Optional[int] = None) -> np.ndarray:
+        """By how much each candidate must be stretched in time to keep within the limits."""
         fraction = self.config.limit_fraction
-        rates, accelerations = self._demands(start, targets, positions, chords,
-                                             np.ones(len(shapes)), shapes)[:2]
+        rates, accelerations = self._demands(start, targets, positions, chords, durations,
+                                             shapes, samples)[:2]
         with np.errstate(invalid='ignore'):
-            totals = np.maximum(rates / fraction, np.sqrt(accelerations / fraction))
-        best = int(np.argmin(totals))
-        # A hair longer than the limit: the fraction then holds after rounding.
-        return float(totals[best]) * (1.0 + 1e-9), float(shapes[best])
+            return np.maximum(rates / fraction, np.sqrt(accelerations / fraction))
 
     def _searched(self, start: FloorState, targets: tuple[PoseTarget, ...],
                   positions: np.ndarray, chords: np.ndarray, shapes: np.ndarray, within: float):
-        """:meth:`_fastest` by a search over ``T``: a moving start fixes velocity and acceleration."""
+        """:meth:`_fastest` by a search over ``T``, for a plan stretching does not settle."""
         limits, fraction = self.limits, self.config.limit_fraction
         shortest = 0.5 * straight_line_time(float(np.linalg.norm(positions[-1] - positions[0])),
                                             fraction * limits.max_linear_velocity,
@@ -401,13 +452,14 @@ class GoalPlanner:
         Returns it with the candidates' control points ``(n, legs, b + 1, 2)`` and leg
         durations ``(n, legs)``.
         """
+        durations = np.asarray(totals, dtype=float)[:, None] * (chords / chords.sum())[None, :]
         rates, accelerations, points, durations = self._demands(start, targets, positions,
-                                                                chords, totals, shapes)
+                                                                chords, durations, shapes)
         return np.maximum(rates, accelerations), points, durations
 
     def _demands(self, start: FloorState, targets: tuple[PoseTarget, ...],
-                 positions: np.ndarray, chords: np.ndarray, totals: np.ndarray,
-                 shapes: np.ndarray):
+                 positions: np.ndarray, chords: np.ndarray, durations: np.ndarray,
+                 shapes: np.ndarray, samples: Optional[int] = None):
         """
         Largest fractions of the rate limits and of the acceleration limits per candidate.
 
@@ -417,19 +469,27 @@ class GoalPlanner:
         with the control points ``(n, legs, b + 1, 2)`` and leg durations ``(n, legs)``.
         """
         order = self.config.leg_order
-        totals = np.asarray(totals, dtype=float)
-        durations = totals[:, None] * (chords / chords.sum())[None, :]
+        durations = np.asarray(durations, dtype=float)
         velocities, accelerations = self._motion_at_points(start, targets, positions, chords,
                                                            durations, shapes)
         points = curve_points(
             (positions[:-1], velocities[:, :-1], accelerations[:, :-1]),
             (positions[1:], velocities[:, 1:], accelerations[:, 1:]), durations, order)
-        # At a rest end all of r'' is tangential acceleration, and it is largest there: the
-        # samples (midpoints, where r' != 0) start just after it.
-        rest_ends = accelerations[:, [0, -1]] if start.at_rest else accelerations[:, -1:]
-        rest_acceleration = np.linalg.norm(rest_ends, axis=-1).max(axis=1)
         span = durations[..., None, None]
-        first, second, third = (self._operators[k] @ points / span ** k for k in (1, 2, 3))
+        # At a rest end (r' = 0, no sample there) the acceleration is all tangential and the
+        # turn rate tends to (r'' x r''') / (2 |r''|^2): both can peak there.
+        ends = [(0, 0), (-1, 1)] if start.at_rest else [(-1, 1)]
+        legs, sides = (list(index) for index in zip(*ends))
+        end_acceleration, end_jerk = (
+            (self._end_operators[index] @ points / span ** k)[:, legs, sides]
+            for index, k in ((0, 2), (1, 3)))
+        with np.errstate(all='ignore'):
+            rest_turn_rate = np.abs(end_acceleration[..., 0] * end_jerk[..., 1]
+                                    - end_acceleration[..., 1] * end_jerk[..., 0]) / (
+                2.0 * np.sum(end_acceleration ** 2, axis=-1))
+        rest_acceleration = np.linalg.norm(end_acceleration, axis=-1)
+        lam, operators = self._grid(samples or self.config.check_samples)
+        first, second, third = (operators[k] @ points / span ** k for k in (1, 2, 3))
         speed_squared = np.sum(first ** 2, axis=-1)
         speed = np.sqrt(speed_squared)
         cross = first[..., 0] * second[..., 1] - first[..., 1] * second[..., 0]
@@ -441,23 +501,24 @@ class GoalPlanner:
             tangential = dot / speed
         # Between two samples the heading turns by at most what the turn rate allows: a cusp
         # (the curve stopping and reversing) passes between samples unseen by omega itself.
-        direction = first.reshape(len(totals), -1, 2)
+        direction = first.reshape(len(durations), -1, 2)
         later, earlier = direction[:, 1:], direction[:, :-1]
         turn = np.abs(np.arctan2(earlier[..., 0] * later[..., 1] - earlier[..., 1] * later[..., 0],
                                  np.sum(earlier * later, axis=-1)))
-        times = (durations[..., None] * self._lam[None, None, :]
+        times = (durations[..., None] * lam[None, None, :]
                  + np.cumsum(durations, axis=1)[..., None] - durations[..., None])
-        turned = turn / np.diff(times.reshape(len(totals), -1), axis=1)
+        turned = turn / np.diff(times.reshape(len(durations), -1), axis=1)
         limits = self.limits
         rates = np.maximum(np.maximum(
             speed / limits.max_linear_velocity,
             np.abs(turn_rate) / limits.max_angular_velocity).max(axis=(1, 2)),
-            turned.max(axis=1) / limits.max_angular_velocity)
+            np.maximum(turned.max(axis=1), rest_turn_rate.max(axis=1))
+            / limits.max_angular_velocity)
         accelerations = np.maximum(np.maximum(
             np.abs(tangential) / limits.max_linear_acceleration,
             np.abs(turn_acceleration) / limits.max_angular_acceleration).max(axis=(1, 2)),
-            rest_acceleration / limits.max_linear_acceleration)
-        floor = self._operators[0] @ points
+            rest_acceleration.max(axis=1) / limits.max_linear_acceleration)
+        floor = operators[0] @ points
         visible = self.in_view(floor).all(axis=(1, 2))
         valid = visible & np.isfinite(rates) & np.isfinite(accelerations)
         return (np.where(valid, rates, np.inf), np.where(valid, accelerations, np.inf),
@@ -480,10 +541,11 @@ class GoalPlanner:
         velocities = np.zeros((candidates, count, 2))
         accelerations = np.zeros((candidates, count, 2))
         velocities[:, 0] = start.velocity
-        rest_gain = shapes * order * (order - 1)
+        start_gain, end_gain = np.reshape(shapes, (len(shapes), -1))[:, [0, -1]].T * (
+            order * (order - 1))
         if start.at_rest:
             ahead = np.array([math.cos(start.heading), math.sin(start.heading)])
-            accelerations[:, 0] = (rest_gain * chords[0] / durations[:, 0] ** 2)[:, None] * ahead
+            accelerations[:, 0] = (start_gain * chords[0] / durations[:, 0] ** 2)[:, None] * ahead
         else:
             accelerations[:, 0] = start.acceleration
         for index in range(1, count - 1):
@@ -497,7 +559,7 @@ class GoalPlanner:
         goal = targets[-1]
         arrival = (np.array([math.cos(goal.heading), math.sin(goal.heading)])
                    if goal.heading is not None else _unit(positions[-1] - positions[-2]))
-        accelerations[:, -1] = -(rest_gain * chords[-1] / durations[:, -1] ** 2)[:, None] * arrival
+        accelerations[:, -1] = -(end_gain * chords[-1] / durations[:, -1] ** 2)[:, None] * arrival
         for index in range(1, count - 1):
             around = durations[:, index - 1] + durations[:, index]
             accelerations[:, index] = (velocities[:, index + 1] - velocities[:, index - 1]) / (
