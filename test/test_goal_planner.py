@@ -105,6 +105,24 @@ def test_a_straight_goal_takes_at_most_one_and_a_half_times_the_optimal_bound(pl
     assert_within_limits(plan.floor_spline, camera)
 
 
+@pytest.mark.parametrize('goal', [(0.6, 0.2), (0.3, 0.25), (1.0, 0.2)])
+def test_a_plan_from_rest_is_as_short_as_its_shape_allows(planner, goal):
+    # A straight drive is bound by the speed limit: any shorter timing of the same curve
+    # would exceed it, so the shortest uses the speed limit in full (no search slack).
+    plan = planner.plan(FloorState((0.0, 0.2), heading=0.0), [PoseTarget(goal, 0.0)])
+    speed = kinematics(plan.floor_spline)['speed'].max()
+    assert speed == pytest.approx(FRACTION * LIMITS.max_linear_velocity, rel=1e-4)
+
+
+@pytest.mark.parametrize('start, goal', [(((0.17, 0.49), 2.1), ((0.0, 0.9), 1.6)),
+                                         (((0.9, 0.45), -1.5), ((-0.75, 0.5), 1.6))])
+def test_a_plan_keeps_the_acceleration_limit_at_its_rest_ends(planner, camera, start, goal):
+    # Leaving or reaching rest, all of the acceleration is tangential and it is largest at
+    # the very end, where the planner's samples (midpoints, where r' != 0) do not reach.
+    plan = planner.plan(FloorState(start[0], heading=start[1]), [PoseTarget(*goal)])
+    assert_within_limits(plan.floor_spline, camera)
+
+
 def test_a_goal_from_rest_leaves_along_the_heading_and_arrives_at_rest_facing_the_goal_yaw(
         planner, camera):
     start = FloorState((0.1, 0.3), heading=0.4)
