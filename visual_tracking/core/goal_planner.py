@@ -67,7 +67,7 @@ _COARSE_CHUNK = 4
 _BISECTIONS = 5
 #: The chosen plan is checked on a grid this many times denser than the search's.
 _VERIFY = 16
-#: Stretches in time tried at most per plan (from rest the second one confirms the first).
+#: Stretches in time tried at most per plan from a moving start (from rest one is exact).
 _STRETCHES = 6
 #: Waypoints closer than this (m) to the point before them are dropped (a leg needs length).
 _SAME_POINT = 1e-3
@@ -344,7 +344,8 @@ class GoalPlanner:
         positions = np.vstack([start.position] + [t.position for t in targets])
         chords = np.linalg.norm(np.diff(positions, axis=0), axis=1)
         found = self._stretched(start, targets, positions, chords, within)
-        if found is not None or math.isfinite(within):
+        # From rest the stretch is exact: a plan it cannot time, no duration makes feasible.
+        if found is not None or start.at_rest or math.isfinite(within):
             return found
         return self._searched(start, targets, positions, chords, np.asarray(_REST_FRACTIONS),
                               within)
@@ -357,11 +358,10 @@ class GoalPlanner:
         From rest every end velocity scales as ``1 / T`` and every end acceleration as
         ``1 / T^2``, so the control points do not depend on ``T``: stretching the plan by
         ``s`` divides speed and turn rates by ``s`` and accelerations by ``s^2``. One
-        evaluation (at any ``T``) gives the shortest feasible ``T`` in closed form; a second
-        confirms it. A moving start's fixed velocity and acceleration do not scale: the same
-        stretch, repeated, converges to the shortest ``T`` in a few steps. The plan chosen
-        is checked again on a grid :data:`_VERIFY` times as dense, and stretched by what
-        that finds.
+        evaluation (at any ``T``) gives the shortest feasible ``T`` in closed form. A moving
+        start's fixed velocity and acceleration do not scale: the same stretch, repeated,
+        converges to the shortest ``T`` in a few steps. The plan chosen is checked again on
+        a grid :data:`_VERIFY` times as dense, and stretched by what that finds.
         """
         fraction, longest = self.config.limit_fraction, min(within, self.config.longest_plan)
         shapes = np.asarray(_REST_SHAPES if start.at_rest else _REST_FRACTIONS)
@@ -379,6 +379,9 @@ class GoalPlanner:
                 break
             # A hair longer than the limit: the fraction then holds after rounding.
             totals = np.where(finite, totals * stretch * (1.0 + 1e-9), totals)
+            if start.at_rest:  # exact: the check on the dense grid below confirms it
+                feasible = np.where(finite, totals, np.inf)
+                break
         best = int(np.argmin(feasible))
         total, shape = float(feasible[best]), shapes[best:best + 1]
         samples = _VERIFY * self.config.check_samples

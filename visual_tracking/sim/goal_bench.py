@@ -64,6 +64,7 @@ def bench(requests: int, seed: int) -> dict:
         state = FloorState(start.position, heading=start.heading)
         path = [PoseTarget(random_pose(rng, planner).position) for _ in range(4)]
         path.append(random_pose(rng, planner))
+        goal = random_pose(rng, planner)
         try:
             began = time.perf_counter()
             first = planner.plan(state, path)
@@ -72,7 +73,11 @@ def bench(requests: int, seed: int) -> dict:
             began = time.perf_counter()
             planner.plan(moving, path[2:])
             while_moving.append(time.perf_counter() - began)
-            goal = random_pose(rng, planner)
+        except GoalRefused:
+            refused += 1
+        # The single goal is timed whatever became of the path: a refused path must not
+        # choose which goals the ratio is taken over.
+        try:
             single = planner.plan(state, [goal])
         except GoalRefused:
             refused += 1
@@ -107,7 +112,7 @@ def main(argv: Optional[Sequence[str]] = None) -> None:
     rest, moving = (figures['plan_5_waypoints_from_rest_ms'],
                     figures['plan_5_waypoints_while_moving_ms'])
     ratio = figures['time_to_goal_over_straight_line_bound']
-    print(f'{figures["requests"]} requests ({figures["refused"]} refused), limit_fraction '
+    print(f'{figures["requests"]} requests ({figures["refused"]} plans refused), limit_fraction '
           f'{figures["limit_fraction"]}')
     if rest is not None:
         print(f'planning 5 waypoints from rest:   median {rest["median"]:.1f} ms, '
