@@ -17,8 +17,8 @@ the plan's mean speed, and the acceleration the change of velocity across the tw
 around it. At rest ends the
 curve leaves along the start heading and arrives along the goal heading (the goal's heading
 is the direction of approach): ``p_2 - p_0`` (or ``p_{b-2} - p_b``) lies along it, at a
-fraction ``c`` of the leg's chord, a shape choice searched over. The spline is designed on
-the floor (m) and seen in the image through eq 61
+fraction of the leg's chord, searched over for each end. The spline is designed on the
+floor (m) and seen in the image through eq 61
 (:class:`~visual_tracking.core.bezier.ProjectedReference`).
 
 **Turning round.** A target behind the robot (more than 90 degrees off the direction it
@@ -32,10 +32,16 @@ command limits (0.5 by default: on a camera 0.2 s late the feedback needs the re
 ``|r'|``, turn rate ``omega = r' x r'' / |r'|^2`` (eq 47), tangential acceleration
 ``r' . r'' / |r'|`` and angular acceleration ``domega/dt``, evaluated analytically on the
 floor at ``check_samples`` instants per leg, and the turn between neighbouring instants
-(a cusp, where the curve stops and reverses, hides between samples from omega itself).
-:mod:`visual_tracking.core.rejoin` checks its transitions on the floor the same way, by
-differences. A geometric search over ``T`` from half the straight-line bound, a few
-durations at a time, finds the first feasible one per shape; bisection narrows it.
+(a cusp, where the curve stops and reverses, hides between samples from omega itself),
+and at a rest end, where ``r' = 0``, the acceleration ``|r''|`` and the limit of the turn
+rate, ``r'' x r''' / (2 |r''|^2)``. :mod:`visual_tracking.core.rejoin` checks its
+transitions on the floor the same way, by differences. From rest the control points do not
+depend on ``T`` (every end velocity is a multiple of ``1 / T``, every end acceleration of
+``1 / T^2``), so a plan stretched in time by ``s`` has its speed and turn rates divided by
+``s`` and its accelerations by ``s^2``: one evaluation gives each shape's shortest ``T`` in
+closed form. A moving start's velocity and acceleration are fixed, and the same stretch,
+repeated, converges in a few steps (a search over ``T`` is the fallback). The plan chosen is
+checked again on a grid 16 times as dense and stretched by what that finds.
 
 **View.** Every sampled point must be inside the image by ``view_margin`` px; a goal or a
 waypoint outside it is refused before any search.
