@@ -65,7 +65,7 @@ controller_node:
     coast_samples: 5
     max_linear_velocity: 0.5              # m/s
     max_angular_velocity: 4.0             # rad/s
-    max_linear_acceleration: 3.0          # m/s^2: a watchdog stop takes one sample from 0.3 m/s, two from 0.5
+    max_linear_acceleration: 3.0          # m/s^2: a stop from 0.5 m/s takes two 0.1 s samples
     max_angular_acceleration: 40.0        # rad/s^2
     # Recovery (issue: recovery): a start, resume or drift farther than rejoin.distance px
     # from the reference plans a Bezier transition back onto it; pause instead stops the

@@ -14,14 +14,15 @@ import dataclasses
 import numpy as np
 import pytest
 
+from visual_tracking.core.control_trigger import CONTROL_TRIGGERS, WATCHDOG_SAMPLES
 from visual_tracking.core.controller import ControllerConfig
+from visual_tracking.core.limits import CommandLimits
 from visual_tracking.core.settings import with_settings
-from visual_tracking.core.supervisor import CommandLimits, SafetyConfig, State
-from visual_tracking.core.timing import CONTROL_TRIGGERS, WATCHDOG_SAMPLES
+from visual_tracking.core.supervisor import SafetyConfig, State
 from visual_tracking.demo import camera_rate_bench as bench
 from visual_tracking.paths import config_file
 from visual_tracking.sim import live
-from visual_tracking.sim.live import Faults
+from visual_tracking.sim.rig import FrameFaults
 from visual_tracking.sim.scenario import load_scenario
 
 TIMER, CAMERA_RATE, _ = bench.CASES
@@ -79,7 +80,7 @@ def test_in_timer_mode_the_ticks_keep_the_sample_time(timer_run):
 
 def test_the_watchdog_steps_through_a_blackout_and_stops_the_robot(camera):
     frame_rate, latency = camera
-    run = bench.run_case(CAMERA_RATE, 0, Faults(loss_start=LOSS_START, loss_duration=1.0))
+    run = bench.run_case(CAMERA_RATE, 0, FrameFaults(loss_start=LOSS_START, loss_duration=1.0))
     sample_time = bench.controller_parameters(CAMERA_RATE)['sample_time']
     times, arrivals = np.array(run.time), np.array(run.arrivals)
     during = LOSS_START + 0.5
@@ -118,7 +119,7 @@ def test_the_30fps_tuning_starts_no_worse_than_the_timer_and_tracks_to_1px(
 
 @pytest.mark.ros
 def test_the_trigger_rules_are_controller_nodes():
-    """The node and the simulated loop use the one definition in core/timing.py."""
+    """The node and the simulated loop use the one definition in core/control_trigger.py."""
     from visual_tracking.nodes import controller_node
     assert live.CONTROL_TRIGGERS is controller_node.CONTROL_TRIGGERS is CONTROL_TRIGGERS
     assert live.WATCHDOG_SAMPLES == controller_node.WATCHDOG_SAMPLES == WATCHDOG_SAMPLES

@@ -23,10 +23,12 @@ from unittest import mock
 import numpy as np
 import pytest
 
-from visual_tracking.core.supervisor import CommandLimits, SafetyConfig, TrackingSupervisor
+from visual_tracking.core.limits import CommandLimits
+from visual_tracking.core.supervisor import SafetyConfig, TrackingSupervisor
 from visual_tracking.paths import config_file
 from visual_tracking.sim import live
-from visual_tracking.sim.live import Faults, run_live
+from visual_tracking.sim.live import run_live
+from visual_tracking.sim.rig import FrameFaults
 from visual_tracking.sim.scenario import load_scenario
 
 #: Relative float tolerance of the limit checks.
@@ -42,20 +44,20 @@ STOP_LIMITS = CommandLimits(max_linear_velocity=0.5, max_angular_velocity=4.0,
 SAFETY = SafetyConfig()
 
 CASES = {
-    'fault_free': (Faults(), DEFAULT_LIMITS),
-    'drop_30': (Faults(drop_probability=0.3), DEFAULT_LIMITS),
-    'drop_10': (Faults(drop_probability=0.1), DEFAULT_LIMITS),
-    'outliers_5_percent_50px': (Faults(outlier_probability=0.05, outlier_size=50.0),
+    'fault_free': (FrameFaults(), DEFAULT_LIMITS),
+    'drop_30': (FrameFaults(drop_probability=0.3), DEFAULT_LIMITS),
+    'drop_10': (FrameFaults(drop_probability=0.1), DEFAULT_LIMITS),
+    'outliers_5_percent_50px': (FrameFaults(outlier_probability=0.05, outlier_size=50.0),
                                 DEFAULT_LIMITS),
-    'loss_1s': (Faults(loss_start=LOSS_START, loss_duration=1.0), STOP_LIMITS),
-    'loss_1s_default_limits': (Faults(loss_start=LOSS_START, loss_duration=1.0),
+    'loss_1s': (FrameFaults(loss_start=LOSS_START, loss_duration=1.0), STOP_LIMITS),
+    'loss_1s_default_limits': (FrameFaults(loss_start=LOSS_START, loss_duration=1.0),
                                DEFAULT_LIMITS),
-    'latency_jitter_1_frame': (Faults(latency_jitter=1.0 / 30.0), DEFAULT_LIMITS),
-    'nan_poses': (Faults(nan_probability=0.05), DEFAULT_LIMITS),
-    'reordered_and_duplicated': (Faults(reorder_probability=0.1, duplicate_probability=0.1),
+    'latency_jitter_1_frame': (FrameFaults(latency_jitter=1.0 / 30.0), DEFAULT_LIMITS),
+    'nan_poses': (FrameFaults(nan_probability=0.05), DEFAULT_LIMITS),
+    'reordered_and_duplicated': (FrameFaults(reorder_probability=0.1, duplicate_probability=0.1),
                                  DEFAULT_LIMITS),
-    'facing_away': (Faults(), DEFAULT_LIMITS),
-    'stale_resent': (Faults(), STOP_LIMITS),
+    'facing_away': (FrameFaults(), DEFAULT_LIMITS),
+    'stale_resent': (FrameFaults(), STOP_LIMITS),
 }
 
 #: Clock time (s) from which the camera driver re-sends old frames only (stale case).
@@ -227,8 +229,8 @@ def test_stale_frames_resent_with_old_stamps_stop_the_robot(runs, experiment):
 @pytest.mark.parametrize('seed', [0, 1, 2])
 def test_tracking_sae_under_10_percent_drop_within_1_5_times_fault_free(experiment, seed):
     """10 % of the frames dropped: SAE within 1.5x of the same seed without drops."""
-    clean = _run(experiment, Faults(), DEFAULT_LIMITS, seed=seed)
-    dropped = _run(experiment, Faults(drop_probability=0.1), DEFAULT_LIMITS, seed=seed)
+    clean = _run(experiment, FrameFaults(), DEFAULT_LIMITS, seed=seed)
+    dropped = _run(experiment, FrameFaults(drop_probability=0.1), DEFAULT_LIMITS, seed=seed)
     assert_safe(dropped, DEFAULT_LIMITS, experiment.controller.sample_time)
     ratio = dropped.tracking_sae() / clean.tracking_sae()
     assert ratio <= 1.5, ratio

@@ -15,7 +15,8 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 import numpy as np
 import pytest
-from visual_tracking.core.supervisor import CommandLimits, SafetyConfig, TrackingSupervisor
+from visual_tracking.core.limits import CommandLimits
+from visual_tracking.core.supervisor import SafetyConfig, TrackingSupervisor
 from visual_tracking.paths import config_file
 from visual_tracking.scenario import ScenarioError
 from visual_tracking.sim.scenario import load_scenario, parse_scenario

@@ -1,7 +1,7 @@
 """
 The launch files name only what exists: executables, parameter files, packages, namespaces.
 
-``launch`` and ``launch_ros`` have no Jazzy wheels (GUIDE.md), so the files are read with
+``launch`` and ``launch_ros`` have no Jazzy wheels on PyPI, so the files are read with
 :mod:`ast`, not imported: every ``Node(...)`` call's package, executable, name and namespace,
 every ``DeclareLaunchArgument`` and ``LaunchConfiguration``, and the config and launch file
 names they join into paths. These are checked against setup.py's console scripts, config/
@@ -454,7 +454,7 @@ def load_launch_file(path: Path):
 @pytest.mark.ros
 @pytest.mark.parametrize('path', LAUNCH_FILES, ids=lambda path: path.name)
 def test_a_launch_file_generates_a_description_with_its_arguments(path):
-    pytest.importorskip('launch_ros', reason='launch_ros has no Jazzy wheel (GUIDE.md)')
+    pytest.importorskip('launch_ros', reason='launch_ros has no Jazzy wheel on PyPI')
     from ament_index_python.packages import get_package_share_directory, PackageNotFoundError
     from launch import LaunchDescription
     try:
@@ -470,7 +470,7 @@ def test_a_launch_file_generates_a_description_with_its_arguments(path):
 
 @pytest.mark.ros
 def test_the_robots_argument_is_split_into_ros_names():
-    pytest.importorskip('launch_ros', reason='launch_ros has no Jazzy wheel (GUIDE.md)')
+    pytest.importorskip('launch_ros', reason='launch_ros has no Jazzy wheel on PyPI')
     robot_names = load_launch_file(LAUNCH / 'sim_rig.launch.py').robot_names
     assert robot_names(' r1, r2,,r3 ') == ['r1', 'r2', 'r3']
     assert robot_names('') == []

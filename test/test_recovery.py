@@ -22,7 +22,8 @@ from visual_tracking.core.rejoin import (end_points, ImageState, plan_transition
                                          TransitionReference)
 from visual_tracking.core.robot import integrate_unicycle
 from visual_tracking.paths import config_file
-from visual_tracking.sim.live import Faults, run_live
+from visual_tracking.sim.live import run_live
+from visual_tracking.sim.rig import FrameFaults
 from visual_tracking.sim.scenario import load_scenario
 from visual_tracking.sim.simulator import simulate, true_image_point
 
@@ -95,7 +96,7 @@ def test_the_discrete_simulator_rejoins_from_a_far_turned_start(paper):
 @pytest.mark.parametrize('blackout', [1.5, 3.0, 5.0])
 def test_after_a_blackout_the_robot_stops_then_rejoins(paper, blackout):
     loss = 8.0  # clock s; the reference starts at 1 s
-    faults = Faults(loss_start=loss, loss_duration=blackout)
+    faults = FrameFaults(loss_start=loss, loss_duration=blackout)
     results = {}
     for policy in ('pause', 'transition'):
         experiment = dataclasses.replace(paper, rejoin=RejoinConfig(policy=policy))

@@ -4,6 +4,8 @@ Bernstein-Bezier curves and splines as reference trajectories (paper, section 4)
 A segment ``j`` is a BB curve of order ``b`` over normalised time ``lambda = t / Lambda_j``
 (eq 41). Positions are in the units of the control points: px for curves designed in the
 image, m for curves designed on the floor; time is in s.
+The :class:`Reference` interface of every reference trajectory is here too, with
+:class:`ShiftedReference` (any reference read ahead in time).
 """
 
 from __future__ import annotations
@@ -324,3 +326,16 @@ class ProjectedReference:
     def evaluate(self, time: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Image position (px), velocity (px/s) and acceleration (px/s^2) at ``time``."""
         return map_derivatives(self.homography, *self.floor_spline.evaluate(time))
+
+
+class ShiftedReference:
+    """``reference`` read ``offset`` s ahead: ``evaluate(t) = reference.evaluate(t + offset)``."""
+
+    def __init__(self, reference: Reference, offset: float) -> None:
+        self.reference = reference
+        self.offset = offset
+        self.duration = reference.duration - offset
+
+    def evaluate(self, time: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Position, velocity and acceleration at ``time + offset`` of the reference."""
+        return self.reference.evaluate(np.asarray(time, dtype=float) + self.offset)

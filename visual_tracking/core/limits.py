@@ -13,9 +13,10 @@ class CommandLimits:
     """
     Limits on ``|v|`` (m/s), ``|omega|`` (rad/s) and their rates (m/s^2, rad/s^2).
 
-    ``math.inf`` means unlimited. The defaults suit a small robot-soccer robot; their
-    accelerations stop it from 0.3 m/s and 4 rad/s within one 0.1 s sample (from the 0.5 m/s
-    speed limit, within two), so a watchdog stop is complete soon after the timeout.
+    ``math.inf`` means unlimited. The defaults suit a small robot-soccer robot; at a 0.1 s
+    sample their accelerations take 0.3 m/s and 4 rad/s off per sample, so a stop from the
+    0.5 m/s speed limit takes two samples (0.5, 0.2, 0) and one from the 4 rad/s turn limit
+    takes one: a watchdog stop is complete soon after the timeout.
     """
 
     max_linear_velocity: float = setting(0.5, 'limit on |v|', 'm/s', 1e-6, 100.0)

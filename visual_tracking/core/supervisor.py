@@ -59,7 +59,7 @@ from typing import Optional
 
 import numpy as np
 
-from visual_tracking.core.bezier import Reference
+from visual_tracking.core.bezier import Reference, ShiftedReference
 from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
 from visual_tracking.core.controller import (ControllerConfig, ControlStep, NonFiniteCommand,
                                              VisualServoController)
@@ -199,19 +199,6 @@ class Counters:
 MAX_PIXEL_COORDINATE = 1e6
 #: Clock readings beyond this (s, about 3 million years) are treated as a broken clock.
 MAX_CLOCK_SECONDS = 1e14
-
-
-class ShiftedReference:
-    """``reference`` read ``offset`` s ahead: ``evaluate(t) = reference.evaluate(t + offset)``."""
-
-    def __init__(self, reference: Reference, offset: float) -> None:
-        self.reference = reference
-        self.offset = offset
-        self.duration = reference.duration - offset
-
-    def evaluate(self, time: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Position, velocity and acceleration at ``time + offset`` of the reference."""
-        return self.reference.evaluate(np.asarray(time, dtype=float) + self.offset)
 
 
 class TrackingSupervisor:

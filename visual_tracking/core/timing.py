@@ -14,13 +14,6 @@ import math
 from statistics import median
 from typing import Optional
 
-#: When controller_node steps (its ``control_trigger``): every sample, or on each frame.
-CONTROL_TRIGGERS = ('timer', 'measurement')
-#: Stepping on each frame, the watchdog steps on the prediction after this many sample times
-#: without a frame (then coasting and the safety stops take over).
-WATCHDOG_SAMPLES = 1.5
-
-
 class FrameTiming:
     """Median frame interval (s) and image age at command (s) over the last ``window``."""
 

@@ -37,7 +37,8 @@ from visual_tracking.core.rejoin import RejoinConfig
 from visual_tracking.core.settings import with_settings
 from visual_tracking.core.supervisor import SafetyConfig
 from visual_tracking.paths import config_file
-from visual_tracking.sim.live import Faults, LiveRun, run_live
+from visual_tracking.sim.live import LiveRun, run_live
+from visual_tracking.sim.rig import FrameFaults
 from visual_tracking.sim.scenario import load_scenario
 import yaml
 
@@ -55,7 +56,7 @@ PAPER_RIG, CAMERA_RATE_RIG = 'sim_rig.yaml', 'sim_rig_30fps.yaml'
 TIMING = ('sample_time', 'control_trigger')
 REJOIN_PREFIX = 'rejoin.'
 #: The camera of the simulated runs, unless a test injects faults.
-FAULT_FREE = Faults()
+FAULT_FREE = FrameFaults()
 #: Simulated seconds between vt-demo starting the reference and its t = 0 (case_rig).
 WALL_START_DELAY = 5.0
 
@@ -146,7 +147,7 @@ def case_rig(case: Case) -> dict:
     return document
 
 
-def run_case(case: Case, seed: int, faults: Faults = FAULT_FREE) -> LiveRun:
+def run_case(case: Case, seed: int, faults: FrameFaults = FAULT_FREE) -> LiveRun:
     """
     Run ``case`` on the paper scenario with run_live, on the camera rate rig's camera.
 

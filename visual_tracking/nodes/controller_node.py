@@ -42,12 +42,13 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from visual_tracking.core.camera import GroundPlaneCamera
+from visual_tracking.core.control_trigger import CONTROL_TRIGGERS, WATCHDOG_SAMPLES
 from visual_tracking.core.controller import ControllerConfig, ControlStep
+from visual_tracking.core.limits import CommandLimits
 from visual_tracking.core.mpc import ErrorMPC
 from visual_tracking.core.rejoin import RejoinConfig
-from visual_tracking.core.supervisor import (CommandLimits, Output, SafetyConfig, State,
-                                             TrackingSupervisor)
-from visual_tracking.core.timing import CONTROL_TRIGGERS, FrameTiming, WATCHDOG_SAMPLES
+from visual_tracking.core.supervisor import Output, SafetyConfig, State, TrackingSupervisor
+from visual_tracking.core.timing import FrameTiming
 from visual_tracking.nodes.health import HealthyNode
 from visual_tracking.nodes.messages import (BASE_FRAME, heading_from_pose, namespaced_frame,
                                             odometry_message, path_message,

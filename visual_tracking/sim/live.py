@@ -27,15 +27,13 @@ from typing import Callable
 
 import numpy as np
 
-from visual_tracking.core.supervisor import (CommandLimits, Output, SafetyConfig,
-                                             TrackingSupervisor)
-from visual_tracking.core.timing import CONTROL_TRIGGERS, WATCHDOG_SAMPLES
+from visual_tracking.core.control_trigger import CONTROL_TRIGGERS, WATCHDOG_SAMPLES
+from visual_tracking.core.limits import CommandLimits
+from visual_tracking.core.supervisor import Output, SafetyConfig, TrackingSupervisor
 from visual_tracking.sim.rig import (CameraSettings, FrameFaults, RobotSetup, SAME_INSTANT,
                                      SimulatedRig, UNLIMITED_DRIVE)
 from visual_tracking.sim.simulator import Experiment, true_image_point
 
-#: The faults of :func:`run_live` are the rig's; this name stays for its many callers.
-Faults = FrameFaults
 #: run_live's default: every frame arrives, on time and exact but for the noise.
 NO_FAULTS = FrameFaults()
 

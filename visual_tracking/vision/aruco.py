@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 
 from visual_tracking.vision.hsv import Frame
-from visual_tracking.vision.image_check import clip_window, prepare_bgr
+from visual_tracking.vision.image_check import clip_window
 from visual_tracking.vision.result import Detection, FULL_FRAME, not_found, WINDOW
 
 #: Tag corners in tag coordinates (x right, y down), in cv2.aruco's corner order.
@@ -49,13 +49,6 @@ class ArucoMarkerDetector:
         parameters.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
         self._detector = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(code),
                                                  parameters)
-
-    def detect_all(self, image: np.ndarray) -> tuple:
-        """All tags in a BGR image: ``(ids (N,), corners (N, 4, 2) px)``; empty on bad input."""
-        bgr, _ = prepare_bgr(image, self.image_size)
-        if bgr is None:
-            return np.zeros(0, int), np.zeros((0, 4, 2))
-        return self._find(bgr)
 
     def _find(self, bgr: np.ndarray) -> tuple:
         corners, ids, _ = self._detector.detectMarkers(cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY))

@@ -14,7 +14,7 @@ frame costs 3.5 ms here, one robot's tracking window about 0.07 ms.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Hashable, Mapping, Sequence
+from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -63,18 +63,6 @@ class HsvRange:
             raise ValueError(f'sat_min ({self.sat_min}) must not exceed sat_max ({self.sat_max})')
         if self.val_min > self.val_max:
             raise ValueError(f'val_min ({self.val_min}) must not exceed val_max ({self.val_max})')
-
-    @classmethod
-    def from_mapping(cls, values: Mapping[str, int]) -> HsvRange:
-        """Build from a mapping with the field names (e.g. a YAML block); unknown keys raise."""
-        unknown = set(values) - set(cls.__dataclass_fields__)
-        if unknown:
-            raise ValueError(f'unknown HSV range keys: {", ".join(sorted(unknown))}')
-        return cls(**values)
-
-    def as_dict(self) -> dict:
-        """Return the thresholds as a plain dict (the YAML form)."""
-        return {name: getattr(self, name) for name in self.__dataclass_fields__}
 
     @property
     def wraps(self) -> bool:

@@ -53,11 +53,6 @@ class MarkerTracker:
         """Tell whether locked: after a detection, until a frame without the marker."""
         return self._last is not None
 
-    @property
-    def last_detection(self) -> Detection | None:
-        """Return the last successful detection while locked, else None."""
-        return self._last
-
     def reset(self) -> None:
         """Drop the lock: the next frame is searched in full."""
         self._last = None
