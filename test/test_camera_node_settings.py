@@ -12,7 +12,7 @@ settings, ``loop``, ``camera_info_url`` and ``distortion_model``.
 import pytest
 from rclpy.parameter import Parameter
 
-from visual_tracking.nodes.camera_node import CAMERA_PARAMETERS, CameraNode
+from visual_tracking.nodes.camera_node import CAMERA_PARAMETERS, CameraNode, pipeline_config
 from visual_tracking.vision.pipeline import MarkerPipeline, PipelineConfig
 
 pytestmark = pytest.mark.ros(domain_id=87)
@@ -158,15 +158,15 @@ def test_distortion_takes_every_length_the_pipeline_takes():
     values = {spec.name: spec.default for spec in CAMERA_PARAMETERS}
     values.update(undistort=True, distortion=[0.1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
                   homography=None)
-    assert list(CameraNode._pipeline_config(values).distortion) == [0.1] + [0.0] * 7
+    assert list(pipeline_config(values).distortion) == [0.1] + [0.0] * 7
     with pytest.raises(ValueError, match='distortion must have'):
-        MarkerPipeline(CameraNode._pipeline_config(dict(values, distortion=[0.0] * 7)))
+        MarkerPipeline(pipeline_config(dict(values, distortion=[0.0] * 7)))
 
 
 def test_the_defaults_give_the_default_pipeline():
     values = {spec.name: spec.default for spec in CAMERA_PARAMETERS}
     values['homography'] = None
-    assert plain(CameraNode._pipeline_config(values)) == plain(PipelineConfig())
+    assert plain(pipeline_config(values)) == plain(PipelineConfig())
 
 
 def test_the_node_declares_the_table(ros_session):

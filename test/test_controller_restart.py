@@ -111,7 +111,7 @@ def test_restarted_controller_rejoins_in_process(ros_session):
     trajectory = session.add(TrajectoryNode(context=context, cli_args=rig_arguments()))
     first = session.add(ControllerNode(context=context, cli_args=rig_arguments()))
     probe = session.add(make_probe(context))
-    reference, start = trajectory.reference, trajectory._start
+    reference, start = trajectory.reference, trajectory.start_time
     session.step_simulation(simulator, start + STOP_AT)
     assert first.supervisor.state == 'tracking'
     session.executor.remove_node(first)

@@ -147,12 +147,12 @@ def test_a_replan_while_moving_hands_over_c2_and_causes_no_transient(rig):
     for old, new in zip(first.evaluate(np.array(spliced.switch)),
                         spliced.after.evaluate(np.array(0.0))):
         np.testing.assert_allclose(new, old, atol=1e-9 * max(1.0, np.abs(old).max()))
-    switch = trajectory._start + spliced.switch
+    switch = trajectory.start_time + spliced.switch
     step_team(session, simulator, switch + 1.0)
     # Swapped in, not restarted: the controller (and its estimate) is the same object.
     assert controller.supervisor.controller is tracker
     truth = np.array(probe.truth_image)
-    start = trajectory._start
+    start = trajectory.start_time
     wanted = spliced.evaluate(truth[:, 0] - start)[0]
     error = np.hypot(*(wanted - truth[:, 1:]).T)
     before = error[(truth[:, 0] >= switch - 1.0) & (truth[:, 0] < switch)]
@@ -221,7 +221,7 @@ def test_a_stop_during_a_goal_brakes_to_rest_and_cancels_it(rig):
     assert 'braking' in future.result().message
     assert probe.status[-1].status == GoalStatus.STATUS_CANCELED
     braking = trajectory.reference
-    step_team(session, simulator, trajectory._start + braking.duration + 1.0)
+    step_team(session, simulator, trajectory.start_time + braking.duration + 1.0)
     truth = np.array(probe.truth)
     recent = truth[truth[:, 0] >= truth[-1, 0] - 0.5]
     assert np.hypot(*np.diff(recent[:, 1:3], axis=0).T).sum() < 0.005  # at rest
@@ -279,7 +279,7 @@ def test_start_at_sets_when_the_next_goal_starts(rig):
     session, simulator, trajectory, _, probe = rig
     publisher = probe.create_publisher(Time, 'start_at', 10)
     publisher.publish(Time(sec=3, nanosec=500_000_000))
-    assert session.spin_until(lambda: trajectory._next_start is not None, timeout=5.0)
+    assert session.spin_until(lambda: trajectory.next_start is not None, timeout=5.0)
     send(session, probe, pose_message(0.5, 0.7, 0.6))
     assert trajectory.goal.switch == pytest.approx(3.5)
-    assert trajectory._start == pytest.approx(3.5)
+    assert trajectory.start_time == pytest.approx(3.5)

@@ -12,6 +12,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -140,6 +141,31 @@ def test_a_callback_error_that_escapes_is_reported_and_spinning_goes_on(monkeypa
 
 
 # --- stopping ------------------------------------------------------------------------------------
+
+@pytest.mark.ros(domain_id=189)
+def test_vt_rigs_executor_lets_a_running_callback_finish_before_it_stops(ros_session):
+    """Drained, the pool has finished every callback it was given: none meets a dead node."""
+    started, finished = threading.Event(), []
+
+    def slow():
+        started.set()
+        # Still running when the stop comes (unless this machine is slower than that).
+        threading.Event().wait(0.2)
+        finished.append(len(finished))
+    node = rclpy.create_node('pooled', context=ros_session.context)
+    timer = node.create_timer(0.01, slow)
+    executor = runner.PooledExecutor(threads=2, context=ros_session.context)
+    try:
+        executor.add_node(node)
+        while not started.is_set():
+            executor.spin_once(timeout_sec=0.1)
+        timer.cancel()
+        executor.drain()
+        assert finished == [0]
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+
 
 class _Ended(Exception):
     """Raised by the stand-in for os._exit."""

@@ -49,7 +49,7 @@ def session_probe(session):
 
 def test_closed_loop_through_vision_tracks_the_reference(rig):
     session, simulator, camera, trajectory, controller, probe = rig
-    reference, start = trajectory.reference, trajectory._start
+    reference, start = trajectory.reference, trajectory.start_time
     session.step_simulation(simulator, start + reference.duration + 1.0)
     truth = np.array(probe.truth)
     during = (truth[:, 0] >= start) & (truth[:, 0] <= start + reference.duration)

@@ -53,8 +53,8 @@ def test_position_fraction_moves_the_point_along_the_rear_to_front_vector(fracti
 
 @pytest.mark.ros
 def test_the_camera_node_passes_position_fraction_to_the_pipeline():
-    from visual_tracking.nodes.camera_node import CAMERA_PARAMETERS, CameraNode
+    from visual_tracking.nodes.camera_node import CAMERA_PARAMETERS, pipeline_config
     values = {spec.name: spec.default for spec in CAMERA_PARAMETERS}
     values.update(marker_type='two_colour', position_fraction=0.8, homography=None)
-    pipeline = MarkerPipeline(CameraNode._pipeline_config(values))
+    pipeline = MarkerPipeline(pipeline_config(values))
     assert pipeline.detector.position_fraction == 0.8

@@ -67,3 +67,24 @@ def test_the_robot_limits_are_the_command_limits_fields():
     document = paper_document()
     document['robot'].update(dict.fromkeys(vars(CommandLimits()), 1.0))
     assert parse_scenario(document).experiment.limits == CommandLimits(1.0, 1.0, 1.0, 1.0)
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('section, key, value', [
+    ('controller', 'horizon', 0),
+    ('controller', 'state_weight', [1.0]),
+    ('controller', 'reference_model', [0.5, math.nan]),
+    ('rejoin', 'policy', 'wait'),
+    ('robot', 'max_linear_velocity', -1.0),
+])
+def test_a_parameter_is_refused_with_the_scenario_keys_words(section, key, value):
+    """One rule, one message: controller_node says what the scenario file says, by name."""
+    from visual_tracking.nodes.controller_node import CONTROLLER_PARAMETERS, REJOIN_PREFIX
+    name = REJOIN_PREFIX + key if section == 'rejoin' else key
+    spec = next(spec for spec in CONTROLLER_PARAMETERS if spec.name == name)
+    document = paper_document()
+    document.setdefault(section, {})[key] = value
+    with pytest.raises(ScenarioError) as refused:
+        parse_scenario(document)
+    in_scenario = str(refused.value).split(f'{section}.{key}: ', 1)[1]
+    assert spec.reason_to_refuse(value) == f'{name} {in_scenario}'

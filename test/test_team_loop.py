@@ -61,7 +61,7 @@ def team(ros_session):
 def test_each_robot_of_the_team_tracks_its_own_reference(team):
     session, simulator, camera, robots, probe = team
     assert camera.robots == list(ROBOTS)
-    starts = {name: trajectory._start for name, (trajectory, _) in robots.items()}
+    starts = {name: trajectory.start_time for name, (trajectory, _) in robots.items()}
     step_team(session, simulator, max(starts.values()) + TRACKED)
     for name, (trajectory, controller) in robots.items():
         truth = np.array(probe.truth[name])
@@ -78,16 +78,23 @@ def test_each_robot_of_the_team_tracks_its_own_reference(team):
         assert len(error) > 0.9 * simulator.parameters['camera_rate'] * TRACKED / 2
         assert error.mean() < 1.5
         assert error.max() < 4.0
-        commands = np.array(probe.commands[name])
+        # Every limit, from rest: |v|, |omega| and their changes per sample.
+        commands = np.array([(0.0, 0.0)] + probe.commands[name])
         assert np.all(np.isfinite(commands))
-        assert np.all(np.abs(commands[:, 0]) <= controller.parameters['max_linear_velocity'])
+        limits = controller.parameters
+        sample_time = limits['sample_time']
+        changes = np.abs(np.diff(commands, axis=0))
+        assert np.abs(commands[:, 0]).max() <= limits['max_linear_velocity'] + 1e-12
+        assert np.abs(commands[:, 1]).max() <= limits['max_angular_velocity'] + 1e-12
+        assert changes[:, 0].max() <= limits['max_linear_acceleration'] * sample_time + 1e-9
+        assert changes[:, 1].max() <= limits['max_angular_acceleration'] * sample_time + 1e-9
 
 
 def test_diagnostics_name_each_part_and_give_the_error_and_the_progress(team, capfd):
     session, simulator, camera, robots, probe = team
     received = []
     probe.create_subscription(DiagnosticArray, '/diagnostics', received.append, 50)
-    starts = {name: trajectory._start for name, (trajectory, _) in robots.items()}
+    starts = {name: trajectory.start_time for name, (trajectory, _) in robots.items()}
     step_team(session, simulator, max(starts.values()) + 3.0)
     latest = {}  # status name -> (the array's stamp, the status), the last one published
     for array in received:

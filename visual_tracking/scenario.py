@@ -20,7 +20,7 @@ from visual_tracking.core.bezier import BezierSpline, ProjectedReference, Refere
 from visual_tracking.core.camera import (GroundPlaneCamera, homography_from_camera,
                                          HomographyError, intrinsic_matrix,
                                          validate_homography)
-from visual_tracking.core.settings import settings_of, with_settings
+from visual_tracking.core.settings import one_of, settings_of, with_settings
 import yaml
 
 Config = TypeVar('Config')
@@ -112,9 +112,9 @@ class Section:
     def choice(self, key: str, options: tuple[str, ...], default: str) -> str:
         """One of ``options``."""
         value = self.raw(key, default)
-        if value not in options:
-            raise ScenarioError(f'{self.key(key)}: must be one of {", ".join(options)}, '
-                                f'got {value!r}')
+        reason = one_of(value, options)
+        if reason is not None:
+            raise ScenarioError(f'{self.key(key)}: {reason}')
         return value
 
 

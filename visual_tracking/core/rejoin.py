@@ -39,7 +39,7 @@ import numpy as np
 from visual_tracking.core.bezier import bernstein_basis, BezierCurve, Reference
 from visual_tracking.core.camera import GroundPlaneCamera
 from visual_tracking.core.limits import CommandLimits
-from visual_tracking.core.settings import setting
+from visual_tracking.core.settings import one_of, setting
 
 #: Policies after a loss of tracking: join the running reference later, or pause its clock.
 REJOIN_POLICIES = ('transition', 'pause')
@@ -76,8 +76,9 @@ class RejoinConfig:
             raise ValueError('rejoin distance and longest_join must be > 0, interval >= 0')
         if not 0.0 < self.limit_fraction <= 1.0:
             raise ValueError(f'limit_fraction must be in (0, 1], got {self.limit_fraction}')
-        if self.policy not in REJOIN_POLICIES:
-            raise ValueError(f'policy must be one of {REJOIN_POLICIES}, got {self.policy!r}')
+        reason = one_of(self.policy, REJOIN_POLICIES)
+        if reason is not None:
+            raise ValueError(f'policy {reason}')
         if int(self.order) != self.order or self.order < 5:
             raise ValueError(f'a transition needs order >= 5 (both ends set), got {self.order}')
 

@@ -13,14 +13,27 @@ from __future__ import annotations
 
 from dataclasses import dataclass, Field, field, fields, replace
 import math
-from typing import Any, Mapping, Optional, TypeVar
+from typing import Any, Mapping, Optional, Sequence, TypeVar
 
 Config = TypeVar('Config')
 
 
+def one_of(value: Any, choices: Sequence[str]) -> Optional[str]:
+    """Say why ``value`` is none of ``choices`` (the empty text shown as ``''``), or None."""
+    if value in choices:
+        return None
+    names = ', '.join(choice if choice else "''" for choice in choices)
+    return f'must be one of {names}, got {value!r}'
+
+
 @dataclass(frozen=True)
 class Setting:
-    """What a field means: description, unit, bounds (every element of a tuple), choices."""
+    """
+    What a field means: description, unit, bounds (every element of a tuple), choices.
+
+    ``any_length``: a tuple of any length is accepted (its user checks it), the default's
+    length is only an example.
+    """
 
     description: str
     unit: str = ''
@@ -28,6 +41,7 @@ class Setting:
     maximum: Optional[float] = None
     choices: Optional[tuple[str, ...]] = None
     read_only: bool = False
+    any_length: bool = False
 
     def text(self) -> str:
         """Return the description with its unit, as shown to users."""
@@ -35,22 +49,24 @@ class Setting:
 
     def reason_to_refuse(self, value: Any, default: Any) -> Optional[str]:
         """
-        Say why ``value`` cannot be this setting, or None.
+        Say why ``value`` cannot be this setting, or None: the one message of each rule.
 
-        The default fixes the type: a bool, an integer, a number, a string, or a tuple of
-        numbers of the default's length. Numbers must be finite and within the bounds.
+        The default fixes the type: a bool, an integer, a number, a string, or a sequence of
+        numbers of the default's length (of any length with ``any_length``). Numbers must be
+        finite and within the bounds.
         """
-        if isinstance(default, tuple):
-            if not isinstance(value, (list, tuple)) or len(value) != len(default):
-                return f'must be a list of {len(default)} numbers, got {value!r}'
+        if isinstance(default, (tuple, list)):
+            if not (isinstance(value, (list, tuple)) or hasattr(value, 'tolist')):
+                return f'must be a list of numbers, got {value!r}'
             numbers = list(value)
+            if not self.any_length and len(numbers) != len(default):
+                return f'must be a list of {len(default)} numbers, got {value!r}'
         elif isinstance(default, bool):
             return None if isinstance(value, bool) else f'must be true or false, got {value!r}'
         elif isinstance(default, str):
-            if not isinstance(value, str) or (self.choices and value not in self.choices):
-                options = ', '.join(self.choices or ())
-                return f'must be one of {options}, got {value!r}'
-            return None
+            if not isinstance(value, str):
+                return f'must be a text, got {value!r}'
+            return None if self.choices is None else one_of(value, self.choices)
         elif isinstance(default, int):
             if isinstance(value, bool) or not isinstance(value, int):
                 return f'must be an integer, got {value!r}'
@@ -71,10 +87,10 @@ class Setting:
 
 def setting(default: Any, description: str, unit: str = '', minimum: Optional[float] = None,
             maximum: Optional[float] = None, choices: Optional[tuple[str, ...]] = None,
-            read_only: bool = False) -> Any:
+            read_only: bool = False, any_length: bool = False) -> Any:
     """Declare a dataclass field with its :class:`Setting` (``read_only``: fixed in a node)."""
     return field(default=default, metadata={'setting': Setting(
-        description, unit, minimum, maximum, choices, read_only)})
+        description, unit, minimum, maximum, choices, read_only, any_length)})
 
 
 def settings_of(config_class: type) -> list[tuple[Field, Setting]]:

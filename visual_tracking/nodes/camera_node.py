@@ -76,9 +76,6 @@ IMAGE_TRANSPORTS = ('raw', 'compressed')
 #: The newest frame only: a frame that waits while another is processed is stale.
 NEWEST_FRAME = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                           reliability=ReliabilityPolicy.BEST_EFFORT)
-#: What a pipeline parameter needs beyond its setting: the pipeline takes any distortion
-#: length cv2 accepts and checks it itself, so the parameter has no fixed length.
-_PIPELINE_RULES = {'distortion': {'length': None}}
 #: The pipeline settings a robot may set for itself as ``N.<name>``: its marker, and what
 #: depends on the marker's size and mounting. The rest describes the camera or the shared
 #: per-frame work (coarse pass, ArUco dictionary) and is one value for all robots.
@@ -89,8 +86,7 @@ ROBOT_SETTINGS = ('marker_type', 'hsv_min', 'hsv_max', 'rear_hsv_min', 'rear_hsv
 #: How often the ``frames`` diagnostics are published (s).
 STATUS_PERIOD = 1.0
 ROBOTS = robots_spec('seen by this camera (each N publishes N/marker_pose)')
-_PIPELINE_SPECS = [replace(spec, **_PIPELINE_RULES.get(spec.name, {}))
-                   for spec in settings_specs(PipelineConfig)]
+_PIPELINE_SPECS = settings_specs(PipelineConfig)
 #: The pipeline's settings under their own names, and what only this node has: the frame
 #: source and transport, the frame ids, the debug image, the floor homography and the team.
 CAMERA_PARAMETERS = [
@@ -99,9 +95,7 @@ CAMERA_PARAMETERS = [
     ParameterSpec('image_transport', 'raw', 'with source topic: raw subscribes image_raw '
                   '(sensor_msgs/Image), compressed subscribes image_raw/compressed '
                   '(sensor_msgs/CompressedImage, jpeg or png)', read_only=True,
-                  check=lambda value: None if value in IMAGE_TRANSPORTS else (
-                      f'image_transport must be one of {", ".join(IMAGE_TRANSPORTS)}, '
-                      f'got {value!r}')),
+                  choices=IMAGE_TRANSPORTS),
     ParameterSpec('capture_rate', 30.0, 'frames per second read from an OpenCV source (a '
                   'video file is paced to it; a camera delivers its own rate: see framerate)',
                   0.1, 1000.0, read_only=True),
@@ -114,9 +108,7 @@ CAMERA_PARAMETERS = [
     ParameterSpec('pixel_format', '', "own capture: what the camera sends, usb_cam's names: "
                   + ', '.join(PIXEL_FORMATS) + " (mjpeg asks for MJPG; CAP_PROP_FOURCC); '': "
                   "the camera's own; frames are BGR whichever", read_only=True,
-                  check=lambda value: None if value in ('', *PIXEL_FORMATS) else (
-                      f'pixel_format must be one of {", ".join(PIXEL_FORMATS)} or empty, got '
-                      f'{value!r}')),
+                  choices=(*PIXEL_FORMATS, '')),
     ParameterSpec('framerate', 0.0, 'own capture: frames per second (Hz) asked of the camera, '
                   "as usb_cam's framerate (CAP_PROP_FPS); 0: the camera's own; a video file "
                   'is paced by capture_rate', 0.0, 1000.0, read_only=True),
@@ -145,6 +137,11 @@ def robot_parameters(names: list[str]) -> list[ParameterSpec]:
     shared = {spec.name: spec for spec in _PIPELINE_SPECS}
     return [replace(shared[setting], name=f'{name}.{setting}', inherits=setting)
             for name in names for setting in ROBOT_SETTINGS]
+
+
+def pipeline_config(values: dict) -> PipelineConfig:
+    """Build the pipeline settings all robots share from camera_node's parameter ``values``."""
+    return replace(settings_from(PipelineConfig(), values), homography=values['homography'])
 
 
 class CameraNode(HealthyNode):
@@ -281,14 +278,9 @@ class CameraNode(HealthyNode):
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
-    @staticmethod
-    def _pipeline_config(values: dict) -> PipelineConfig:
-        """Build the shared pipeline settings from parameter ``values`` (by name)."""
-        return replace(settings_from(PipelineConfig(), values), homography=values['homography'])
-
     def _robot_configs(self, values: dict) -> dict[str, PipelineConfig]:
         """Each robot's pipeline settings: its own ``N.*`` values over the shared ones."""
-        shared = self._pipeline_config(values)
+        shared = pipeline_config(values)
         if self.camera_info is not None:
             shared = replace(shared, camera_matrix=self.camera_info.camera_matrix,
                              distortion=self.camera_info.distortion,

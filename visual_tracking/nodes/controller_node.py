@@ -78,9 +78,7 @@ CONTROLLER_PARAMETERS = [
     *settings_specs(RejoinConfig, REJOIN_PREFIX),
     ParameterSpec('control_trigger', 'timer', 'timer: step every sample_time; measurement: '
                   'step on each marker_pose as it arrives (sample_time = the frame period), '
-                  'with a watchdog timer', read_only=True,
-                  check=lambda value: None if value in CONTROL_TRIGGERS else
-                  f'control_trigger must be one of {", ".join(CONTROL_TRIGGERS)}, got {value!r}'),
+                  'with a watchdog timer', read_only=True, choices=CONTROL_TRIGGERS),
     ParameterSpec('max_heading_variance', 0.1, 'a marker_pose heading is used if its yaw '
                   'variance is at most this (rad^2)', 0.0, 1e9),
     ParameterSpec('cmd_vel_stamped', True, 'publish cmd_vel as geometry_msgs/TwistStamped '

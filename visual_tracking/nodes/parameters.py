@@ -27,7 +27,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
-from visual_tracking.core.settings import Config, settings_of, with_settings
+from visual_tracking.core.settings import Config, Setting, settings_of, with_settings
 
 
 @dataclass(frozen=True)
@@ -36,7 +36,10 @@ class ParameterSpec:
     One parameter: name, default (its type fixes the parameter type), and its rules.
 
     ``minimum``/``maximum`` bound a number, or every element of a number array;
-    ``length`` fixes an array's length; ``check`` returns a reason to refuse a value, or None.
+    ``length`` fixes an array's length; ``choices`` are the texts a string may be; ``check``
+    returns a reason to refuse a value, or None. A parameter made from a core setting
+    (:func:`settings_specs`) carries it as ``setting``: its rules are that setting's, so a
+    parameter and a scenario key are refused for the same rule with the same words.
     A ``required`` parameter is declared without a value (``default`` then only gives its
     type): ``True`` makes the node refuse to start until one is given; a text such as
     ``'when marker_height > 0'`` says when it is needed, which the node checks itself.
@@ -54,6 +57,8 @@ class ParameterSpec:
     check: Optional[Callable[[Any], Optional[str]]] = None
     required: bool | str = False
     inherits: Optional[str] = None
+    choices: Optional[tuple[str, ...]] = None
+    setting: Optional[Setting] = None
 
     def parameter_type(self) -> Parameter.Type:
         """Return the ROS parameter type, which ``default`` fixes ([]: a string array)."""
@@ -115,29 +120,26 @@ class ParameterSpec:
         descriptor.additional_constraints = '; '.join(constraints)
         return descriptor
 
+    def rules(self) -> Setting:
+        """Return the setting whose rules a value must obey: the carried one, or its own."""
+        return self.setting or Setting(self.description, minimum=self.minimum,
+                                       maximum=self.maximum, choices=self.choices,
+                                       read_only=self.read_only,
+                                       any_length=self.length is None)
+
     def reason_to_refuse(self, value: Any) -> Optional[str]:
         """Why ``value`` is not acceptable, or None; None is a value that was never given."""
         if value is None:
             required = self.required is True
             return f'{self.name} is required: {self.description}' if required else None
-        if self.names_list() and not (isinstance(value, (list, tuple)) and all(
-                isinstance(name, str) for name in value)):
-            return f'{self.name} must be a list of names, got {value!r}'
-        numbers = value if isinstance(value, (list, tuple)) or hasattr(value, 'tolist') else None
-        if numbers is not None:
-            numbers = list(numbers)
-            if self.length is not None and len(numbers) != self.length:
-                return f'{self.name} needs {self.length} values, got {len(numbers)}'
-        elif isinstance(value, (int, float)) and not isinstance(value, bool):
-            numbers = [value]
-        for number in numbers or ():
-            if isinstance(number, (int, float)) and not isinstance(number, bool):
-                if not math.isfinite(number):
-                    return f'{self.name} must be finite, got {number}'
-                if self.minimum is not None and number < self.minimum:
-                    return f'{self.name} must be >= {self.minimum}, got {number}'
-                if self.maximum is not None and number > self.maximum:
-                    return f'{self.name} must be <= {self.maximum}, got {number}'
+        if self.names_list():
+            if not (isinstance(value, (list, tuple)) and all(
+                    isinstance(name, str) for name in value)):
+                return f'{self.name} must be a list of names, got {value!r}'
+        else:
+            reason = self.rules().reason_to_refuse(value, self.default)
+            if reason is not None:
+                return f'{self.name} {reason}'
         return self.check(value) if self.check is not None else None
 
     def help_text(self) -> str:
@@ -175,18 +177,13 @@ def settings_specs(config_class: type, prefix: str = '') -> list[ParameterSpec]:
     specs = []
     for item, setting in settings_of(config_class):
         default = item.default
+        array = isinstance(default, tuple)
         specs.append(ParameterSpec(
-            prefix + item.name, list(default) if isinstance(default, tuple) else default,
-            setting.text(), setting.minimum, setting.maximum, read_only=setting.read_only,
-            length=len(default) if isinstance(default, tuple) else None,
-            check=None if setting.choices is None else _one_of(prefix + item.name,
-                                                               setting.choices)))
+            prefix + item.name, list(default) if array else default, setting.text(),
+            setting.minimum, setting.maximum, read_only=setting.read_only,
+            length=len(default) if array and not setting.any_length else None,
+            choices=setting.choices, setting=setting))
     return specs
-
-
-def _one_of(name: str, choices: tuple[str, ...]) -> Callable[[Any], Optional[str]]:
-    return lambda value: None if value in choices else (
-        f'{name} must be one of {", ".join(choices)}, got {value!r}')
 
 
 def settings_from(defaults: Config, values: dict, prefix: str = '') -> Config:

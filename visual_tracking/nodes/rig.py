@@ -34,13 +34,12 @@ import argparse
 import sys
 from typing import Optional, Sequence
 
-from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 
 from visual_tracking.nodes.camera_node import CameraNode
 from visual_tracking.nodes.controller_node import ControllerNode
-from visual_tracking.nodes.runner import end_process, spin_nodes
+from visual_tracking.nodes.runner import end_process, PooledExecutor, spin_nodes
 from visual_tracking.nodes.sim_robot_node import SimRobotNode
 from visual_tracking.nodes.team_start import TEAM_START_REMAP
 from visual_tracking.nodes.trajectory_node import TrajectoryNode
@@ -76,5 +75,5 @@ def main(argv: Optional[Sequence[str]] = None) -> None:
                         help='also run sim_robot_node (the simulated camera and robots)')
     options = parser.parse_args(remove_ros_args(arguments)[1:])
     spin_nodes('vt-rig', lambda nodes: team_nodes(nodes, options.sim), arguments,
-               lambda nodes: MultiThreadedExecutor(num_threads=len(nodes)))
+               lambda nodes: PooledExecutor(threads=len(nodes)))
     end_process()

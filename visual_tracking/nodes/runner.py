@@ -7,6 +7,7 @@ node's description and parameters and exits without starting ROS.
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 import inspect
 import os
 import signal
@@ -18,7 +19,8 @@ from typing import Callable, NoReturn, Optional, Sequence
 
 import rclpy
 from rclpy.exceptions import ParameterException
-from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import (Executor, ExternalShutdownException, ShutdownException,
+                             SingleThreadedExecutor, TimeoutException)
 from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
@@ -221,12 +223,43 @@ def end_process() -> NoReturn:
     os._exit(0)
 
 
+class PooledExecutor(Executor):
+    """
+    Callbacks run in a pool of ``threads`` threads, as rclpy's MultiThreadedExecutor runs them.
+
+    Jazzy's ``Executor.shutdown`` tests the flag it has just set and so never waits for the
+    callbacks still running, and it destroys the guard condition that their pool threads
+    still trigger; MultiThreadedExecutor keeps its pool private. This executor owns its pool
+    and dispatches to it through the public ``wait_for_ready_callbacks``, so :meth:`drain`
+    can let the running callbacks finish before the executor is shut down.
+    """
+
+    def __init__(self, threads: int, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self._pool = ThreadPoolExecutor(threads)
+        self._dispatched: list = []
+
+    def spin_once(self, timeout_sec: Optional[float] = None) -> None:
+        """Hand one ready callback to the pool; raise what an earlier one raised."""
+        try:
+            task, _, _ = self.wait_for_ready_callbacks(timeout_sec=timeout_sec)
+        except (ShutdownException, TimeoutException):
+            return
+        self._pool.submit(task)
+        self._dispatched.append(task)
+        finished = [task for task in self._dispatched if task.done()]
+        self._dispatched = [task for task in self._dispatched if not task.done()]
+        for task in finished:
+            task.result()
+
+    def drain(self) -> None:
+        """Wait for every dispatched callback to finish; nothing is dispatched after."""
+        self._pool.shutdown(wait=True)
+
+
 def _stop_executor(spinner: Executor) -> None:
     """Wait for the callbacks still running, then stop ``spinner``: none meets a dead node."""
-    # Jazzy's Executor.shutdown tests the flag it has just set and so never waits, and it
-    # destroys the guard condition that a MultiThreadedExecutor's pool threads still
-    # trigger. Nothing is dispatched any more (the loop has stopped): drain the pool first.
-    pool = getattr(spinner, '_executor', None)
-    if pool is not None:
-        pool.shutdown(wait=True)
+    if isinstance(spinner, PooledExecutor):
+        # Nothing is dispatched any more (the loop has stopped): let the pool finish first.
+        spinner.drain()
     spinner.shutdown(timeout_sec=1.0)

@@ -262,6 +262,16 @@ class TrajectoryNode(HealthyNode):
         self.get_logger().info(f'trajectory_file {name}: loaded {self._loaded[name].resolve()} '
                                f'({self.reference.duration:.2f} s)')
 
+    @property
+    def start_time(self) -> Optional[float]:
+        """Clock time (s) of the served reference's t = 0, None while it is not running."""
+        return self._start
+
+    @property
+    def next_start(self) -> Optional[float]:
+        """Clock time (s) a ``start_at`` set for the next goal, None if none is waiting."""
+        return self._next_start
+
     def start(self) -> None:
         """Run the reference from ``start_delay`` s after now."""
         if self.reference is None:

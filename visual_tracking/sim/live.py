@@ -29,6 +29,7 @@ import numpy as np
 
 from visual_tracking.core.control_trigger import CONTROL_TRIGGERS, WATCHDOG_SAMPLES
 from visual_tracking.core.limits import CommandLimits
+from visual_tracking.core.settings import one_of
 from visual_tracking.core.supervisor import Output, SafetyConfig, TrackingSupervisor
 from visual_tracking.sim.rig import (CameraSettings, FrameFaults, RobotSetup, SAME_INSTANT,
                                      SimulatedRig, UNLIMITED_DRIVE)
@@ -144,8 +145,9 @@ def run_live(experiment: Experiment, rng: np.random.Generator, faults: FrameFaul
     (module doc): ``timer`` or ``measurement``. ``before_tick(now, supervisor)``, if given,
     runs before every tick: a runtime parameter change of controller_node, for instance.
     """
-    if trigger not in CONTROL_TRIGGERS:
-        raise ValueError(f'trigger must be one of {", ".join(CONTROL_TRIGGERS)}, got {trigger!r}')
+    reason = one_of(trigger, CONTROL_TRIGGERS)
+    if reason is not None:
+        raise ValueError(f'trigger {reason}')
     camera = experiment.controller_camera or experiment.true_camera
     supervisor = TrackingSupervisor(camera, experiment.controller, limits, safety,
                                     experiment.rejoin, aligned=trigger == 'measurement')

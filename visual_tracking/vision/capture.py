@@ -39,6 +39,8 @@ from typing import Any, Callable, NamedTuple, Optional, Union
 import cv2
 import numpy as np
 
+from visual_tracking.core.settings import one_of
+
 #: Oldest driver buffer time (s) believed: OpenCV's queue holds at most 10 frames, so a
 #: larger age means the buffer time is on another clock (or not set yet).
 MAX_BUFFER_AGE_S = 2.0
@@ -86,9 +88,9 @@ class CaptureRequest:
     framerate: float = 0.0
 
     def __post_init__(self) -> None:
-        if self.pixel_format and self.pixel_format not in PIXEL_FORMATS:
-            raise ValueError(f'pixel_format must be one of {", ".join(PIXEL_FORMATS)} (or '
-                             f"empty: the camera's own), got {self.pixel_format!r}")
+        reason = one_of(self.pixel_format, (*PIXEL_FORMATS, ''))
+        if reason is not None:
+            raise ValueError(f'pixel_format {reason}')
 
     @property
     def asked(self) -> CaptureFormat:

@@ -24,6 +24,7 @@ import cv2
 import numpy as np
 
 from visual_tracking.core.camera import GroundPlaneCamera
+from visual_tracking.core.settings import one_of
 from visual_tracking.core.validation import require_finite
 from visual_tracking.vision.camera_info import DISTORTION_MODELS
 from visual_tracking.vision.result import Detection
@@ -45,9 +46,9 @@ def undistort_image_point(image_point: np.ndarray, camera_matrix: np.ndarray,
     coefficients = require_finite(np.asarray(distortion, dtype=float).ravel(), 'distortion')
     if matrix.shape != (3, 3) or points.shape[-1] != 2:
         raise ValueError('camera_matrix must be 3x3 and image_point (..., 2)')
-    if distortion_model not in DISTORTION_MODELS:
-        raise ValueError(f'distortion model {distortion_model!r} is not one of '
-                         f'{", ".join(DISTORTION_MODELS)}')
+    reason = one_of(distortion_model, DISTORTION_MODELS)
+    if reason is not None:
+        raise ValueError(f'distortion_model {reason}')
     flat = points.reshape(-1, 1, 2)
     if distortion_model == 'equidistant':
         if coefficients.size != 4:

@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 
 from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
-from visual_tracking.core.settings import setting
+from visual_tracking.core.settings import one_of, setting
 from visual_tracking.vision.aruco import ArucoMarkerDetector
 from visual_tracking.vision.camera_info import DISTORTION_MODELS
 from visual_tracking.vision.detection import ColourPatchDetector, ColourPatchParameters
@@ -83,7 +83,7 @@ class PipelineConfig:
                                                'intrinsic matrix, row-major', 'px')
     distortion: tuple[float, ...] = setting(
         (0.0, 0.0, 0.0, 0.0, 0.0), 'OpenCV distortion coefficients k1 k2 p1 p2 k3 ...; '
-        f'count one of {_DISTORTION_LENGTHS}; equidistant: k1 k2 k3 k4')
+        f'count one of {_DISTORTION_LENGTHS}; equidistant: k1 k2 k3 k4', any_length=True)
     distortion_model: str = setting(
         'plumb_bob', 'lens model of distortion, as sensor_msgs/CameraInfo names it: '
         + ' | '.join(DISTORTION_MODELS) + ' (plumb_bob and rational_polynomial: '
@@ -144,9 +144,9 @@ class MarkerPipeline:
     """Detects the configured marker; ``ValueError`` names a bad setting at construction."""
 
     def __init__(self, config: PipelineConfig) -> None:
-        if config.marker_type not in MARKER_TYPES:
-            raise ValueError(f'marker_type must be one of {", ".join(MARKER_TYPES)}, '
-                             f'got {config.marker_type!r}')
+        reason = one_of(config.marker_type, MARKER_TYPES)
+        if reason is not None:
+            raise ValueError(f'marker_type {reason}')
         gate = PatchGate(config.min_area_px, config.max_area_px, config.min_fill_ratio,
                          config.max_elongation)
 
