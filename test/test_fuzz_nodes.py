@@ -654,8 +654,10 @@ def test_controller_parameters_fuzz(controller_params, change):
                 (limits.max_linear_acceleration, limits.max_angular_acceleration)):
             assert abs(value) <= speed * (1 + TOLERANCE)
             if abs(value - last) > rate * ts * (1 + TOLERANCE) + 1e-12:
-                # Across a lowered limit only the speed limit may break the rate limit.
+                # Across a lowered limit only the speed limit may break the rate limit, and
+                # only to slow the robot down (CommandLimits.apply), never to reverse it.
                 assert abs(value) == pytest.approx(speed, rel=TOLERANCE), (value, last)
+                assert abs(value) < abs(last) and value * last >= 0.0, (value, last)
         state['command'] = command
     else:
         state['command'] = (0.0, 0.0)

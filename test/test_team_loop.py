@@ -84,10 +84,13 @@ def test_each_robot_of_the_team_tracks_its_own_reference(team):
         limits = controller.parameters
         sample_time = limits['sample_time']
         changes = np.abs(np.diff(commands, axis=0))
-        assert np.abs(commands[:, 0]).max() <= limits['max_linear_velocity'] + 1e-12
-        assert np.abs(commands[:, 1]).max() <= limits['max_angular_velocity'] + 1e-12
-        assert changes[:, 0].max() <= limits['max_linear_acceleration'] * sample_time + 1e-9
-        assert changes[:, 1].max() <= limits['max_angular_acceleration'] * sample_time + 1e-9
+        peaks = (np.abs(commands).max(axis=0) / (limits['max_linear_velocity'],
+                                                 limits['max_angular_velocity']),
+                 changes.max(axis=0) / (limits['max_linear_acceleration'] * sample_time,
+                                        limits['max_angular_acceleration'] * sample_time))
+        print(f'{name}: peak use of the limits: |v| {peaks[0][0]:.0%}, |omega| '
+              f'{peaks[0][1]:.0%}, |dv| {peaks[1][0]:.0%}, |domega| {peaks[1][1]:.0%}')
+        assert np.all(np.concatenate(peaks) <= 1.0 + 1e-9), peaks
 
 
 def test_diagnostics_name_each_part_and_give_the_error_and_the_progress(team, capfd):
