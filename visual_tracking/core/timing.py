@@ -14,6 +14,7 @@ import math
 from statistics import median
 from typing import Optional
 
+
 class FrameTiming:
     """Median frame interval (s) and image age at command (s) over the last ``window``."""
 
