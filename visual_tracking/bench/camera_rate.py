@@ -37,9 +37,9 @@ from visual_tracking.core.settings import refused_settings, settings_from
 from visual_tracking.core.supervisor import refused_supervisor_settings, supervisor_settings
 from visual_tracking.parameter_files import file_parameters
 from visual_tracking.paths import config_file
-from visual_tracking.sim.live import Faults, LiveRun, run_live
+from visual_tracking.sim.live import LiveRun, run_live
 from visual_tracking.sim.scenario import load_scenario
-from visual_tracking.sim.simulated_rig import CameraSettings
+from visual_tracking.sim.simulated_rig import CameraSettings, FrameFaults
 import yaml
 
 #: Figures are read at t = k GRID (s) of the reference: the paper's Ts.
@@ -55,7 +55,7 @@ PAPER_RIG, CAMERA_RATE_RIG = 'sim_rig.yaml', 'sim_rig_30fps.yaml'
 #: controller_node's timing parameters: a case takes them from its timing rig.
 TIMING = ('sample_time', 'control_trigger')
 #: The camera of the simulated runs, unless a test injects faults.
-FAULT_FREE = Faults()
+FAULT_FREE = FrameFaults()
 #: Simulated seconds between vt-demo starting the reference and its t = 0 (case_rig).
 WALL_START_DELAY = 5.0
 
@@ -145,7 +145,7 @@ def case_rig(case: Case) -> dict:
     return document
 
 
-def run_case(case: Case, seed: int, faults: Faults = FAULT_FREE) -> LiveRun:
+def run_case(case: Case, seed: int, faults: FrameFaults = FAULT_FREE) -> LiveRun:
     """
     Run ``case`` on the paper scenario with run_live, on the camera rate rig's camera.
 

@@ -42,13 +42,15 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from visual_tracking.core.camera import GroundPlaneCamera
+from visual_tracking.core.control_trigger import CONTROL_TRIGGERS, WATCHDOG_SAMPLES
 from visual_tracking.core.controller import ControllerConfig, ControlStep
+from visual_tracking.core.limits import CommandLimits
 from visual_tracking.core.mpc import ErrorMPC
 from visual_tracking.core.rejoin import RejoinConfig
 from visual_tracking.core.settings import settings_from
-from visual_tracking.core.supervisor import (CommandLimits, Output, REJOIN_PREFIX, SafetyConfig,
-                                             State, supervisor_settings, TrackingSupervisor)
-from visual_tracking.core.timing import CONTROL_TRIGGERS, FrameTiming, WATCHDOG_SAMPLES
+from visual_tracking.core.supervisor import (Output, REJOIN_PREFIX, SafetyConfig, State,
+                                             supervisor_settings, TrackingSupervisor)
+from visual_tracking.core.timing import FrameTiming
 from visual_tracking.nodes.health import HealthyNode
 from visual_tracking.nodes.messages import (BASE_FRAME, heading_from_pose, namespaced_frame,
                                             odometry_message, path_message,
@@ -76,9 +78,7 @@ CONTROLLER_PARAMETERS = [
     *settings_specs(RejoinConfig, REJOIN_PREFIX),
     ParameterSpec('control_trigger', 'timer', 'timer: step every sample_time; measurement: '
                   'step on each marker_pose as it arrives (sample_time = the frame period), '
-                  'with a watchdog timer', read_only=True,
-                  check=lambda value: None if value in CONTROL_TRIGGERS else
-                  f'control_trigger must be one of {", ".join(CONTROL_TRIGGERS)}, got {value!r}'),
+                  'with a watchdog timer', read_only=True, choices=CONTROL_TRIGGERS),
     ParameterSpec('max_heading_variance', 0.1, 'a marker_pose heading is used if its yaw '
                   'variance is at most this (rad^2)', 0.0, 1e9),
     ParameterSpec('cmd_vel_stamped', True, 'publish cmd_vel as geometry_msgs/TwistStamped '

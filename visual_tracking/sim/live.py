@@ -27,15 +27,14 @@ from typing import Callable
 
 import numpy as np
 
-from visual_tracking.core.supervisor import (CommandLimits, Output, SafetyConfig,
-                                             TrackingSupervisor)
-from visual_tracking.core.timing import CONTROL_TRIGGERS, WATCHDOG_SAMPLES
+from visual_tracking.core.control_trigger import CONTROL_TRIGGERS, WATCHDOG_SAMPLES
+from visual_tracking.core.limits import CommandLimits
+from visual_tracking.core.settings import one_of
+from visual_tracking.core.supervisor import Output, SafetyConfig, TrackingSupervisor
 from visual_tracking.sim.simulated_rig import (CameraSettings, FrameFaults, RobotSetup,
                                                SAME_INSTANT, SimulatedRig, UNLIMITED_DRIVE)
 from visual_tracking.sim.simulator import Experiment, true_image_point
 
-#: The faults of :func:`run_live` are the rig's; this name stays for its many callers.
-Faults = FrameFaults
 #: run_live's default: every frame arrives, on time and exact but for the noise.
 NO_FAULTS = FrameFaults()
 
@@ -146,8 +145,9 @@ def run_live(experiment: Experiment, rng: np.random.Generator, faults: FrameFaul
     (module doc): ``timer`` or ``measurement``. ``before_tick(now, supervisor)``, if given,
     runs before every tick: a runtime parameter change of controller_node, for instance.
     """
-    if trigger not in CONTROL_TRIGGERS:
-        raise ValueError(f'trigger must be one of {", ".join(CONTROL_TRIGGERS)}, got {trigger!r}')
+    reason = one_of(trigger, CONTROL_TRIGGERS)
+    if reason is not None:
+        raise ValueError(f'trigger {reason}')
     camera = experiment.controller_camera or experiment.true_camera
     supervisor = TrackingSupervisor(camera, experiment.controller, limits, safety,
                                     experiment.rejoin, aligned=trigger == 'measurement')
