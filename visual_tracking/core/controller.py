@@ -257,6 +257,30 @@ class VisualServoController:
         self.transition = None
         self._samples = SampledReference(reference, self.config.sample_time, sample)
 
+    def hold(self, sample: int, wanted: tuple[float, float]) -> ControlStep:
+        """
+        Send ``wanted`` ``(v, omega)`` over sample ``k``, decided outside the control law.
+
+        For the final approach (:mod:`visual_tracking.core.final_approach`), which turns and
+        creeps where eq 11 is singular. The limits apply as in :meth:`step`, and the estimator
+        and the compensator are told the held motion, so the estimate stays predicted to the
+        present and the heading is carried by the turn rate.
+        """
+        compensator = self._require_started()
+        ts = self.config.sample_time
+        pu, pv, vu, vv = self.estimator.present_state(sample)
+        # Only to set the compensator's linearisation point to the estimate (held_motion's).
+        compensator.command((pu, pv), (vu, vv), (0.0, 0.0))
+        speed, omega = self.limits.apply(self.command, wanted, ts)
+        motion = compensator.held_motion(speed, omega, speed, ts)
+        self.estimator.record_input(sample, motion.velocity_input, motion.position_input)
+        self._last_input = motion.velocity_input
+        compensator.advance(speed, omega, ts)
+        self.command = (speed, omega)
+        ru, rv = self._samples.at(sample)[0:2]
+        return ControlStep(speed, omega, (ru, rv), (pu, pv), (vu, vv), motion.velocity_input,
+                           compensator.heading)
+
     def _require_started(self) -> DynamicCompensator:
         if self.compensator is None or self._samples is None:
             raise RuntimeError('start() the controller before stepping it')

@@ -42,6 +42,10 @@ keeps the robot safe (no ROS here, so the rules are tested without DDS):
   controller (:meth:`VisualServoController.step`), whose estimator is told what the limited
   command realises, and whose integrator ``zeta`` never winds up against a limit.
 * **Ends.** Before the reference starts nothing is commanded; at its end the robot stops.
+  A reference that comes to rest ends with the final approach
+  (:mod:`visual_tracking.core.final_approach`): from where it only crawls to its end, the
+  position feedback stops, and the robot turns on the spot to the end heading, creeps to the
+  end point along its heading and holds still, then the reference is finished.
   A non-finite command is never output: it stops the robot and is counted as a fault.
 
 Counters: ``dropped`` counts inputs refused (by reason), ``faults`` what went wrong inside
@@ -63,6 +67,8 @@ from visual_tracking.core.bezier import Reference
 from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
 from visual_tracking.core.controller import (ControllerConfig, ControlStep, NonFiniteCommand,
                                              VisualServoController)
+from visual_tracking.core.final_approach import (FinalApproach, FinalApproachConfig,
+                                                 RecentHeadings, reference_end, ReferenceEnd)
 from visual_tracking.core.floor_pose import floor_pose, FloorPose
 from visual_tracking.core.limits import CommandLimits
 from visual_tracking.core.reanchor import ReanchorRule, Screening
@@ -107,6 +113,7 @@ class State(str, Enum):
     WAITING_FOR_START = 'waiting_for_start'
     TRACKING = 'tracking'
     COASTING = 'coasting'
+    FINAL_APPROACH = 'final_approach'
     FINISHED = 'finished'
     MEASUREMENT_TIMEOUT = 'measurement_timeout'
     MARKER_LOST = 'marker_lost'
@@ -126,7 +133,7 @@ class State(str, Enum):
         too long is marker_lost, which is a fault. Shutdown is a stop that was asked for.
         """
         return self in (State.IDLE, State.WAITING_FOR_START, State.TRACKING, State.COASTING,
-                        State.FINISHED, State.SHUTDOWN)
+                        State.FINAL_APPROACH, State.FINISHED, State.SHUTDOWN)
 
     def __str__(self) -> str:
         return self.value
@@ -170,6 +177,10 @@ class Estimate:
 #: velocity (px/s): closer than the measurement noise, so swapping it in is no disturbance.
 CONTINUITY_POSITION = 0.5
 CONTINUITY_VELOCITY = 2.0
+
+#: The final approach's first turn starts from the mean of this many recent measured
+#: headings (carried over their latency): 0.25 s of frames at 20 fps.
+ENTRY_HEADINGS = 5
 
 #: Reasons counted as faults (inside the controller), not as dropped inputs.
 FAULTS = ('invalid_clock', 'non_finite_command', 'estimate_outside_view', 'start_outside_view')
@@ -220,9 +231,14 @@ class TrackingSupervisor:
     def __init__(self, camera: GroundPlaneCamera, config: ControllerConfig = ControllerConfig(),
                  limits: CommandLimits = CommandLimits(),
                  safety: SafetyConfig = SafetyConfig(),
-                 rejoin: RejoinConfig = RejoinConfig(), aligned: bool = False) -> None:
+                 rejoin: RejoinConfig = RejoinConfig(), aligned: bool = False,
+                 approach: FinalApproachConfig = FinalApproachConfig()) -> None:
         self.camera = camera
         self.aligned = aligned
+        self.approach = approach
+        self._approach: Optional[FinalApproach] = None
+        self._end: Optional[ReferenceEnd] = None
+        self._recent_headings = RecentHeadings(ENTRY_HEADINGS)
         self._offset = 0.0
         self.config = config
         self.limits = limits
@@ -248,9 +264,12 @@ class TrackingSupervisor:
         self.state = State.IDLE
 
     def reconfigure(self, config: ControllerConfig, limits: CommandLimits,
-                    safety: SafetyConfig, rejoin: RejoinConfig) -> None:
+                    safety: SafetyConfig, rejoin: RejoinConfig,
+                    approach: Optional[FinalApproachConfig] = None) -> None:
         """Take new settings; tracking restarts with them from the next measurement."""
         self.config, self.limits, self.safety, self.rejoin = config, limits, safety, rejoin
+        self.approach = self.approach if approach is None else approach
+        self._end = self._reference_end(self.reference)
         self._trigger = RejoinTrigger(rejoin)
         self._screen = reanchor_rule(safety)
         self._forget_controller()
@@ -260,6 +279,7 @@ class TrackingSupervisor:
     def set_reference(self, reference: Optional[Reference], start_time: Optional[float]) -> None:
         """Track ``reference`` from clock time ``start_time`` (s); None stops tracking."""
         self.reference = reference
+        self._end = self._reference_end(reference)
         self.start_time = start_time
         self._paused_at = None
         self._forget_controller()
@@ -292,10 +312,24 @@ class TrackingSupervisor:
             self.set_reference(reference, start_time)
             return False
         self.reference = reference
+        self._end = self._reference_end(reference)
+        # A final approach under way was sized for the old end: it begins again if the
+        # new reference crawls here too.
+        self._approach = None
         tracked = ShiftedReference(reference, self._offset) if self.aligned else reference
         controller.continue_with(tracked, round((now - self.grid_origin)
                                                 / self.config.sample_time))
         return True
+
+    def _reference_end(self, reference: Optional[Reference]) -> Optional[ReferenceEnd]:
+        """How ``reference`` comes to rest, if the final approach is to settle it there."""
+        if reference is None or not self.approach.enabled:
+            return None
+        try:
+            return reference_end(self.camera, reference, self.config.heading_speed,
+                                 self.config.sample_time)
+        except (HomographyError, ValueError):
+            return None
 
     def estimate(self, now: float) -> Optional[Estimate]:
         """
@@ -379,6 +413,12 @@ class TrackingSupervisor:
 
     def tick(self, now: float) -> Optional[Output]:
         """Decide the command at clock time ``now``; None when nothing is commanded."""
+        output = self._decide(now)
+        if math.isfinite(now):
+            self._recent_headings.commanded(now, self._command[1])
+        return output
+
+    def _decide(self, now: float) -> Optional[Output]:
         if not math.isfinite(now) or abs(now) > MAX_CLOCK_SECONDS:
             self.counters.count('invalid_clock')
             return self._stop(State.INVALID_CLOCK)
@@ -391,7 +431,10 @@ class TrackingSupervisor:
         reference_sample = round(reference_time / self.config.sample_time)
         if reference_sample < 0:
             return self._stop_or_idle(State.WAITING_FOR_START)
-        if reference_sample * self.config.sample_time > self.reference.duration:
+        if self._approach is not None and self._approach.done:
+            self._end = None  # settled: nothing is left to approach
+        if reference_sample * self.config.sample_time > self.reference.duration and (
+                self._end is None or self.controller is None):
             self._forget_controller()
             return self._stop_or_idle(State.FINISHED)
         fresh = self._newest is not None and (
@@ -413,11 +456,24 @@ class TrackingSupervisor:
             self._ticks_blind += 1
         if self._ticks_blind > self.safety.coast_samples:
             return self._lose(State.MARKER_LOST, now)
+        if self._approach is None and self._crawling(reference_time, now):
+            self._approach = FinalApproach(self._end, self.approach, self.limits,
+                                           self.config.heading_speed, now)
+            heading = self._recent_headings.heading_at(now)
+            self._approach.start_turn(self.controller.heading if heading is None else heading)
+        if self._approach is not None:
+            return self._approach_step(sample, now)
         if transition is None:
             transition = self._rejoin_if_far(sample, now)
         output = self._control(sample, State.TRACKING if fed else State.COASTING)
         output.transition = transition
         return output
+
+    def _crawling(self, reference_time: float, now: float) -> bool:
+        """Whether the reference only crawls to rest from here (and no transition runs)."""
+        transition = self.controller.transition
+        return self._end is not None and reference_time >= self._end.crawl_start and (
+            transition is None or now - self.grid_origin >= transition.join)
 
     def progress(self, now: float) -> Optional[tuple[float, float]]:
         """
@@ -441,6 +497,7 @@ class TrackingSupervisor:
         if self.controller is not None:
             self._heading = self.controller.heading
         self.controller = None
+        self._approach = None
         self._last_sample = None
 
     def _lose(self, state: State, now: float) -> Output:
@@ -564,6 +621,20 @@ class TrackingSupervisor:
         self._used_since_start += 1
         if measurement.heading is not None:
             self.controller.observe_heading(measurement.position, measurement.heading)
+            try:
+                self._recent_headings.measured(measurement.stamp, self.camera.floor_heading(
+                    measurement.position, measurement.heading))
+            except HomographyError:
+                pass  # not a heading on the floor: the turns carry the heading instead
+        if self._approach is not None:
+            try:
+                position = self.camera.back_project(np.array(measurement.position))
+                heading = None if measurement.heading is None else self.camera.floor_heading(
+                    measurement.position, measurement.heading)
+            except HomographyError:
+                return  # not a point of the floor: it says nothing about the posture
+            self._approach.observe(measurement.stamp, (float(position[0]), float(position[1])),
+                                   heading)
 
     def _control(self, sample: int, state: State) -> Output:
         if self._last_sample is not None and sample <= self._last_sample:
@@ -580,6 +651,29 @@ class TrackingSupervisor:
             self._forget_controller()
             return self._stop(State.ESTIMATE_OUTSIDE_VIEW)
         self._command = self.controller.command
+        self._last_sample = sample
+        self.state = state
+        return Output(*self._command, state, sample, decision)
+
+    def _approach_step(self, sample: int, now: float) -> Output:
+        """One sample of the final approach: its command, held through the controller."""
+        state = State.FINAL_APPROACH
+        if self._last_sample is not None and sample <= self._last_sample:
+            return Output(*self._command, state=state, sample=sample)
+        controller = self.controller
+        sample_time = self.config.sample_time
+        try:
+            pu, pv, _, _ = controller.estimator.present_state(sample)
+            position = self.camera.back_project(np.array([pu, pv]))
+            wanted = self._approach.decide(now, (float(position[0]), float(position[1])),
+                                           controller.heading, self._command, sample_time)
+            decision = controller.hold(sample, wanted)
+        except (HomographyError, ValueError):
+            self.counters.count('estimate_outside_view')
+            self._forget_controller()
+            return self._stop(State.ESTIMATE_OUTSIDE_VIEW)
+        self._approach.held(controller.command, sample_time)
+        self._command = controller.command
         self._last_sample = sample
         self.state = state
         return Output(*self._command, state, sample, decision)

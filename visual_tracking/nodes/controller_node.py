@@ -4,7 +4,9 @@ controller_node: image-based visual servoing of the robot (paper, section 3).
 Subscribes ``marker_pose`` (geometry_msgs/PoseWithCovarianceStamped, px, stamped with the
 capture time) and ``reference`` (trajectory_msgs/MultiDOFJointTrajectory from
 trajectory_node, latched). It runs the tracking supervisor (delayed Kalman filter, error MPC,
-compensator, and the safety rules of :mod:`visual_tracking.core.supervisor`) every
+compensator, the final approach of :mod:`visual_tracking.core.final_approach` at the end
+of a reference that comes to rest (parameters ``final_approach.*``), and the safety rules of
+:mod:`visual_tracking.core.supervisor`) every
 ``sample_time`` (``control_trigger: timer``), or as soon as each ``marker_pose`` arrives
 (``control_trigger: measurement``: the measurement is still placed at its capture stamp,
 and the estimate predicted to the instant the command applies). In measurement mode a timer
@@ -43,6 +45,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from visual_tracking.core.camera import GroundPlaneCamera
 from visual_tracking.core.controller import ControllerConfig, ControlStep
+from visual_tracking.core.final_approach import FinalApproachConfig
 from visual_tracking.core.mpc import ErrorMPC
 from visual_tracking.core.rejoin import RejoinConfig
 from visual_tracking.core.supervisor import (CommandLimits, Output, SafetyConfig, State,
@@ -63,11 +66,14 @@ LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
 FRAME_RATE_TOLERANCE = 0.2
 #: RejoinConfig's settings are parameters ``rejoin.distance``, ``rejoin.policy``, ...
 REJOIN_PREFIX = 'rejoin.'
+#: FinalApproachConfig's settings are parameters ``final_approach.enabled``, ...
+APPROACH_PREFIX = 'final_approach.'
 #: The controller's part of ``/diagnostics``: ``<node>: tracking``.
 TRACKING_PART = 'tracking'
 
 
-#: The core's settings under their own names (RejoinConfig's with ``rejoin.``), and what only
+#: The core's settings under their own names (RejoinConfig's with ``rejoin.``,
+#: FinalApproachConfig's with ``final_approach.``), and what only
 #: this node has: the homography it believes, marker headings, the command message.
 CONTROLLER_PARAMETERS = [
     homography_spec('the controller believes', read_only=True, check=check_homography),
@@ -75,6 +81,7 @@ CONTROLLER_PARAMETERS = [
     *settings_specs(SafetyConfig),
     *settings_specs(CommandLimits),
     *settings_specs(RejoinConfig, REJOIN_PREFIX),
+    *settings_specs(FinalApproachConfig, APPROACH_PREFIX),
     ParameterSpec('control_trigger', 'timer', 'timer: step every sample_time; measurement: '
                   'step on each marker_pose as it arrives (sample_time = the frame period), '
                   'with a watchdog timer', read_only=True,
@@ -107,7 +114,8 @@ class ControllerNode(HealthyNode):
         self._on_arrival = self.parameters['control_trigger'] == 'measurement'
         # Stepping on each frame, the sample grid is aligned to the frames' arrival.
         self.supervisor = TrackingSupervisor(camera, *self._configs(self.parameters),
-                                             aligned=self._on_arrival)
+                                             aligned=self._on_arrival,
+                                             approach=self._approach_config(self.parameters))
         stamped = self.parameters['cmd_vel_stamped']
         self.command_publisher = self.create_publisher(
             TwistStamped if stamped else Twist, 'cmd_vel', 10)
@@ -137,6 +145,10 @@ class ControllerNode(HealthyNode):
                 settings_from(RejoinConfig(), values, REJOIN_PREFIX))
 
     @staticmethod
+    def _approach_config(values: dict) -> FinalApproachConfig:
+        return settings_from(FinalApproachConfig(), values, APPROACH_PREFIX)
+
+    @staticmethod
     def _controller_from(values: dict) -> ErrorMPC:
         """Build the MPC the values give; ValueError for tunings with no gain (Q all zero)."""
         config = settings_from(ControllerConfig(), values)
@@ -145,7 +157,8 @@ class ControllerNode(HealthyNode):
 
     def _apply(self, changed: dict) -> None:
         """Take accepted runtime changes; tracking restarts with the new tuning."""
-        self.supervisor.reconfigure(*self._configs(self.parameters))
+        self.supervisor.reconfigure(*self._configs(self.parameters),
+                                    approach=self._approach_config(self.parameters))
         self.get_logger().info(f'parameters changed: {sorted(changed)}')
 
     def _on_marker(self, message: PoseWithCovarianceStamped) -> None:

@@ -1,0 +1,329 @@
+"""
+The final approach: at the end of a reference that comes to rest, settle the robot's posture.
+
+The servo loop drives a point (the marker's image position). Where the reference crawls to
+rest, its feedback only makes the robot spin: the compensator is singular at ``zeta = 0``
+(eq 12), so a few millimetres of position error become a turn on the spot towards them, and
+the heading the robot ends with is whatever that turn left. Nav2's rotation shim and its
+regulated pure pursuit stop chasing the position there too and turn to the goal yaw. So,
+once the reference's floor speed stays below ``heading_speed`` to its end (it *crawls*), the
+feedback stops and the posture is settled by moves of their own, each from rest to rest:
+
+* **turn** on the spot to the end heading;
+* **settle**: hold still until ``settle_measurements`` frames captured at rest are in (the
+  camera's latency has passed), and take the position as the mean of the positions they
+  measured and the heading as the circular mean of their headings (a point marker measures
+  none: the heading is the one the turns carried). The estimator's position lags the robot
+  to the end of a plan by millimetres and converges at rest only over a second: the mean of
+  the frames of a robot known to be at rest has no such bias;
+* **creep** straight, forwards or backwards, by the distance to the end point along the
+  heading, if it is more than ``position_tolerance`` (the robot overshoots the end of a plan
+  along its approach, by about the distance its estimate lagged it); the sideways part is
+  left, as closing it would cost two more turns;
+* turn again if the heading is more than ``heading_tolerance`` off, else **done**: zero.
+
+Each move is sized when it starts and run open loop on what was commanded (``remaining =
+size - Ts sum(command)``), at most ``limit_fraction`` of the rate and acceleration limits,
+braking on ``sqrt(2 a remaining)``: the heading measured during a turn is a camera latency
+old, and feeding it back would overshoot. A creep goes no faster than ``heading_speed``, so
+the compensator keeps carrying the heading rather than reading it from a noisy image
+velocity. The end heading is the reference's: the direction of its end deceleration (a goal's
+heading is its direction of approach, by construction), so no separate goal message is
+needed. After ``timeout`` s the approach is done whatever is left.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+from enum import Enum
+import math
+from typing import Optional
+
+import numpy as np
+
+from visual_tracking.core.bezier import map_derivatives, Reference
+from visual_tracking.core.camera import GroundPlaneCamera
+from visual_tracking.core.limits import CommandLimits
+from visual_tracking.core.settings import setting
+
+#: Floor accelerations (m/s^2) and speeds (m/s) below this give no direction.
+_NO_DIRECTION = 1e-6
+
+
+@dataclass(frozen=True)
+class FinalApproachConfig:
+    """How the posture is settled at the end of a reference that comes to rest (m, rad, s)."""
+
+    enabled: bool = setting(True, 'at the end of a reference that comes to rest, stop the '
+                            'position feedback and turn to its end heading, creep to its end '
+                            'point, hold still')
+    position_tolerance: float = setting(0.004, 'creep along the heading if the estimate '
+                                        'is farther than this from the end point', 'm',
+                                        1e-4, 1.0)
+    heading_tolerance: float = setting(0.03, 'turn again if the heading is farther than this '
+                                       'from the end heading', 'rad', 1e-4, math.pi)
+    limit_fraction: float = setting(0.5, 'fraction of the rate and acceleration limits the '
+                                    'turns and creeps use', '', 0.01, 1.0)
+    settle_measurements: int = setting(8, 'frames captured at rest that are waited for '
+                                       'before the posture is judged', '', 1, 1000)
+    timeout: float = setting(5.0, 'the approach ends this long after it began, whatever is '
+                             'left', 's', 0.0, 600.0)
+
+
+@dataclass(frozen=True)
+class ReferenceEnd:
+    """Where a reference comes to rest on the floor, and from when it only crawls there."""
+
+    position: tuple[float, float]
+    """Floor m."""
+    heading: float
+    """Floor rad: the direction of approach."""
+    crawl_start: float
+    """Reference time (s) from which it only crawls to its end (see :func:`reference_end`)."""
+
+
+def reference_end(camera: GroundPlaneCamera, reference: Reference, heading_speed: float,
+                  sample_time: float) -> Optional[ReferenceEnd]:
+    """
+    Return how ``reference`` (image) ends, or None if it does not end at rest with a direction.
+
+    It crawls from the time on which its floor speed stays below ``heading_speed`` and it is
+    less than ``heading_speed`` times ``sample_time`` from its end point (a plan slowed to
+    a crawl to keep clear of another robot still has its way to go).
+
+    The end heading is the direction opposite the floor acceleration at the end: a curve
+    that stops along a direction decelerates along it (for a BB leg ending at rest
+    ``r''(T)`` is along ``p_{b-2} - p_b``), and eq 61 maps it with ``F`` alone where the
+    velocity is zero. Without an end acceleration, the direction it moved in last.
+    Raises ``ValueError`` where the end is not seen on the floor.
+    """
+    duration = reference.duration
+    times = duration - 0.25 * sample_time * np.arange(int(math.ceil(4.0 * duration
+                                                                    / sample_time)) + 1)
+    times = np.maximum(times, 0.0)
+    position, velocity, acceleration = map_derivatives(camera.inverse, *reference.evaluate(times))
+    if math.hypot(*velocity[0]) > _NO_DIRECTION:
+        return None
+    speed = np.hypot(velocity[:, 0], velocity[:, 1])
+    moving = np.flatnonzero(speed >= heading_speed)
+    away = np.flatnonzero((speed >= heading_speed) | (
+        np.hypot(*(position - position[0]).T) > heading_speed * sample_time))
+    if math.hypot(*acceleration[0]) > _NO_DIRECTION:
+        direction = -acceleration[0]
+    elif moving.size:
+        direction = velocity[moving[0]]
+    else:
+        return None
+    crawl_start = float(times[away[0] - 1]) if away.size else 0.0
+    return ReferenceEnd((float(position[0, 0]), float(position[0, 1])),
+                        math.atan2(direction[1], direction[0]), crawl_start)
+
+
+class RecentHeadings:
+    """
+    The heading now from the marker's recent measured headings, carried over their latency.
+
+    A measured heading is a camera latency old; the robot has turned since by the turn rate
+    it was commanded (held from each command's time to the next). Each of the last
+    ``count`` measurements, carried to now that way, is averaged (circular mean), so the
+    first turn of the final approach starts from the heading the robot has, not the one it
+    had, and without stopping to measure it.
+    """
+
+    def __init__(self, count: int) -> None:
+        self._headings: deque[tuple[float, float]] = deque(maxlen=count)
+        self._turns: deque[tuple[float, float]] = deque()
+
+    def measured(self, stamp: float, floor_heading: float) -> None:
+        """Take a heading (rad, floor) measured at ``stamp`` (s, newest last)."""
+        self._headings.append((stamp, floor_heading))
+        self._forget_turns()
+
+    def commanded(self, time: float, omega: float) -> None:
+        """Take the turn rate (rad/s) held from ``time`` (s) on."""
+        self._turns.append((time, omega))
+        self._forget_turns()
+
+    def _forget_turns(self) -> None:
+        """Drop the turns that ended before the oldest heading kept (all, without one)."""
+        oldest = self._headings[0][0] if self._headings else math.inf
+        while len(self._turns) > 1 and self._turns[1][0] <= oldest:
+            self._turns.popleft()
+
+    def heading_at(self, now: float) -> Optional[float]:
+        """Return the heading (rad) at ``now`` (s), or None without a measured one."""
+        if not self._headings:
+            return None
+        sines = cosines = 0.0
+        for stamp, heading in self._headings:
+            turned = 0.0
+            for (start, omega), (end, _) in zip(self._turns, [*list(self._turns)[1:],
+                                                               (now, 0.0)]):
+                turned += omega * max(0.0, min(end, now) - max(start, stamp))
+            sines += math.sin(heading + turned)
+            cosines += math.cos(heading + turned)
+        return math.atan2(sines, cosines)
+
+
+class Phase(str, Enum):
+    """What the final approach is doing."""
+
+    TURN = 'turn'
+    SETTLE = 'settle'
+    CREEP = 'creep'
+    DONE = 'done'
+
+
+class _Move:
+    """A rest-to-rest move of ``size`` (rad or m) run on what was commanded."""
+
+    def __init__(self, size: float, rate: float, acceleration: float) -> None:
+        self.remaining = size
+        self.rate = rate
+        self.acceleration = acceleration
+
+    def command(self, sample_time: float) -> float:
+        """Return the rate to hold over the next sample (it is assumed held)."""
+        left = abs(self.remaining)
+        wanted = math.copysign(min(self.rate, math.sqrt(2.0 * self.acceleration * left),
+                                   left / sample_time), self.remaining)
+        return wanted
+
+    def held(self, rate: float, sample_time: float) -> None:
+        """Count ``rate`` as held over a sample."""
+        self.remaining -= rate * sample_time
+
+    @property
+    def finished(self) -> bool:
+        """Whether nothing (to rounding) is left to do."""
+        return abs(self.remaining) < 1e-9
+
+
+class FinalApproach:
+    """
+    Settles the posture at ``end`` (see the module doc): one decision per control sample.
+
+    :meth:`observe` takes each measurement used (its capture time, floor heading or None);
+    :meth:`decide` returns the command ``(v, omega)`` wanted for the next sample from the
+    estimate; :meth:`held` is told the command really sent (after the limits).
+    """
+
+    def __init__(self, end: ReferenceEnd, config: FinalApproachConfig, limits: CommandLimits,
+                 heading_speed: float, now: float) -> None:
+        self.end = end
+        self.config = config
+        self.limits = limits
+        self.heading_speed = heading_speed
+        self.began = now
+        self.phase = Phase.SETTLE
+        self._move: Optional[_Move] = None
+        self._rest_since: Optional[float] = None
+        self._headings: list[float] = []
+        self._positions: list[tuple[float, float]] = []
+        self.turns = 0
+        self.creeps = 0
+
+    @property
+    def done(self) -> bool:
+        """Whether the posture is settled (or the time is up): hold zero."""
+        return self.phase is Phase.DONE
+
+    def observe(self, stamp: float, floor_position: tuple[float, float],
+                floor_heading: Optional[float]) -> None:
+        """Take a measurement captured at ``stamp`` (s): floor m, and rad if it has a heading."""
+        if self._rest_since is None or stamp < self._rest_since:
+            return
+        self._positions.append(floor_position)
+        if floor_heading is not None and math.isfinite(floor_heading):
+            self._headings.append(floor_heading)
+
+    def measured_position(self) -> Optional[tuple[float, float]]:
+        """Return the mean of the positions measured at rest, or None."""
+        if not self._positions:
+            return None
+        mean = np.mean(self._positions, axis=0)
+        return float(mean[0]), float(mean[1])
+
+    def measured_heading(self) -> Optional[float]:
+        """Return the circular mean of the headings measured at rest, or None."""
+        if not self._headings:
+            return None
+        return math.atan2(sum(map(math.sin, self._headings)),
+                          sum(map(math.cos, self._headings)))
+
+    def decide(self, now: float, position: tuple[float, float], heading: float,
+               command: tuple[float, float], sample_time: float) -> tuple[float, float]:
+        """
+        Return ``(v, omega)`` for the sample from ``now``; ``command`` is the one held now.
+
+        ``position`` (floor m) and ``heading`` (floor rad) are the estimate at ``now``.
+        """
+        if now - self.began > self.config.timeout:
+            self.phase = Phase.DONE
+        if self.phase is Phase.DONE:
+            return 0.0, 0.0
+        if self.phase is Phase.SETTLE:
+            if command != (0.0, 0.0):
+                return 0.0, 0.0
+            if self._rest_since is None:
+                self._rest_since = now
+            if len(self._positions) < self.config.settle_measurements:
+                return 0.0, 0.0
+            self._next_move(position, heading)
+            if self.phase is Phase.DONE:
+                return 0.0, 0.0
+        move = self._move
+        wanted = move.command(sample_time)
+        return (wanted, 0.0) if self.phase is Phase.CREEP else (0.0, wanted)
+
+    def held(self, command: tuple[float, float], sample_time: float) -> None:
+        """Count the command sent for this sample against the move under way."""
+        if self.phase in (Phase.TURN, Phase.CREEP):
+            self._move.held(command[0] if self.phase is Phase.CREEP else command[1],
+                            sample_time)
+            if self._move.finished:
+                self._settle()
+
+    def start_turn(self, heading: float) -> None:
+        """Begin by turning from ``heading`` (rad), the estimate's, to the end heading."""
+        self._turn(heading)
+
+    def _settle(self) -> None:
+        self.phase = Phase.SETTLE
+        self._move = None
+        self._rest_since = None
+        self._headings = []
+        self._positions = []
+
+    def _turn(self, heading: float) -> None:
+        angle = math.remainder(self.end.heading - heading, 2.0 * math.pi)
+        fraction = self.config.limit_fraction
+        if abs(angle) <= self.config.heading_tolerance:
+            self._settle()
+            return
+        self.phase = Phase.TURN
+        self.turns += 1
+        self._move = _Move(angle, fraction * self.limits.max_angular_velocity,
+                           fraction * self.limits.max_angular_acceleration)
+
+    def _next_move(self, position: tuple[float, float], heading: float) -> None:
+        """At rest and settled: turn, creep, or be done."""
+        measured = self.measured_heading()
+        heading = heading if measured is None else measured
+        position = self.measured_position() or position
+        if abs(math.remainder(self.end.heading - heading, 2.0 * math.pi)) > (
+                self.config.heading_tolerance):
+            self._turn(heading)
+            return
+        along = ((self.end.position[0] - position[0]) * math.cos(heading)
+                 + (self.end.position[1] - position[1]) * math.sin(heading))
+        if abs(along) > self.config.position_tolerance and self.creeps < 2:
+            fraction = self.config.limit_fraction
+            self.phase = Phase.CREEP
+            self.creeps += 1
+            self._move = _Move(along, min(self.heading_speed,
+                                          fraction * self.limits.max_linear_velocity),
+                               fraction * self.limits.max_linear_acceleration)
+            return
+        self.phase = Phase.DONE
