@@ -34,13 +34,11 @@ pytestmark = pytest.mark.ros(domain_id=131)
 START_POSE = (0.0, 0.5, 0.0)
 #: Heading noise (rad^2) of a two-colour marker's measurement: 0.05 rad standard deviation.
 HEADING_VARIANCE = 0.05 ** 2
-#: How close the true robot ends to a goal (m, rad). The issue's targets are 1 cm and 0.1 rad;
-#: today's controller on this rig (0.2 s camera latency, Ts = 0.1 s) lags its estimate by
-#: about 2 cm at speed and overshoots the end of a plan by as much, so these bounds are what
-#: it achieves, with a margin; the figures are printed.
-END_POSITION, END_HEADING = 0.05, 0.3
-#: The goal tolerance the node is given here, to match (its default is 0.02 m).
-XY_TOLERANCE = 0.05
+#: How close the true robot ends to a goal (m, rad): the issue's targets. The final approach
+#: (core/final_approach.py) turns the robot to the goal heading and creeps it to the goal
+#: once its plan brakes to rest; trajectory_node keeps its default tolerances (0.02 m,
+#: 0.15 rad on the estimate).
+END_POSITION, END_HEADING = 0.01, 0.1
 
 
 @pytest.fixture
@@ -56,9 +54,7 @@ def rig(ros_session):
         simulator.rig.camera_settings, heading_noise_variance=HEADING_VARIANCE)
     trajectory = session.add(TrajectoryNode(
         context=session.context, cli_args=rig_arguments(),
-        parameter_overrides=[Parameter('trajectory_file', value=''),
-                             Parameter('xy_goal_tolerance', value=XY_TOLERANCE),
-                             Parameter('yaw_goal_tolerance', value=END_HEADING)]))
+        parameter_overrides=[Parameter('trajectory_file', value='')]))
     controller = session.add(ControllerNode(context=session.context, cli_args=rig_arguments()))
     probe = session.add(rclpy.create_node('probe', context=session.context))
     probe.truth, probe.truth_image, probe.status, probe.odometry = [], [], [], []

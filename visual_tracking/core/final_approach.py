@@ -67,6 +67,9 @@ class FinalApproachConfig:
                                     'turns and creeps use', '', 0.01, 1.0)
     settle_measurements: int = setting(8, 'frames captured at rest that are waited for '
                                        'before the posture is judged', '', 1, 1000)
+    entry_distance: float = setting(0.02, 'while the reference brakes to its end, the '
+                                    'approach begins once the robot is this close to the end '
+                                    'point and slower than heading_speed', 'm', 0.0, 1.0)
     timeout: float = setting(5.0, 'the approach ends this long after it began, whatever is '
                              'left', 's', 0.0, 600.0)
 
@@ -81,6 +84,8 @@ class ReferenceEnd:
     """Floor rad: the direction of approach."""
     crawl_start: float
     """Reference time (s) from which it only crawls to its end (see :func:`reference_end`)."""
+    braking_start: float
+    """Reference time (s) from which its floor speed only falls, to rest at its end."""
 
 
 def reference_end(camera: GroundPlaneCamera, reference: Reference, heading_speed: float,
@@ -90,7 +95,8 @@ def reference_end(camera: GroundPlaneCamera, reference: Reference, heading_speed
 
     It crawls from the time on which its floor speed stays below ``heading_speed`` and it is
     less than ``heading_speed`` times ``sample_time`` from its end point (a plan slowed to
-    a crawl to keep clear of another robot still has its way to go).
+    a crawl to keep clear of another robot still has its way to go). It brakes from the
+    time on which its floor speed only falls.
 
     The end heading is the direction opposite the floor acceleration at the end: a curve
     that stops along a direction decelerates along it (for a BB leg ending at rest
@@ -116,8 +122,11 @@ def reference_end(camera: GroundPlaneCamera, reference: Reference, heading_speed
     else:
         return None
     crawl_start = float(times[away[0] - 1]) if away.size else 0.0
+    # times run backwards from the end: the speed rises along them until the braking starts.
+    rising = np.flatnonzero(np.diff(speed) < 0.0)
+    braking_start = float(times[rising[0]]) if rising.size else 0.0
     return ReferenceEnd((float(position[0, 0]), float(position[0, 1])),
-                        math.atan2(direction[1], direction[0]), crawl_start)
+                        math.atan2(direction[1], direction[0]), crawl_start, braking_start)
 
 
 class RecentHeadings:
@@ -175,38 +184,47 @@ class Phase(str, Enum):
     DONE = 'done'
 
 
-class _Move:
-    """A rest-to-rest move of ``size`` (rad or m) run on what was commanded."""
+#: Creeps after the first, each on the positions measured at rest: one more is a correction
+#: of the first; more would chase the measurement noise.
+MAX_CREEPS = 3
+#: A move is spread over at least this many samples: a command held a little longer or
+#: shorter than a sample (the ticks jitter) then costs a small part of it.
+_MOVE_SAMPLES = 3
+#: A move is over when less than this fraction of its tolerance is left.
+_MOVE_LEFT = 0.1
 
-    def __init__(self, size: float, rate: float, acceleration: float) -> None:
+
+class _Move:
+    """A rest-to-rest move of ``size`` (rad or m), counted on what was commanded."""
+
+    def __init__(self, size: float, rate: float, acceleration: float, tolerance: float,
+                 sample_time: float) -> None:
         self.remaining = size
-        self.rate = rate
+        self.rate = min(rate, abs(size) / (_MOVE_SAMPLES * sample_time))
         self.acceleration = acceleration
+        self.tolerance = _MOVE_LEFT * tolerance
 
     def command(self, sample_time: float) -> float:
-        """Return the rate to hold over the next sample (it is assumed held)."""
+        """Return the rate to hold over the next sample."""
         left = abs(self.remaining)
-        wanted = math.copysign(min(self.rate, math.sqrt(2.0 * self.acceleration * left),
-                                   left / sample_time), self.remaining)
-        return wanted
-
-    def held(self, rate: float, sample_time: float) -> None:
-        """Count ``rate`` as held over a sample."""
-        self.remaining -= rate * sample_time
+        return math.copysign(min(self.rate, math.sqrt(2.0 * self.acceleration * left),
+                                 left / sample_time), self.remaining)
 
     @property
     def finished(self) -> bool:
-        """Whether nothing (to rounding) is left to do."""
-        return abs(self.remaining) < 1e-9
+        """Whether what is left is within a fraction of the tolerance."""
+        return abs(self.remaining) <= self.tolerance
 
 
 class FinalApproach:
     """
     Settles the posture at ``end`` (see the module doc): one decision per control sample.
 
-    :meth:`observe` takes each measurement used (its capture time, floor heading or None);
-    :meth:`decide` returns the command ``(v, omega)`` wanted for the next sample from the
-    estimate; :meth:`held` is told the command really sent (after the limits).
+    :meth:`observe` takes each measurement used (its capture time, floor position and
+    heading or None); :meth:`decide` returns the command ``(v, omega)`` wanted from now on;
+    :meth:`sent` is told the command really sent (after the limits) and when. A move counts
+    each command over the time it was really held, to the next decision: a tick may come a
+    little early or late, or repeat a sample's command.
     """
 
     def __init__(self, end: ReferenceEnd, config: FinalApproachConfig, limits: CommandLimits,
@@ -221,6 +239,8 @@ class FinalApproach:
         self._rest_since: Optional[float] = None
         self._headings: list[float] = []
         self._positions: list[tuple[float, float]] = []
+        self._sent: Optional[tuple[float, float, float]] = None
+        self._first_turn = False
         self.turns = 0
         self.creeps = 0
 
@@ -259,6 +279,16 @@ class FinalApproach:
 
         ``position`` (floor m) and ``heading`` (floor rad) are the estimate at ``now``.
         """
+        if self._move is not None and self._sent is not None:
+            since, speed, omega = self._sent
+            self._move.remaining -= (speed if self.phase is Phase.CREEP else omega) * (
+                now - since)
+            if self._move.finished:
+                if self.phase is Phase.TURN and self._first_turn:
+                    self._creep(position, self.end.heading, sample_time)
+                else:
+                    self._settle()
+        self._sent = None
         if now - self.began > self.config.timeout:
             self.phase = Phase.DONE
         if self.phase is Phase.DONE:
@@ -270,24 +300,31 @@ class FinalApproach:
                 self._rest_since = now
             if len(self._positions) < self.config.settle_measurements:
                 return 0.0, 0.0
-            self._next_move(position, heading)
+            self._next_move(position, heading, sample_time)
             if self.phase is Phase.DONE:
                 return 0.0, 0.0
         move = self._move
         wanted = move.command(sample_time)
         return (wanted, 0.0) if self.phase is Phase.CREEP else (0.0, wanted)
 
-    def held(self, command: tuple[float, float], sample_time: float) -> None:
-        """Count the command sent for this sample against the move under way."""
-        if self.phase in (Phase.TURN, Phase.CREEP):
-            self._move.held(command[0] if self.phase is Phase.CREEP else command[1],
-                            sample_time)
-            if self._move.finished:
-                self._settle()
+    def sent(self, now: float, command: tuple[float, float]) -> None:
+        """Take the command ``(v, omega)`` sent at ``now`` (s), held to the next decision."""
+        self._sent = (now, command[0], command[1])
 
-    def start_turn(self, heading: float) -> None:
-        """Begin by turning from ``heading`` (rad), the estimate's, to the end heading."""
-        self._turn(heading)
+    def begin(self, position: tuple[float, float], heading: float, sample_time: float) -> None:
+        """
+        Begin from the estimate, ``position`` (floor m) and ``heading`` (rad), without a stop.
+
+        A turn to the end heading, then a creep to the end point along it (the estimated
+        position is not changed by a turn on the spot). Only then does the robot stop to
+        measure its posture: at rest it is reached (trajectory_node judges a goal on the
+        estimate of a robot at rest), so it should not stop before.
+        """
+        self._turn(heading, sample_time)
+        if self.phase is Phase.TURN:
+            self._first_turn = True
+        else:
+            self._creep(position, self.end.heading, sample_time)
 
     def _settle(self) -> None:
         self.phase = Phase.SETTLE
@@ -296,7 +333,7 @@ class FinalApproach:
         self._headings = []
         self._positions = []
 
-    def _turn(self, heading: float) -> None:
+    def _turn(self, heading: float, sample_time: float) -> None:
         angle = math.remainder(self.end.heading - heading, 2.0 * math.pi)
         fraction = self.config.limit_fraction
         if abs(angle) <= self.config.heading_tolerance:
@@ -305,25 +342,37 @@ class FinalApproach:
         self.phase = Phase.TURN
         self.turns += 1
         self._move = _Move(angle, fraction * self.limits.max_angular_velocity,
-                           fraction * self.limits.max_angular_acceleration)
+                           fraction * self.limits.max_angular_acceleration,
+                           self.config.heading_tolerance, sample_time)
 
-    def _next_move(self, position: tuple[float, float], heading: float) -> None:
+    def _next_move(self, position: tuple[float, float], heading: float,
+                   sample_time: float) -> None:
         """At rest and settled: turn, creep, or be done."""
         measured = self.measured_heading()
         heading = heading if measured is None else measured
         position = self.measured_position() or position
         if abs(math.remainder(self.end.heading - heading, 2.0 * math.pi)) > (
                 self.config.heading_tolerance):
-            self._turn(heading)
+            self._turn(heading, sample_time)
             return
+        if self.creeps < MAX_CREEPS:
+            self._creep(position, heading, sample_time)
+        if self.phase is Phase.SETTLE:
+            self.phase = Phase.DONE
+
+    def _creep(self, position: tuple[float, float], heading: float,
+               sample_time: float) -> None:
+        """Creep along ``heading`` to abreast of the end point, if farther than tolerated."""
+        self._first_turn = False
         along = ((self.end.position[0] - position[0]) * math.cos(heading)
                  + (self.end.position[1] - position[1]) * math.sin(heading))
-        if abs(along) > self.config.position_tolerance and self.creeps < 2:
-            fraction = self.config.limit_fraction
-            self.phase = Phase.CREEP
-            self.creeps += 1
-            self._move = _Move(along, min(self.heading_speed,
-                                          fraction * self.limits.max_linear_velocity),
-                               fraction * self.limits.max_linear_acceleration)
+        if abs(along) <= self.config.position_tolerance:
+            self._settle()
             return
-        self.phase = Phase.DONE
+        fraction = self.config.limit_fraction
+        self.phase = Phase.CREEP
+        self.creeps += 1
+        self._move = _Move(along, min(self.heading_speed,
+                                      fraction * self.limits.max_linear_velocity),
+                           fraction * self.limits.max_linear_acceleration,
+                           self.config.position_tolerance, sample_time)

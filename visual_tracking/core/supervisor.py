@@ -336,8 +336,8 @@ class TrackingSupervisor:
         Return the estimate predicted to clock time ``now`` (delay-compensated), or None.
 
         While tracking, the heading is that of the estimated image velocity (eq 12) while the
-        robot moves, else the one the controller carries (from the turn rate or a measured
-        heading). While not tracking, the robot is taken at rest at its newest fresh
+        robot moves (not in the final approach), else the one the controller carries (from the
+        turn rate or a measured heading). While not tracking, the robot is taken at rest at its newest fresh
         measurement, with the marker's heading or the one the last controller ended with
         (None if neither is known). None without a fresh measurement.
         """
@@ -353,7 +353,10 @@ class TrackingSupervisor:
         except (HomographyError, ValueError):
             return None
         heading = controller.heading
-        if np.hypot(*floor_velocity) > controller.config.heading_speed:
+        # In the final approach the robot turns on the spot and creeps: the velocity
+        # estimate, lagging the stop, would point wherever it last moved.
+        if self._approach is None and (
+                np.hypot(*floor_velocity) > controller.config.heading_speed):
             heading = math.atan2(floor_velocity[1], floor_velocity[0])
         return Estimate((pu, pv), (vu, vv), pose._replace(heading=heading), *self._command)
 
@@ -456,11 +459,8 @@ class TrackingSupervisor:
             self._ticks_blind += 1
         if self._ticks_blind > self.safety.coast_samples:
             return self._lose(State.MARKER_LOST, now)
-        if self._approach is None and self._crawling(reference_time, now):
-            self._approach = FinalApproach(self._end, self.approach, self.limits,
-                                           self.config.heading_speed, now)
-            heading = self._recent_headings.heading_at(now)
-            self._approach.start_turn(self.controller.heading if heading is None else heading)
+        if self._approach is None and self._arriving(sample, reference_time, now):
+            return self._approach_step(sample, now, begin=True)
         if self._approach is not None:
             return self._approach_step(sample, now)
         if transition is None:
@@ -469,11 +469,33 @@ class TrackingSupervisor:
         output.transition = transition
         return output
 
-    def _crawling(self, reference_time: float, now: float) -> bool:
-        """Whether the reference only crawls to rest from here (and no transition runs)."""
-        transition = self.controller.transition
-        return self._end is not None and reference_time >= self._end.crawl_start and (
-            transition is None or now - self.grid_origin >= transition.join)
+    def _arriving(self, sample: int, reference_time: float, now: float) -> bool:
+        """
+        Whether the final approach begins: the reference crawls to its end from here, or it
+        brakes to it and the robot is near its end point, slower than ``heading_speed``
+        (where eq 11 is singular: its feedback would spin the robot on the spot). Not while
+        a transition is tracked.
+        """
+        end, controller = self._end, self.controller
+        if end is None or reference_time < end.braking_start or (
+                controller.transition is not None
+                and now - self.grid_origin < controller.transition.join):
+            return False
+        if reference_time >= end.crawl_start:
+            return True
+        if abs(controller.compensator.zeta) > self.config.heading_speed:
+            return False
+        try:
+            position = self._estimated_floor_position(sample)
+        except (HomographyError, ValueError):
+            return False  # the control step that follows meets the same fault
+        return math.dist(position, end.position) <= self.approach.entry_distance
+
+    def _estimated_floor_position(self, sample: int) -> tuple[float, float]:
+        """The estimate's floor position (m) at ``sample``; HomographyError off the floor."""
+        pu, pv, _, _ = self.controller.estimator.present_state(sample)
+        position = self.camera.back_project(np.array([pu, pv]))
+        return float(position[0]), float(position[1])
 
     def progress(self, now: float) -> Optional[tuple[float, float]]:
         """
@@ -655,24 +677,29 @@ class TrackingSupervisor:
         self.state = state
         return Output(*self._command, state, sample, decision)
 
-    def _approach_step(self, sample: int, now: float) -> Output:
-        """One sample of the final approach: its command, held through the controller."""
+    def _approach_step(self, sample: int, now: float, begin: bool = False) -> Output:
+        """One sample of the final approach (``begin``: its first), held by the controller."""
         state = State.FINAL_APPROACH
         if self._last_sample is not None and sample <= self._last_sample:
             return Output(*self._command, state=state, sample=sample)
         controller = self.controller
         sample_time = self.config.sample_time
         try:
-            pu, pv, _, _ = controller.estimator.present_state(sample)
-            position = self.camera.back_project(np.array([pu, pv]))
-            wanted = self._approach.decide(now, (float(position[0]), float(position[1])),
+            if begin:
+                self._approach = FinalApproach(self._end, self.approach, self.limits,
+                                               self.config.heading_speed, now)
+                heading = self._recent_headings.heading_at(now)
+                self._approach.begin(self._estimated_floor_position(sample),
+                                     controller.heading if heading is None else heading,
+                                     sample_time)
+            wanted = self._approach.decide(now, self._estimated_floor_position(sample),
                                            controller.heading, self._command, sample_time)
             decision = controller.hold(sample, wanted)
         except (HomographyError, ValueError):
             self.counters.count('estimate_outside_view')
             self._forget_controller()
             return self._stop(State.ESTIMATE_OUTSIDE_VIEW)
-        self._approach.held(controller.command, sample_time)
+        self._approach.sent(now, controller.command)
         self._command = controller.command
         self._last_sample = sample
         self.state = state

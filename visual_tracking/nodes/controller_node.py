@@ -112,9 +112,12 @@ class ControllerNode(HealthyNode):
                                   combination=self._controller_from)
         camera = GroundPlaneCamera(np.reshape(self.parameters['homography'], (3, 3)))
         self._on_arrival = self.parameters['control_trigger'] == 'measurement'
-        # Stepping on each frame, the sample grid is aligned to the frames' arrival.
+        # The sample grid starts on the tick that starts a reference (stepping on each frame,
+        # the frames' arrival): a reference starts at any instant, and a grid a fraction of a
+        # sample off the ticks has the estimator predict each command to the wrong instant
+        # (the estimate then lags a robot at 0.25 m/s by ~1 cm, and a goal ends that far off).
         self.supervisor = TrackingSupervisor(camera, *self._configs(self.parameters),
-                                             aligned=self._on_arrival,
+                                             aligned=True,
                                              approach=self._approach_config(self.parameters))
         stamped = self.parameters['cmd_vel_stamped']
         self.command_publisher = self.create_publisher(
