@@ -187,6 +187,11 @@ class Phase(str, Enum):
 #: Creeps after the first, each on the positions measured at rest: one more is a correction
 #: of the first; more would chase the measurement noise.
 MAX_CREEPS = 3
+#: Sideways of the end point by more than this many position tolerances (1 cm by default),
+#: the robot faces it and creeps there, which costs two more turns and settles: less is
+#: left, as the mean of a settle's frames is itself uncertain by millimetres far from the
+#: camera, and chasing that would run out the timeout with the robot facing sideways.
+SIDEWAYS = 2.5
 #: A move is spread over at least this many samples: a command held a little longer or
 #: shorter than a sample (the ticks jitter) then costs a small part of it.
 _MOVE_SAMPLES = 3
@@ -240,7 +245,7 @@ class FinalApproach:
         self._headings: list[float] = []
         self._positions: list[tuple[float, float]] = []
         self._sent: Optional[tuple[float, float, float]] = None
-        self._first_turn = False
+        self._creep_along: Optional[float] = None
         self.turns = 0
         self.creeps = 0
 
@@ -284,8 +289,8 @@ class FinalApproach:
             self._move.remaining -= (speed if self.phase is Phase.CREEP else omega) * (
                 now - since)
             if self._move.finished:
-                if self.phase is Phase.TURN and self._first_turn:
-                    self._creep(position, self.end.heading, sample_time)
+                if self.phase is Phase.TURN and self._creep_along is not None:
+                    self._creep(position, self._creep_along, sample_time)
                 else:
                     self._settle()
         self._sent = None
@@ -320,9 +325,9 @@ class FinalApproach:
         measure its posture: at rest it is reached (trajectory_node judges a goal on the
         estimate of a robot at rest), so it should not stop before.
         """
-        self._turn(heading, sample_time)
+        self._turn(heading, self.end.heading, sample_time)
         if self.phase is Phase.TURN:
-            self._first_turn = True
+            self._creep_along = self.end.heading
         else:
             self._creep(position, self.end.heading, sample_time)
 
@@ -333,8 +338,8 @@ class FinalApproach:
         self._headings = []
         self._positions = []
 
-    def _turn(self, heading: float, sample_time: float) -> None:
-        angle = math.remainder(self.end.heading - heading, 2.0 * math.pi)
+    def _turn(self, heading: float, towards: float, sample_time: float) -> None:
+        angle = math.remainder(towards - heading, 2.0 * math.pi)
         fraction = self.config.limit_fraction
         if abs(angle) <= self.config.heading_tolerance:
             self._settle()
@@ -351,9 +356,20 @@ class FinalApproach:
         measured = self.measured_heading()
         heading = heading if measured is None else measured
         position = self.measured_position() or position
+        offset = np.subtract(self.end.position, position)
+        sideways = abs(offset[1] * math.cos(heading) - offset[0] * math.sin(heading))
+        if sideways > SIDEWAYS * self.config.position_tolerance and self.creeps < MAX_CREEPS:
+            # Off to the side: face the end point (or away, backing up), creep, turn back.
+            facing = math.atan2(offset[1], offset[0])
+            if abs(math.remainder(facing - heading, 2.0 * math.pi)) > 0.5 * math.pi:
+                facing += math.pi
+            self._turn(heading, facing, sample_time)
+            if self.phase is Phase.TURN:
+                self._creep_along = facing
+                return
         if abs(math.remainder(self.end.heading - heading, 2.0 * math.pi)) > (
                 self.config.heading_tolerance):
-            self._turn(heading, sample_time)
+            self._turn(heading, self.end.heading, sample_time)
             return
         if self.creeps < MAX_CREEPS:
             self._creep(position, heading, sample_time)
@@ -363,7 +379,7 @@ class FinalApproach:
     def _creep(self, position: tuple[float, float], heading: float,
                sample_time: float) -> None:
         """Creep along ``heading`` to abreast of the end point, if farther than tolerated."""
-        self._first_turn = False
+        self._creep_along = None
         along = ((self.end.position[0] - position[0]) * math.cos(heading)
                  + (self.end.position[1] - position[1]) * math.sin(heading))
         if abs(along) <= self.config.position_tolerance:
