@@ -20,7 +20,7 @@ from ros_harness import rig_arguments, step_team
 
 from visual_tracking.demo.goals import FIELD, scripted_goals
 from visual_tracking.nodes.controller_node import ControllerNode
-from visual_tracking.nodes.messages import stamp_to_seconds, yaw_quaternion
+from visual_tracking.nodes.messages import quaternion_yaw, stamp_to_seconds, yaw_quaternion
 from visual_tracking.nodes.sim_robot_node import SimRobotNode
 from visual_tracking.nodes.trajectory_node import TrajectoryNode
 
@@ -29,6 +29,8 @@ pytestmark = pytest.mark.ros(domain_id=134)
 ROBOTS = ('r1', 'r2')
 START = {'r1': (-0.4, 0.8, 0.0), 'r2': (0.4, 0.8, math.pi)}
 MIN_SEPARATION = 0.2
+#: The issue's targets for where the true robots end (m, rad).
+END_POSITION, END_HEADING = 0.01, 0.1
 
 
 def test_a_crossing_swap_keeps_min_separation(ros_session):
@@ -42,17 +44,15 @@ def test_a_crossing_swap_keeps_min_separation(ros_session):
                                          parameter_overrides=overrides))
     simulator.rig.camera_settings = dataclasses.replace(simulator.rig.camera_settings,
                                                         heading_noise_variance=0.05 ** 2)
-    nodes = {}
+    nodes, controllers = {}, {}
     for name, other in zip(ROBOTS, reversed(ROBOTS)):
         nodes[name] = session.add(TrajectoryNode(
             context=session.context, namespace=f'/{name}', cli_args=rig_arguments(),
             parameter_overrides=[Parameter('trajectory_file', value=''),
                                  Parameter('keep_clear_of', value=[f'/{other}/reference']),
-                                 Parameter('min_separation', value=MIN_SEPARATION),
-                                 Parameter('xy_goal_tolerance', value=0.05),
-                                 Parameter('yaw_goal_tolerance', value=0.3)]))
-        session.add(ControllerNode(context=session.context, namespace=f'/{name}',
-                                   cli_args=rig_arguments()))
+                                 Parameter('min_separation', value=MIN_SEPARATION)]))
+        controllers[name] = session.add(ControllerNode(
+            context=session.context, namespace=f'/{name}', cli_args=rig_arguments()))
     probe = session.add(rclpy.create_node('probe', context=session.context))
     truth = {name: [] for name in ROBOTS}
     status = {name: [] for name in ROBOTS}
@@ -60,7 +60,7 @@ def test_a_crossing_swap_keeps_min_separation(ros_session):
     for name in ROBOTS:
         probe.create_subscription(PoseStamped, f'/{name}/ground_truth', lambda m, name=name: (
             truth[name].append((stamp_to_seconds(m.header.stamp), m.pose.position.x,
-                                m.pose.position.y))), 50)
+                                m.pose.position.y, quaternion_yaw(m.pose.orientation)))), 50)
         probe.create_subscription(GoalStatus, f'/{name}/goal_status',
                                   lambda m, name=name: status[name].append(m.status), 10)
         goals[name] = probe.create_publisher(PoseStamped, f'/{name}/goal_pose', 10)
@@ -78,18 +78,31 @@ def test_a_crossing_swap_keeps_min_separation(ros_session):
     done = (GoalStatus.STATUS_SUCCEEDED, GoalStatus.STATUS_ABORTED)
     while simulator.sim_time < end and not all(s[-1] in done for s in status.values()):
         step_team(session, simulator, simulator.sim_time + 0.2)
+    reached = {name: truth[name][-1] for name in ROBOTS}
+    # A goal is reached on the estimate; the final approach may still be settling the
+    # posture (a last creep or turn): the robots end where they are once it is finished.
+    while simulator.sim_time < end + 5.0 and any(
+            controller.supervisor.state != 'finished' for controller in controllers.values()):
+        step_team(session, simulator, simulator.sim_time + 0.2)
     paths = {name: np.array(truth[name]) for name in ROBOTS}
     times = paths['r1'][:, 0]
     other = np.column_stack([np.interp(times, paths['r2'][:, 0], paths['r2'][:, k])
                              for k in (1, 2)])
-    closest = float(np.hypot(*(paths['r1'][:, 1:] - other).T).min())
-    ends = {name: math.dist(paths[name][-1, 1:], START[other][:2])
+    closest = float(np.hypot(*(paths['r1'][:, 1:3] - other).T).min())
+    ends = {name: (math.dist(paths[name][-1, 1:3], START[other][:2]),
+                   abs(math.remainder(paths[name][-1, 3] - START[name][2], 2.0 * math.pi)))
             for name, other in zip(ROBOTS, reversed(ROBOTS))}
     print(f'swap: closest approach {closest:.3f} m (min_separation {MIN_SEPARATION} m), ends '
-          f'{", ".join(f"{n} {1e3 * e:.0f} mm off" for n, e in ends.items())}')
-    # The issue's target: at least 0.9 min_separation between the true robots.
+          + ', '.join(f'{n} {1e3 * e[0]:.1f} mm, {e[1]:.3f} rad off' for n, e in ends.items())
+          + '; when reached ' + ', '.join(
+              f'{n} {1e3 * math.dist(reached[n][1:3], START[o][:2]):.1f} mm, '
+              f'{abs(math.remainder(reached[n][3] - START[n][2], 2.0 * math.pi)):.3f} rad'
+              for n, o in zip(ROBOTS, reversed(ROBOTS))))
+    # The issue's targets: at least 0.9 min_separation between the true robots, every goal
+    # SUCCEEDED, 1 cm and 0.1 rad (the truth at rest once the final approach is over).
     assert closest >= 0.9 * MIN_SEPARATION
-    assert all(error <= 0.05 for error in ends.values())
+    assert all(s[-1] == GoalStatus.STATUS_SUCCEEDED for s in status.values())
+    assert all(error[0] <= END_POSITION and error[1] <= END_HEADING for error in ends.values())
 
 
 def test_the_demo_strategy_crosses_paths_twice_towards_free_places():

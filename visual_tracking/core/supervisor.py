@@ -336,9 +336,9 @@ class TrackingSupervisor:
         Return the estimate predicted to clock time ``now`` (delay-compensated), or None.
 
         While tracking, the heading is that of the estimated image velocity (eq 12) while the
-        robot moves (not in the final approach), else the one the controller carries (from the
-        turn rate or a measured heading). While not tracking, the robot is taken at rest at its newest fresh
-        measurement, with the marker's heading or the one the last controller ended with
+        robot moves (not in the final approach), else the one the controller carries (from
+        the turn rate or a measured heading). While not tracking, the robot is taken at rest
+        at its newest fresh measurement, with the marker's heading or the one the last controller ended with
         (None if neither is known). None without a fresh measurement.
         """
         controller = self.controller
