@@ -270,6 +270,18 @@ class FinalApproach:
         mean = np.mean(self._positions, axis=0)
         return float(mean[0]), float(mean[1])
 
+    def settled_pose(self) -> Optional[tuple[tuple[float, float], Optional[float]]]:
+        """
+        Return the posture measured at rest (floor m, rad or None), once it is settled.
+
+        The means of the frames of a settle are a better estimate of a robot at rest than
+        the filter's, which lags, or a single frame's heading.
+        """
+        if self.phase not in (Phase.SETTLE, Phase.DONE) or (
+                len(self._positions) < self.config.settle_measurements):
+            return None
+        return self.measured_position(), self.measured_heading()
+
     def measured_heading(self) -> Optional[float]:
         """Return the circular mean of the headings measured at rest, or None."""
         if not self._headings:

@@ -337,7 +337,8 @@ class TrackingSupervisor:
 
         While tracking, the heading is that of the estimated image velocity (eq 12) while the
         robot moves (not in the final approach), else the one the controller carries (from
-        the turn rate or a measured heading). While not tracking, the robot is taken at rest
+        the turn rate or a measured heading); in the final approach, once it has settled at
+        rest, the means of the frames of the settle. While not tracking, the robot is taken at rest
         at its newest fresh measurement, with the marker's heading or the one the last controller ended with
         (None if neither is known). None without a fresh measurement.
         """
@@ -353,9 +354,13 @@ class TrackingSupervisor:
         except (HomographyError, ValueError):
             return None
         heading = controller.heading
+        settled = None if self._approach is None else self._approach.settled_pose()
+        if settled is not None:
+            pose = pose._replace(position=np.array(settled[0]))
+            heading = heading if settled[1] is None else settled[1]
         # In the final approach the robot turns on the spot and creeps: the velocity
         # estimate, lagging the stop, would point wherever it last moved.
-        if self._approach is None and (
+        elif self._approach is None and (
                 np.hypot(*floor_velocity) > controller.config.heading_speed):
             heading = math.atan2(floor_velocity[1], floor_velocity[0])
         return Estimate((pu, pv), (vu, vv), pose._replace(heading=heading), *self._command)

@@ -9,8 +9,10 @@ sends each robot four goals: a random place, its mirror image through the field'
 and the place again (so the paths cross twice, and a later plan gives way to an earlier
 one), and a last one that arrives while the robot is still moving (it replaces the third,
 which ends CANCELED). Printed per goal: its outcome,
-the time from its acceptance to its end, the true robot's final position and heading error;
-then the closest approach of any two robots. One figure shows every path.
+the time from its acceptance to its end, the true robot's position and heading error when it
+ended, and at rest (when the robot's next goal came, or at the end of the run: the final
+approach may still settle the posture after a goal is reached); then the closest approach of
+any two robots. One figure shows every path.
 """
 
 from __future__ import annotations
@@ -216,17 +218,22 @@ def run_goals(rig: Path, output: Path, seed: int = 0) -> int:
 def _report(team: Team, goals: list[Goal]) -> None:
     """Print each goal's outcome and errors, then the closest approach of any two robots."""
     paths = {name: np.array(samples) for name, samples in team.truth.items()}
-    print('robot round  outcome     time   position error  heading error')
-    for goal in goals:
+    print('robot round  outcome     time   position error  heading error   at rest')
+    for index, goal in enumerate(goals):
         path = paths[goal.robot]
         ended = goal.ended if math.isfinite(goal.ended) else path[-1, 0]
         ended = max(ended, goal.accepted)  # a refusal ends as it is answered
-        at = path[max(int(np.searchsorted(path[:, 0], ended)) - 1, 0)]
-        error = math.dist(at[1:3], goal.position)
-        heading = abs(math.remainder(at[3] - goal.heading, 2.0 * math.pi))
+        later = [other.accepted for other in goals[index + 1:]
+                 if other.robot == goal.robot and other.accepted > ended]
+        errors = []
+        for time in (ended, later[0] if later else path[-1, 0]):
+            at = path[max(int(np.searchsorted(path[:, 0], time)) - 1, 0)]
+            errors += [math.dist(at[1:3], goal.position),
+                       abs(math.remainder(at[3] - goal.heading, 2.0 * math.pi))]
         outcome = STATUS_NAMES.get(goal.status, 'UNKNOWN')
         print(f'{goal.robot:>5} {goal.round_number:>5}  {outcome:<10} '
-              f'{ended - goal.accepted:5.2f} s  {1e3 * error:8.1f} mm  {heading:10.3f} rad')
+              f'{ended - goal.accepted:5.2f} s  {1e3 * errors[0]:8.1f} mm  {errors[1]:10.3f} rad'
+              f'  {1e3 * errors[2]:6.1f} mm {errors[3]:6.3f} rad')
     closest = math.inf
     names = list(paths)
     for index, first in enumerate(names):
