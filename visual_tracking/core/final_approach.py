@@ -167,8 +167,8 @@ class RecentHeadings:
         sines = cosines = 0.0
         for stamp, heading in self._headings:
             turned = 0.0
-            for (start, omega), (end, _) in zip(self._turns, [*list(self._turns)[1:],
-                                                               (now, 0.0)]):
+            ends = [*list(self._turns)[1:], (now, 0.0)]
+            for (start, omega), (end, _) in zip(self._turns, ends):
                 turned += omega * max(0.0, min(end, now) - max(start, stamp))
             sines += math.sin(heading + turned)
             cosines += math.cos(heading + turned)

@@ -338,9 +338,9 @@ class TrackingSupervisor:
         While tracking, the heading is that of the estimated image velocity (eq 12) while the
         robot moves (not in the final approach), else the one the controller carries (from
         the turn rate or a measured heading); in the final approach, once it has settled at
-        rest, the means of the frames of the settle. While not tracking, the robot is taken at rest
-        at its newest fresh measurement, with the marker's heading or the one the last controller ended with
-        (None if neither is known). None without a fresh measurement.
+        rest, the means of the frames of the settle. While not tracking, the robot is taken
+        at rest at its newest fresh measurement, with the marker's heading or the one the last
+        controller ended with (None if neither is known). None without a fresh measurement.
         """
         controller = self.controller
         if controller is None:
@@ -476,10 +476,11 @@ class TrackingSupervisor:
 
     def _arriving(self, sample: int, reference_time: float, now: float) -> bool:
         """
-        Whether the final approach begins: the reference crawls to its end from here, or it
-        brakes to it and the robot is near its end point, slower than ``heading_speed``
-        (where eq 11 is singular: its feedback would spin the robot on the spot). Not while
-        a transition is tracked.
+        Say whether the final approach begins here.
+
+        It does where the reference crawls to its end, or brakes to it with the robot near
+        its end point and slower than ``heading_speed`` (where eq 11 is singular: its
+        feedback would spin the robot on the spot); not while a transition is tracked.
         """
         end, controller = self._end, self.controller
         if end is None or reference_time < end.braking_start or (
@@ -497,7 +498,7 @@ class TrackingSupervisor:
         return math.dist(position, end.position) <= self.approach.entry_distance
 
     def _estimated_floor_position(self, sample: int) -> tuple[float, float]:
-        """The estimate's floor position (m) at ``sample``; HomographyError off the floor."""
+        """Return the estimate's floor position (m) at ``sample``; HomographyError if off it."""
         pu, pv, _, _ = self.controller.estimator.present_state(sample)
         position = self.camera.back_project(np.array([pu, pv]))
         return float(position[0]), float(position[1])
