@@ -160,7 +160,7 @@ def run_case(case: Case, seed: int, faults: FrameFaults = FAULT_FREE) -> LiveRun
                + refused_settings(CameraSettings(), camera_values))
     if refused:
         raise ValueError(f'{case.label}: {"; ".join(refused)}')
-    controller, limits, safety, rejoin = supervisor_settings(values)
+    controller, limits, safety, rejoin, _ = supervisor_settings(values)
     camera = settings_from(CameraSettings(), camera_values)
     experiment = dataclasses.replace(
         load_scenario(config_file('paper_scenario.yaml')).experiment,

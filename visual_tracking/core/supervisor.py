@@ -42,6 +42,10 @@ keeps the robot safe (no ROS here, so the rules are tested without DDS):
   controller (:meth:`VisualServoController.step`), whose estimator is told what the limited
   command realises, and whose integrator ``zeta`` never winds up against a limit.
 * **Ends.** Before the reference starts nothing is commanded; at its end the robot stops.
+  A reference that comes to rest ends with the final approach
+  (:mod:`visual_tracking.core.final_approach`): from where it only crawls to its end, the
+  position feedback stops, and the robot turns on the spot to the end heading, creeps to the
+  end point along its heading and holds still, then the reference is finished.
   A non-finite command is never output: it stops the robot and is counted as a fault.
 
 Counters: ``dropped`` counts inputs refused (by reason), ``faults`` what went wrong inside
@@ -63,6 +67,8 @@ from visual_tracking.core.bezier import Reference, ShiftedReference
 from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
 from visual_tracking.core.controller import (ControllerConfig, ControlStep, NonFiniteCommand,
                                              VisualServoController)
+from visual_tracking.core.final_approach import (FinalApproach, FinalApproachConfig,
+                                                 RecentHeadings, reference_end, ReferenceEnd)
 from visual_tracking.core.floor_pose import floor_pose, FloorPose
 from visual_tracking.core.limits import CommandLimits
 from visual_tracking.core.reanchor import ReanchorRule, Screening
@@ -107,6 +113,7 @@ class State(str, Enum):
     WAITING_FOR_START = 'waiting_for_start'
     TRACKING = 'tracking'
     COASTING = 'coasting'
+    FINAL_APPROACH = 'final_approach'
     FINISHED = 'finished'
     MEASUREMENT_TIMEOUT = 'measurement_timeout'
     MARKER_LOST = 'marker_lost'
@@ -126,7 +133,7 @@ class State(str, Enum):
         too long is marker_lost, which is a fault. Shutdown is a stop that was asked for.
         """
         return self in (State.IDLE, State.WAITING_FOR_START, State.TRACKING, State.COASTING,
-                        State.FINISHED, State.SHUTDOWN)
+                        State.FINAL_APPROACH, State.FINISHED, State.SHUTDOWN)
 
     def __str__(self) -> str:
         return self.value
@@ -171,6 +178,10 @@ class Estimate:
 CONTINUITY_POSITION = 0.5
 CONTINUITY_VELOCITY = 2.0
 
+#: The final approach's first turn starts from the mean of this many recent measured
+#: headings (carried over their latency): 0.25 s of frames at 20 fps.
+ENTRY_HEADINGS = 5
+
 #: Reasons counted as faults (inside the controller), not as dropped inputs.
 FAULTS = ('invalid_clock', 'non_finite_command', 'estimate_outside_view', 'start_outside_view')
 #: Recoveries, counted as events.
@@ -207,9 +218,15 @@ class TrackingSupervisor:
     def __init__(self, camera: GroundPlaneCamera, config: ControllerConfig = ControllerConfig(),
                  limits: CommandLimits = CommandLimits(),
                  safety: SafetyConfig = SafetyConfig(),
-                 rejoin: RejoinConfig = RejoinConfig(), aligned: bool = False) -> None:
+                 rejoin: RejoinConfig = RejoinConfig(),
+                 approach: FinalApproachConfig = FinalApproachConfig(),
+                 aligned: bool = False) -> None:
         self.camera = camera
         self.aligned = aligned
+        self.approach = approach
+        self._approach: Optional[FinalApproach] = None
+        self._end: Optional[ReferenceEnd] = None
+        self._recent_headings = RecentHeadings(ENTRY_HEADINGS)
         self._offset = 0.0
         self.config = config
         self.limits = limits
@@ -235,9 +252,12 @@ class TrackingSupervisor:
         self.state = State.IDLE
 
     def reconfigure(self, config: ControllerConfig, limits: CommandLimits,
-                    safety: SafetyConfig, rejoin: RejoinConfig) -> None:
+                    safety: SafetyConfig, rejoin: RejoinConfig,
+                    approach: Optional[FinalApproachConfig] = None) -> None:
         """Take new settings; tracking restarts with them from the next measurement."""
         self.config, self.limits, self.safety, self.rejoin = config, limits, safety, rejoin
+        self.approach = self.approach if approach is None else approach
+        self._end = self._reference_end(self.reference)
         self._trigger = RejoinTrigger(rejoin)
         self._screen = reanchor_rule(safety)
         self._forget_controller()
@@ -247,6 +267,7 @@ class TrackingSupervisor:
     def set_reference(self, reference: Optional[Reference], start_time: Optional[float]) -> None:
         """Track ``reference`` from clock time ``start_time`` (s); None stops tracking."""
         self.reference = reference
+        self._end = self._reference_end(reference)
         self.start_time = start_time
         self._paused_at = None
         self._forget_controller()
@@ -279,20 +300,35 @@ class TrackingSupervisor:
             self.set_reference(reference, start_time)
             return False
         self.reference = reference
+        self._end = self._reference_end(reference)
+        # A final approach under way was sized for the old end: it begins again if the
+        # new reference crawls here too.
+        self._approach = None
         tracked = ShiftedReference(reference, self._offset) if self.aligned else reference
         controller.continue_with(tracked, round((now - self.grid_origin)
                                                 / self.config.sample_time))
         return True
+
+    def _reference_end(self, reference: Optional[Reference]) -> Optional[ReferenceEnd]:
+        """How ``reference`` comes to rest, if the final approach is to settle it there."""
+        if reference is None or not self.approach.enabled:
+            return None
+        try:
+            return reference_end(self.camera, reference, self.config.heading_speed,
+                                 self.config.sample_time)
+        except (HomographyError, ValueError):
+            return None
 
     def estimate(self, now: float) -> Optional[Estimate]:
         """
         Return the estimate predicted to clock time ``now`` (delay-compensated), or None.
 
         While tracking, the heading is that of the estimated image velocity (eq 12) while the
-        robot moves, else the one the controller carries (from the turn rate or a measured
-        heading). While not tracking, the robot is taken at rest at its newest fresh
-        measurement, with the marker's heading or the one the last controller ended with
-        (None if neither is known). None without a fresh measurement.
+        robot moves (not in the final approach), else the one the controller carries (from
+        the turn rate or a measured heading); in the final approach, once it has settled at
+        rest, the means of the frames of the settle. While not tracking, the robot is taken
+        at rest at its newest fresh measurement, with the marker's heading or the one the last
+        controller ended with (None if neither is known). None without a fresh measurement.
         """
         controller = self.controller
         if controller is None:
@@ -306,7 +342,14 @@ class TrackingSupervisor:
         except (HomographyError, ValueError):
             return None
         heading = controller.heading
-        if np.hypot(*floor_velocity) > controller.config.heading_speed:
+        settled = None if self._approach is None else self._approach.settled_pose()
+        if settled is not None:
+            pose = pose._replace(position=np.array(settled[0]))
+            heading = heading if settled[1] is None else settled[1]
+        # In the final approach the robot turns on the spot and creeps: the velocity
+        # estimate, lagging the stop, would point wherever it last moved.
+        elif self._approach is None and (
+                np.hypot(*floor_velocity) > controller.config.heading_speed):
             heading = math.atan2(floor_velocity[1], floor_velocity[0])
         return Estimate((pu, pv), (vu, vv), pose._replace(heading=heading), *self._command)
 
@@ -366,6 +409,12 @@ class TrackingSupervisor:
 
     def tick(self, now: float) -> Optional[Output]:
         """Decide the command at clock time ``now``; None when nothing is commanded."""
+        output = self._decide(now)
+        if math.isfinite(now):
+            self._recent_headings.commanded(now, self._command[1])
+        return output
+
+    def _decide(self, now: float) -> Optional[Output]:
         if not math.isfinite(now) or abs(now) > MAX_CLOCK_SECONDS:
             self.counters.count('invalid_clock')
             return self._stop(State.INVALID_CLOCK)
@@ -378,7 +427,10 @@ class TrackingSupervisor:
         reference_sample = round(reference_time / self.config.sample_time)
         if reference_sample < 0:
             return self._stop_or_idle(State.WAITING_FOR_START)
-        if reference_sample * self.config.sample_time > self.reference.duration:
+        if self._approach is not None and self._approach.done:
+            self._end = None  # settled: nothing is left to approach
+        if reference_sample * self.config.sample_time > self.reference.duration and (
+                self._end is None or self.controller is None):
             self._forget_controller()
             return self._stop_or_idle(State.FINISHED)
         fresh = self._newest is not None and (
@@ -400,11 +452,44 @@ class TrackingSupervisor:
             self._ticks_blind += 1
         if self._ticks_blind > self.safety.coast_samples:
             return self._lose(State.MARKER_LOST, now)
+        if self._approach is None and self._arriving(sample, reference_time, now):
+            return self._approach_step(sample, now, begin=True)
+        if self._approach is not None:
+            return self._approach_step(sample, now)
         if transition is None:
             transition = self._rejoin_if_far(sample, now)
         output = self._control(sample, State.TRACKING if fed else State.COASTING)
         output.transition = transition
         return output
+
+    def _arriving(self, sample: int, reference_time: float, now: float) -> bool:
+        """
+        Say whether the final approach begins here.
+
+        It does where the reference crawls to its end, or brakes to it with the robot near
+        its end point and slower than ``heading_speed`` (where eq 11 is singular: its
+        feedback would spin the robot on the spot); not while a transition is tracked.
+        """
+        end, controller = self._end, self.controller
+        if end is None or reference_time < end.braking_start or (
+                controller.transition is not None
+                and now - self.grid_origin < controller.transition.join):
+            return False
+        if reference_time >= end.crawl_start:
+            return True
+        if abs(controller.compensator.zeta) > self.config.heading_speed:
+            return False
+        try:
+            position = self._estimated_floor_position(sample)
+        except (HomographyError, ValueError):
+            return False  # the control step that follows meets the same fault
+        return math.dist(position, end.position) <= self.approach.entry_distance
+
+    def _estimated_floor_position(self, sample: int) -> tuple[float, float]:
+        """Return the estimate's floor position (m) at ``sample``; HomographyError if off it."""
+        pu, pv, _, _ = self.controller.estimator.present_state(sample)
+        position = self.camera.back_project(np.array([pu, pv]))
+        return float(position[0]), float(position[1])
 
     def progress(self, now: float) -> Optional[tuple[float, float]]:
         """
@@ -428,6 +513,7 @@ class TrackingSupervisor:
         if self.controller is not None:
             self._heading = self.controller.heading
         self.controller = None
+        self._approach = None
         self._last_sample = None
 
     def _lose(self, state: State, now: float) -> Output:
@@ -551,6 +637,20 @@ class TrackingSupervisor:
         self._used_since_start += 1
         if measurement.heading is not None:
             self.controller.observe_heading(measurement.position, measurement.heading)
+            try:
+                self._recent_headings.measured(measurement.stamp, self.camera.floor_heading(
+                    measurement.position, measurement.heading))
+            except HomographyError:
+                pass  # not a heading on the floor: the turns carry the heading instead
+        if self._approach is not None:
+            try:
+                position = self.camera.back_project(np.array(measurement.position))
+                heading = None if measurement.heading is None else self.camera.floor_heading(
+                    measurement.position, measurement.heading)
+            except HomographyError:
+                return  # not a point of the floor: it says nothing about the posture
+            self._approach.observe(measurement.stamp, (float(position[0]), float(position[1])),
+                                   heading)
 
     def _control(self, sample: int, state: State) -> Output:
         if self._last_sample is not None and sample <= self._last_sample:
@@ -567,6 +667,34 @@ class TrackingSupervisor:
             self._forget_controller()
             return self._stop(State.ESTIMATE_OUTSIDE_VIEW)
         self._command = self.controller.command
+        self._last_sample = sample
+        self.state = state
+        return Output(*self._command, state, sample, decision)
+
+    def _approach_step(self, sample: int, now: float, begin: bool = False) -> Output:
+        """One sample of the final approach (``begin``: its first), held by the controller."""
+        state = State.FINAL_APPROACH
+        if self._last_sample is not None and sample <= self._last_sample:
+            return Output(*self._command, state=state, sample=sample)
+        controller = self.controller
+        sample_time = self.config.sample_time
+        try:
+            if begin:
+                self._approach = FinalApproach(self._end, self.approach, self.limits,
+                                               self.config.heading_speed, now)
+                heading = self._recent_headings.heading_at(now)
+                self._approach.begin(self._estimated_floor_position(sample),
+                                     controller.heading if heading is None else heading,
+                                     sample_time)
+            wanted = self._approach.decide(now, self._estimated_floor_position(sample),
+                                           controller.heading, self._command, sample_time)
+            decision = controller.hold(sample, wanted)
+        except (HomographyError, ValueError):
+            self.counters.count('estimate_outside_view')
+            self._forget_controller()
+            return self._stop(State.ESTIMATE_OUTSIDE_VIEW)
+        self._approach.sent(now, controller.command)
+        self._command = controller.command
         self._last_sample = sample
         self.state = state
         return Output(*self._command, state, sample, decision)
@@ -590,9 +718,11 @@ class TrackingSupervisor:
 #: RejoinConfig's settings are named ``rejoin.distance``, ``rejoin.policy``, ... beside the
 #: other configs' own names: controller_node's parameters, as the supervisor's settings.
 REJOIN_PREFIX = 'rejoin.'
+#: FinalApproachConfig's settings are ``final_approach.enabled``, ... likewise.
+APPROACH_PREFIX = 'final_approach.'
 #: The supervisor's configs in :class:`TrackingSupervisor`'s order, each with its prefix.
 SUPERVISOR_SETTINGS = ((ControllerConfig, ''), (CommandLimits, ''), (SafetyConfig, ''),
-                       (RejoinConfig, REJOIN_PREFIX))
+                       (RejoinConfig, REJOIN_PREFIX), (FinalApproachConfig, APPROACH_PREFIX))
 
 
 def supervisor_settings(values: Mapping[str, Any]) -> tuple:

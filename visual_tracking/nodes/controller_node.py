@@ -4,7 +4,9 @@ controller_node: image-based visual servoing of the robot (paper, section 3).
 Subscribes ``marker_pose`` (geometry_msgs/PoseWithCovarianceStamped, px, stamped with the
 capture time) and ``reference`` (trajectory_msgs/MultiDOFJointTrajectory from
 trajectory_node, latched). It runs the tracking supervisor (delayed Kalman filter, error MPC,
-compensator, and the safety rules of :mod:`visual_tracking.core.supervisor`) every
+compensator, the final approach of :mod:`visual_tracking.core.final_approach` at the end
+of a reference that comes to rest (parameters ``final_approach.*``), and the safety rules of
+:mod:`visual_tracking.core.supervisor`) every
 ``sample_time`` (``control_trigger: timer``), or as soon as each ``marker_pose`` arrives
 (``control_trigger: measurement``: the measurement is still placed at its capture stamp,
 and the estimate predicted to the instant the command applies). In measurement mode a timer
@@ -44,12 +46,14 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visual_tracking.core.camera import GroundPlaneCamera
 from visual_tracking.core.control_trigger import CONTROL_TRIGGERS, WATCHDOG_SAMPLES
 from visual_tracking.core.controller import ControllerConfig, ControlStep
+from visual_tracking.core.final_approach import FinalApproachConfig
 from visual_tracking.core.limits import CommandLimits
 from visual_tracking.core.mpc import ErrorMPC
 from visual_tracking.core.rejoin import RejoinConfig
 from visual_tracking.core.settings import settings_from
-from visual_tracking.core.supervisor import (Output, REJOIN_PREFIX, SafetyConfig, State,
-                                             supervisor_settings, TrackingSupervisor)
+from visual_tracking.core.supervisor import (APPROACH_PREFIX, Output, REJOIN_PREFIX,
+                                             SafetyConfig, State, supervisor_settings,
+                                             TrackingSupervisor)
 from visual_tracking.core.timing import FrameTiming
 from visual_tracking.nodes.health import HealthyNode
 from visual_tracking.nodes.messages import (BASE_FRAME, heading_from_pose, namespaced_frame,
@@ -68,7 +72,8 @@ FRAME_RATE_TOLERANCE = 0.2
 TRACKING_PART = 'tracking'
 
 
-#: The core's settings under their own names (RejoinConfig's with ``rejoin.``), and what only
+#: The core's settings under their own names (RejoinConfig's with ``rejoin.``,
+#: FinalApproachConfig's with ``final_approach.``), and what only
 #: this node has: the homography it believes, marker headings, the command message.
 CONTROLLER_PARAMETERS = [
     homography_spec('the controller believes', read_only=True, check=check_homography),
@@ -76,6 +81,7 @@ CONTROLLER_PARAMETERS = [
     *settings_specs(SafetyConfig),
     *settings_specs(CommandLimits),
     *settings_specs(RejoinConfig, REJOIN_PREFIX),
+    *settings_specs(FinalApproachConfig, APPROACH_PREFIX),
     ParameterSpec('control_trigger', 'timer', 'timer: step every sample_time; measurement: '
                   'step on each marker_pose as it arrives (sample_time = the frame period), '
                   'with a watchdog timer', read_only=True, choices=CONTROL_TRIGGERS),
@@ -104,9 +110,12 @@ class ControllerNode(HealthyNode):
                                   combination=self._controller_from)
         camera = GroundPlaneCamera(np.reshape(self.parameters['homography'], (3, 3)))
         self._on_arrival = self.parameters['control_trigger'] == 'measurement'
-        # Stepping on each frame, the sample grid is aligned to the frames' arrival.
+        # The sample grid starts on the tick that starts a reference (stepping on each frame,
+        # the frames' arrival): a reference starts at any instant, and a grid a fraction of a
+        # sample off the ticks has the estimator predict each command to the wrong instant
+        # (the estimate then lags a robot at 0.25 m/s by ~1 cm, and a goal ends that far off).
         self.supervisor = TrackingSupervisor(camera, *self._configs(self.parameters),
-                                             aligned=self._on_arrival)
+                                             aligned=True)
         stamped = self.parameters['cmd_vel_stamped']
         self.command_publisher = self.create_publisher(
             TwistStamped if stamped else Twist, 'cmd_vel', 10)
