@@ -44,7 +44,11 @@ class ControllerConfig:
     image velocity (eq 12 is ill-conditioned there) but carried by the unicycle model or set
     from a measured marker heading. ``forward_only``: ``zeta`` is kept >= 0, so a robot far
     from its reference turns towards it instead of backing up along it (the references and
-    transitions here all run forwards).
+    transitions here all run forwards). ``heading_variance_scale``: with the paper's ``V``
+    the filter believes its velocity about ten times less certain than it is (paper
+    scenario: the velocity across the heading varies by 0.5 px^2/s^2 about the truth, the
+    filter says 4.9), so a heading taken at its own variance would outweigh it; 5 is the
+    best of 1, 2, 3, 5, 10, 30 on the paper scenario and the three of issue 17 (README).
     """
 
     sample_time: float = setting(0.1, 'control sample time Ts', 's', 1e-3, 10.0,
@@ -67,6 +71,10 @@ class ControllerConfig:
         0.03, 'below this floor speed the heading comes from the turn rate or a measured '
         'marker heading, not eq 12', 'm/s', 1e-3, 10.0)
     forward_only: bool = setting(True, 'keep zeta >= 0: the robot drives forwards only')
+    heading_variance_scale: float = setting(
+        5.0, 'the filter takes a measured heading with its variance times this: V (eq 63) '
+        'overstates how far the velocity strays from the model, so the heading needs the same '
+        'margin', '', 0.0, 1e6)
 
 
 @dataclass(frozen=True)
@@ -208,15 +216,22 @@ class VisualServoController:
         """Return the floor heading the compensator works with, in rad."""
         return self._require_started().heading
 
-    def observe_heading(self, measured_position: np.ndarray, image_heading: float) -> None:
+    def observe_heading(self, measured_position: np.ndarray, image_heading: float,
+                        time: float, variance: Optional[float]) -> None:
         """
-        Use a measured marker heading (rad, image angle ``atan2(dv, du)``).
+        Use a marker heading (rad, image angle ``atan2(dv, du)``) measured at ``time`` (s).
 
-        ``measured_position`` (px) is where the marker was seen. The compensator takes the
-        heading only at low speed, where eq 12 cannot give it.
+        ``measured_position`` (px) is where the marker was seen. With its noise ``variance``
+        (rad^2) the estimator takes it at every speed as the direction of the image velocity
+        at ``time`` (:meth:`DelayedKalmanFilter.correct_heading_at`, the variance times
+        ``heading_variance_scale``); a heading of unknown variance (None) is not weighed
+        there. The compensator also takes it at low speed, where eq 12 cannot give it.
         """
-        self._require_started().set_heading(
-            self.camera.floor_heading(measured_position, image_heading))
+        compensator = self._require_started()
+        if variance is not None:
+            self.estimator.correct_heading_at(
+                time, image_heading, variance * self.config.heading_variance_scale)
+        compensator.set_heading(self.camera.floor_heading(measured_position, image_heading))
 
     def tracking_error(self, sample: int) -> float:
         """Distance (px) from the estimate to the tracked reference at ``sample``."""

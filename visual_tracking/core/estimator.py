@@ -37,6 +37,7 @@ from visual_tracking.core.validation import require_finite, require_positive
 
 #: Times closer than this (s) are the same instant: sample times are products k * Ts.
 _TIME_TOLERANCE = 1e-9
+_DIAGONAL = (np.arange(4), np.arange(4))
 
 
 class DelayedKalmanFilter:
@@ -66,6 +67,7 @@ class DelayedKalmanFilter:
         self.process_covariance = (float(process[0]), float(process[1]))
         self.initial_covariance = (float(initial[0]), float(initial[1]))
         self.max_delay_steps = int(max_delay_steps)
+        self._process_diagonal = np.repeat(self.process_covariance, 2)
         self.reset(0, (0.0, 0.0), (0.0, 0.0))
 
     def reset(self, sample: int, position: np.ndarray, velocity: np.ndarray) -> None:
@@ -75,8 +77,7 @@ class DelayedKalmanFilter:
         self._corrected = False
         self._state = [float(position[0]), float(position[1]),
                        float(velocity[0]), float(velocity[1])]
-        p0, p1 = self.initial_covariance
-        self._covariance = (p0, 0.0, p1)
+        self._covariance = self._per_axis(*self.initial_covariance)
         self._inputs: dict[int, tuple[float, float, float, float]] = {}
         self._newest_input = int(sample) - 1
 
@@ -89,11 +90,11 @@ class DelayedKalmanFilter:
         """
         if time < self._time - _TIME_TOLERANCE:
             return None
-        (predicted_u, predicted_v, _, _), (p00, _, _) = self._propagate(
+        (predicted_u, predicted_v, _, _), covariance = self._propagate(
             self._state, self._covariance, self._time, time)
-        variance = p00 + self.measurement_variance
-        distance = math.hypot(position[0] - predicted_u, position[1] - predicted_v)
-        return distance * distance / variance
+        innovation = np.array([position[0] - predicted_u, position[1] - predicted_v])
+        information = _inverse_2x2(covariance[:2, :2] + self.measurement_variance * np.eye(2))
+        return float(innovation @ information @ innovation)
 
     def reanchor(self, time: float, position: np.ndarray, velocity: np.ndarray,
                  covariance: Optional[tuple[float, float, float]] = None) -> bool:
@@ -114,11 +115,11 @@ class DelayedKalmanFilter:
         self._advance_delayed(time)
         self._state = state
         if covariance is None:
-            p0, p1 = self.initial_covariance
-            self._covariance = (p0, 0.0, p1)
+            self._covariance = self._per_axis(*self.initial_covariance)
         else:
-            scale = self.measurement_variance
-            self._covariance = tuple(scale * float(value) for value in covariance)
+            position_variance, cross, velocity_variance = (
+                self.measurement_variance * float(value) for value in covariance)
+            self._covariance = self._per_axis(position_variance, velocity_variance, cross)
         self._corrected = True
         return True
 
@@ -186,6 +187,41 @@ class DelayedKalmanFilter:
         self._update(measured_u, measured_v)
         return True
 
+    def correct_heading_at(self, time: float, image_heading: float, variance: float) -> bool:
+        """
+        Use the marker's image heading (rad, ``atan2(dv, du)``) measured at ``time`` (s).
+
+        A wheeled robot moves along its heading, so its image velocity is parallel to the
+        heading seen (eq 7 maps the floor heading to it): the velocity across the measured
+        heading, ``n^T pdot`` with ``n = [-sin, cos]``, is measured to be zero. A heading
+        error ``delta`` makes that component ``-delta (d^T pdot)`` for the velocity along the
+        heading ``d^T pdot``, so its noise variance is ``(d^T pdot)^2 variance`` (rad^2),
+        from the prediction. Like a position, it corrects the delayed estimate at its capture
+        time (eqs 33-35), and the present follows through the stored inputs. Refused (False)
+        by the rules of :meth:`correct_at` (a heading at the instant already corrected is
+        used), and when it carries no information.
+        """
+        image_heading, variance, time = float(image_heading), float(variance), float(time)
+        if not (math.isfinite(image_heading) and math.isfinite(time) and variance >= 0.0):
+            raise ValueError(f'heading, its variance and its time must be finite, got '
+                             f'{image_heading!r} ({variance!r}) at {time!r}')
+        if (time < self._time - _TIME_TOLERANCE
+                or self._newest_input - self._sample_of(time) >= self.max_delay_steps):
+            return False
+        self._advance_delayed(time)
+        cos_heading, sin_heading = math.cos(image_heading), math.sin(image_heading)
+        across = np.array([0.0, 0.0, -sin_heading, cos_heading])
+        along = cos_heading * self._state[2] + sin_heading * self._state[3]
+        spread = self._covariance @ across
+        innovation_variance = float(across @ spread) + along * along * variance
+        if not innovation_variance > 0.0:
+            return False
+        gain = spread / innovation_variance
+        cross_velocity = -sin_heading * self._state[2] + cos_heading * self._state[3]
+        self._state = (np.array(self._state) - gain * cross_velocity).tolist()
+        self._covariance = self._covariance - np.outer(gain, spread)
+        return True
+
     def present(self, sample: int) -> tuple[np.ndarray, np.ndarray]:
         """Position and velocity estimate at ``sample`` (eqs 36-38)."""
         pu, pv, vu, vv = self.present_state(sample)
@@ -218,10 +254,14 @@ class DelayedKalmanFilter:
         return state[0], state[1], state[2], state[3]
 
     def covariance_at(self, time: float) -> np.ndarray:
-        """Predicted covariance (2x2, shared by both axes) at ``time`` (s)."""
+        """
+        Predicted covariance (2x2) of ``[u, udot]`` at ``time`` (s).
+
+        Both axes share it until a measured heading (:meth:`correct_heading_at`) couples them.
+        """
         self._require_not_before_delayed(time)
-        _, (p00, p01, p11) = self._propagate(self._state, self._covariance, self._time, time)
-        return np.array([[p00, p01], [p01, p11]])
+        _, covariance = self._propagate(self._state, self._covariance, self._time, time)
+        return covariance[np.ix_((0, 2), (0, 2))]
 
     def _require_not_before_delayed(self, time: float) -> None:
         if time < self._time - _TIME_TOLERANCE:
@@ -229,7 +269,7 @@ class DelayedKalmanFilter:
                              f'(t = {self._time:.6f} s)')
 
     def _propagate(self, state: list[float], covariance: tuple[float, float, float] | None,
-                   start: float, end: float) -> tuple[list[float], tuple | None]:
+                   start: float, end: float) -> tuple[list[float], np.ndarray | None]:
         """Predict from ``start`` to ``end`` through the held inputs (eqs 36-40)."""
         pu, pv, vu, vv = state
         ts = self.sample_time
@@ -246,12 +286,10 @@ class DelayedKalmanFilter:
             vv += step * velocity_v
             if covariance is not None:
                 # A P A^T + F V F^T with F = I (eq 40); V scales with the time elapsed.
-                p00, p01, p11 = covariance
-                fraction = step / ts
-                covariance = (p00 + 2.0 * step * p01 + step * step * p11
-                              + self.process_covariance[0] * fraction,
-                              p01 + step * p11,
-                              p11 + self.process_covariance[1] * fraction)
+                transition = np.eye(4)
+                transition[0, 2] = transition[1, 3] = step
+                covariance = transition @ covariance @ transition.T
+                covariance[_DIAGONAL] += self._process_diagonal * (step / ts)
             time += step
         return [pu, pv, vu, vv], covariance
 
@@ -273,16 +311,21 @@ class DelayedKalmanFilter:
         Eq 35 prints the innovation covariance as ``C P(k_d|k) C + N``; it is the prior's,
         ``C P(k_d|k-1) C^T + N``, as used here.
         """
-        p00, p01, p11 = self._covariance
-        innovation_variance = p00 + self.measurement_variance
-        gain_position = p00 / innovation_variance
-        gain_velocity = p01 / innovation_variance
-        innovation_u = measured_u - self._state[0]
-        innovation_v = measured_v - self._state[1]
-        self._state = [self._state[0] + gain_position * innovation_u,
-                       self._state[1] + gain_position * innovation_v,
-                       self._state[2] + gain_velocity * innovation_u,
-                       self._state[3] + gain_velocity * innovation_v]
-        self._covariance = (p00 - gain_position * p00, p01 - gain_position * p01,
-                            p11 - gain_velocity * p01)
+        covariance = self._covariance
+        gain = covariance[:, :2] @ _inverse_2x2(
+            covariance[:2, :2] + self.measurement_variance * np.eye(2))
+        innovation = np.array([measured_u - self._state[0], measured_v - self._state[1]])
+        self._state = (np.array(self._state) + gain @ innovation).tolist()
+        self._covariance = covariance - gain @ covariance[:2, :]
         self._corrected = True
+
+    @staticmethod
+    def _per_axis(position: float, velocity: float, cross: float = 0.0) -> np.ndarray:
+        """Covariance of ``[u, v, udot, vdot]`` with the same 2x2 on both axes, uncoupled."""
+        return np.kron(np.array([[position, cross], [cross, velocity]]), np.eye(2))
+
+
+def _inverse_2x2(matrix: np.ndarray) -> np.ndarray:
+    """Inverse of a 2x2 (an innovation covariance, positive definite), written out."""
+    (a, b), (c, d) = matrix
+    return np.array([[d, -b], [-c, a]]) / (a * d - b * c)

@@ -150,6 +150,7 @@ class _Measurement:
     stamp: float
     position: tuple[float, float]
     heading: Optional[float] = None
+    heading_variance: Optional[float] = None
 
 
 @dataclass(frozen=True)
@@ -338,12 +339,15 @@ class TrackingSupervisor:
                         *self._command)
 
     def add_measurement(self, stamp: float, position: tuple[float, float], now: float,
-                        heading: Optional[float] = None) -> bool:
+                        heading: Optional[float] = None,
+                        heading_variance: Optional[float] = None) -> bool:
         """
         Queue an image position (px) captured at clock time ``stamp``; False if dropped.
 
         ``heading`` is the marker's image heading (rad, ``atan2(dv, du)``) where the marker
-        measures it with a usable variance, else None.
+        measures it with a usable variance, else None; ``heading_variance`` (rad^2) is that
+        variance, which lets the estimator weigh the heading at every speed (None: unknown,
+        the heading is used at a start and at low speed only).
         """
         if not (math.isfinite(stamp) and all(math.isfinite(float(p)) for p in position)):
             self.counters.count('non_finite')
@@ -359,8 +363,11 @@ class TrackingSupervisor:
             return False
         if heading is not None and not math.isfinite(heading):
             heading = None
+        if heading is None or not (heading_variance is not None and heading_variance >= 0.0
+                                   and math.isfinite(heading_variance)):
+            heading_variance = None
         measurement = _Measurement(float(stamp), (float(position[0]), float(position[1])),
-                                   heading)
+                                   heading, heading_variance)
         if self._implies_excess_speed(measurement):
             self.counters.count('too_fast')
             return False
@@ -544,7 +551,7 @@ class TrackingSupervisor:
             screening = self._screen.screen(controller, time, measurement.position)
             if screening is Screening.RE_ANCHORED:
                 self.counters.count('re_anchor')
-                self._use(measurement)
+                self._use(measurement, time)
                 self._used_since_start = 0
                 used = True
                 continue
@@ -553,17 +560,18 @@ class TrackingSupervisor:
                 self.counters.count('outlier')
                 continue
             if controller.correct_at(time, measurement.position):
-                self._use(measurement)
+                self._use(measurement, time)
                 used = True
             else:
                 self.counters.count('too_old')
         return used
 
-    def _use(self, measurement: _Measurement) -> None:
+    def _use(self, measurement: _Measurement, time: float) -> None:
         self._last_used = measurement
         self._used_since_start += 1
         if measurement.heading is not None:
-            self.controller.observe_heading(measurement.position, measurement.heading)
+            self.controller.observe_heading(measurement.position, measurement.heading, time,
+                                            measurement.heading_variance)
 
     def _control(self, sample: int, state: State) -> Output:
         if self._last_sample is not None and sample <= self._last_sample:

@@ -150,9 +150,11 @@ class ControllerNode(HealthyNode):
 
     def _on_marker(self, message: PoseWithCovarianceStamped) -> None:
         position = (message.pose.pose.position.x, message.pose.pose.position.y)
-        heading = heading_from_pose(message, self.parameters['max_heading_variance'])
+        heading, heading_variance = heading_from_pose(message,
+                                                      self.parameters['max_heading_variance'])
         stamp = stamp_to_seconds(message.header.stamp)
-        if not self.supervisor.add_measurement(stamp, position, self._now(), heading):
+        if not self.supervisor.add_measurement(stamp, position, self._now(), heading,
+                                               heading_variance):
             self.get_logger().debug(f'marker pose dropped: {position}')
             return
         self.timing.frame(stamp)

@@ -46,11 +46,16 @@ def namespaced_frame(namespace: str, frame: str) -> str:
 
 
 def heading_from_pose(message: PoseWithCovarianceStamped,
-                      max_variance: float) -> Optional[float]:
-    """Return the image heading (rad) of a ``marker_pose`` if its yaw variance is usable."""
-    if not message.pose.covariance[35] <= max_variance:
-        return None
-    return quaternion_yaw(message.pose.pose.orientation)
+                      max_variance: float) -> tuple[Optional[float], Optional[float]]:
+    """
+    Return the image heading (rad) of a ``marker_pose`` and its yaw variance (rad^2).
+
+    ``(None, None)`` unless the variance is usable (at most ``max_variance``).
+    """
+    variance = message.pose.covariance[35]
+    if not variance <= max_variance:
+        return None, None
+    return quaternion_yaw(message.pose.pose.orientation), float(variance)
 
 
 def stamp_to_seconds(stamp: Time) -> float:

@@ -139,7 +139,8 @@ def simulate(experiment: Experiment, rng: np.random.Generator) -> SimulationResu
             if screening is not Screening.RE_ANCHORED:
                 controller.correct(k - delay, measurement)
             if headings:
-                controller.observe_heading(measured[k - delay], headings[k - delay])
+                controller.observe_heading(measured[k - delay], headings[k - delay],
+                                           (k - delay) * ts, heading_variance)
             if trigger.due(k * ts, controller.tracking_error(k)):
                 controller.rejoin(k, experiment.rejoin)
         decision = controller.step(k)
