@@ -3,6 +3,7 @@ A measured marker heading never makes tracking worse (the paper's discrete exper
 
 Before the held-sample model, a measured (or even a perfect) start heading made SAE worse:
 the estimator forgot the first turn, and a wrong heading belief partly cancelled that loss.
+The filter now also takes the heading at speed, as the direction of the image velocity.
 Against ground truth (the true image point), over seeds, on the paper scenario and three
 scenarios the package ships for this (steep and rolled cameras, a far start).
 """
@@ -39,6 +40,19 @@ def test_a_measured_heading_never_makes_tracking_worse(name):
     perfect = mean_sae(experiment, 1e-12)
     assert measured <= position_only
     assert perfect <= measured
+
+
+def test_a_measured_heading_helps_at_speed_on_the_paper_scenario():
+    """
+    The heading is the velocity's direction at every speed, not only below heading_speed.
+
+    Used at low speed only, a heading did little once the robot moved: a perfect one
+    left 77 % of the position-only error, a two-colour marker's 86 % (5 seeds).
+    """
+    experiment = load_scenario(config_file('paper_scenario.yaml')).experiment
+    position_only = mean_sae(experiment)
+    assert mean_sae(experiment, HEADING_NOISE) <= 0.85 * position_only
+    assert mean_sae(experiment, 1e-12) <= 0.7 * position_only
 
 
 @pytest.mark.parametrize('limits, at_rest', [(UNLIMITED, False), (CommandLimits(), True)])

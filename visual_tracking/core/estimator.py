@@ -199,10 +199,10 @@ class DelayedKalmanFilter:
         from the prediction. Like a position, it corrects the delayed estimate at its capture
         time (eqs 33-35), and the present follows through the stored inputs. Refused (False)
         by the rules of :meth:`correct_at` (a heading at the instant already corrected is
-        used), and when it carries no information.
+        used), and when both it and the velocity across it are exact (nothing to correct).
         """
         image_heading, variance, time = float(image_heading), float(variance), float(time)
-        if not (math.isfinite(image_heading) and math.isfinite(time) and variance >= 0.0):
+        if not (math.isfinite(image_heading + time + variance) and variance >= 0.0):
             raise ValueError(f'heading, its variance and its time must be finite, got '
                              f'{image_heading!r} ({variance!r}) at {time!r}')
         if (time < self._time - _TIME_TOLERANCE
