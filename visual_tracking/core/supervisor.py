@@ -31,8 +31,9 @@ keeps the robot safe (no ROS here, so the rules are tested without DDS):
   transition curve to the reference is planned and tracked (counted as ``rejoin``). With
   ``rejoin.policy = pause`` the reference clock also stops while the robot is not tracking
   and resumes where it was lost.
-* **Measured heading.** A measurement may carry the marker's image heading; the controller
-  starts from it and uses it at low speed (eq 12 is ill-conditioned there).
+* **Measured heading.** A measurement may carry the marker's image heading and its variance;
+  the controller starts from it, uses it at low speed (eq 12 is ill-conditioned there), and
+  its filter takes it at every speed as the direction of the image velocity.
 * **Lost marker.** Without measurements the estimator's prediction is used (coasting) for
   ``coast_samples`` samples; after that, or after ``measurement_timeout`` s without a fresh
   measurement, the robot decelerates to zero within the acceleration limits and holds zero.

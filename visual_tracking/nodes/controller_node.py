@@ -26,7 +26,8 @@ estimate is kept); any other restarts tracking. When it plans a transition back 
 reference (:mod:`visual_tracking.core.rejoin`) it publishes the curve on ``rejoin_path``
 (nav_msgs/Path, px, latched) for Foxglove or RViz.
 A ``marker_pose`` whose yaw variance is at most ``max_heading_variance`` carries a measured
-heading, which the controller starts from and uses at low speed.
+heading, which the controller starts from and uses at low speed, and whose filter weighs it
+at every speed by that variance (times ``heading_variance_scale``).
 """
 
 from __future__ import annotations
