@@ -27,7 +27,7 @@ TOLERANCE = {'rtol': 1e-9, 'atol': 1e-9}
 
 
 def reference_filter(position, velocity):
-    """filterpy on ``[u, v, udot, vdot]``: the paper's double integrator on both axes."""
+    """Build filterpy's filter on ``[u, v, udot, vdot]``: eq 19 on both image axes."""
     kf = filterpy.kalman.KalmanFilter(dim_x=4, dim_z=2, dim_u=2)
     step = np.eye(2) * SAMPLE_TIME
     kf.F = np.block([[np.eye(2), step], [np.zeros((2, 2)), np.eye(2)]])
@@ -41,7 +41,7 @@ def reference_filter(position, velocity):
 
 
 def heading_update(kf, image_heading, variance):
-    """The velocity across the heading is measured zero, with the along speed's variance."""
+    """Measure the velocity across the heading zero, with the variance of the along speed."""
     cos_heading, sin_heading = math.cos(image_heading), math.sin(image_heading)
     along = cos_heading * kf.x[2, 0] + sin_heading * kf.x[3, 0]
     kf.update(np.zeros((1, 1)), R=np.array([[along * along * variance]]),
