@@ -21,9 +21,11 @@ the same steps: predictions over a fraction ``delta`` of a sample use ``A(delta)
 The paper filters the error ``eps = x_r - x``; since ``x_r`` is known exactly that is the
 same filter, written here on ``x`` so that the reference need not be a double integrator.
 
-Both axes have the same model, noise and measurement times, so they share one 2x2
-covariance; the update is written out in scalars because it runs in every control step
-(filterpy's ``KalmanFilter`` is the independent reference in the tests).
+Both axes have the same model, noise and measurement times, so they would share one 2x2
+covariance; a measured marker heading (:meth:`DelayedKalmanFilter.correct_heading_at`)
+couples them, so the covariance is the 4x4 of ``[u, v, udot, vdot]``. It is written out in
+Python scalars because it runs in every control step (numpy's per-call cost on 4x4 arrays
+tripled the step); filterpy's ``KalmanFilter`` is the independent reference in the tests.
 """
 
 from __future__ import annotations
@@ -37,7 +39,6 @@ from visual_tracking.core.validation import require_finite, require_positive
 
 #: Times closer than this (s) are the same instant: sample times are products k * Ts.
 _TIME_TOLERANCE = 1e-9
-_DIAGONAL = (np.arange(4), np.arange(4))
 
 
 class DelayedKalmanFilter:
@@ -67,7 +68,6 @@ class DelayedKalmanFilter:
         self.process_covariance = (float(process[0]), float(process[1]))
         self.initial_covariance = (float(initial[0]), float(initial[1]))
         self.max_delay_steps = int(max_delay_steps)
-        self._process_diagonal = np.repeat(self.process_covariance, 2)
         self.reset(0, (0.0, 0.0), (0.0, 0.0))
 
     def reset(self, sample: int, position: np.ndarray, velocity: np.ndarray) -> None:
@@ -92,9 +92,9 @@ class DelayedKalmanFilter:
             return None
         (predicted_u, predicted_v, _, _), covariance = self._propagate(
             self._state, self._covariance, self._time, time)
-        innovation = np.array([position[0] - predicted_u, position[1] - predicted_v])
-        information = _inverse_2x2(covariance[:2, :2] + self.measurement_variance * np.eye(2))
-        return float(innovation @ information @ innovation)
+        du, dv = position[0] - predicted_u, position[1] - predicted_v
+        (i00, i01), (i10, i11) = self._innovation_information(covariance)
+        return du * (i00 * du + i01 * dv) + dv * (i10 * du + i11 * dv)
 
     def reanchor(self, time: float, position: np.ndarray, velocity: np.ndarray,
                  covariance: Optional[tuple[float, float, float]] = None) -> bool:
@@ -210,16 +210,18 @@ class DelayedKalmanFilter:
             return False
         self._advance_delayed(time)
         cos_heading, sin_heading = math.cos(image_heading), math.sin(image_heading)
-        across = np.array([0.0, 0.0, -sin_heading, cos_heading])
         along = cos_heading * self._state[2] + sin_heading * self._state[3]
-        spread = self._covariance @ across
-        innovation_variance = float(across @ spread) + along * along * variance
+        across = -sin_heading * self._state[2] + cos_heading * self._state[3]
+        # P H^T for H = [0, 0, -sin, cos]; the update is a rank-one correction along it.
+        spread = [-sin_heading * row[2] + cos_heading * row[3] for row in self._covariance]
+        innovation_variance = (-sin_heading * spread[2] + cos_heading * spread[3]
+                               + along * along * variance)
         if not innovation_variance > 0.0:
             return False
-        gain = spread / innovation_variance
-        cross_velocity = -sin_heading * self._state[2] + cos_heading * self._state[3]
-        self._state = (np.array(self._state) - gain * cross_velocity).tolist()
-        self._covariance = self._covariance - np.outer(gain, spread)
+        gain = [value / innovation_variance for value in spread]
+        self._state = [value - k * across for value, k in zip(self._state, gain)]
+        self._covariance = [[value - k * other for value, other in zip(row, spread)]
+                            for row, k in zip(self._covariance, gain)]
         return True
 
     def present(self, sample: int) -> tuple[np.ndarray, np.ndarray]:
@@ -261,15 +263,16 @@ class DelayedKalmanFilter:
         """
         self._require_not_before_delayed(time)
         _, covariance = self._propagate(self._state, self._covariance, self._time, time)
-        return covariance[np.ix_((0, 2), (0, 2))]
+        return np.array([[covariance[0][0], covariance[0][2]],
+                         [covariance[2][0], covariance[2][2]]])
 
     def _require_not_before_delayed(self, time: float) -> None:
         if time < self._time - _TIME_TOLERANCE:
             raise ValueError(f't = {time:.6f} s is before the newest measurement used '
                              f'(t = {self._time:.6f} s)')
 
-    def _propagate(self, state: list[float], covariance: tuple[float, float, float] | None,
-                   start: float, end: float) -> tuple[list[float], np.ndarray | None]:
+    def _propagate(self, state: list[float], covariance: list[list[float]] | None,
+                   start: float, end: float) -> tuple[list[float], list[list[float]] | None]:
         """Predict from ``start`` to ``end`` through the held inputs (eqs 36-40)."""
         pu, pv, vu, vv = state
         ts = self.sample_time
@@ -286,10 +289,20 @@ class DelayedKalmanFilter:
             vv += step * velocity_v
             if covariance is not None:
                 # A P A^T + F V F^T with F = I (eq 40); V scales with the time elapsed.
-                transition = np.eye(4)
-                transition[0, 2] = transition[1, 3] = step
-                covariance = transition @ covariance @ transition.T
-                covariance[_DIAGONAL] += self._process_diagonal * (step / ts)
+                # A P: the position rows take step times the velocity rows; (A P) A^T: the
+                # same for the columns.
+                rows = [[a + step * b for a, b in zip(covariance[0], covariance[2])],
+                        [a + step * b for a, b in zip(covariance[1], covariance[3])],
+                        covariance[2], covariance[3]]
+                covariance = [[r[0] + step * r[2], r[1] + step * r[3], r[2], r[3]]
+                              for r in rows]
+                fraction = step / ts
+                position_noise = self.process_covariance[0] * fraction
+                velocity_noise = self.process_covariance[1] * fraction
+                covariance[0][0] += position_noise
+                covariance[1][1] += position_noise
+                covariance[2][2] += velocity_noise
+                covariance[3][3] += velocity_noise
             time += step
         return [pu, pv, vu, vv], covariance
 
@@ -312,20 +325,29 @@ class DelayedKalmanFilter:
         ``C P(k_d|k-1) C^T + N``, as used here.
         """
         covariance = self._covariance
-        gain = covariance[:, :2] @ _inverse_2x2(
-            covariance[:2, :2] + self.measurement_variance * np.eye(2))
-        innovation = np.array([measured_u - self._state[0], measured_v - self._state[1]])
-        self._state = (np.array(self._state) + gain @ innovation).tolist()
-        self._covariance = covariance - gain @ covariance[:2, :]
+        (i00, i01), (i10, i11) = self._innovation_information(covariance)
+        # K = P C^T (C P C^T + N)^-1, one row of two gains per state entry.
+        gain = [(row[0] * i00 + row[1] * i10, row[0] * i01 + row[1] * i11)
+                for row in covariance]
+        du, dv = measured_u - self._state[0], measured_v - self._state[1]
+        self._state = [value + ku * du + kv * dv
+                       for value, (ku, kv) in zip(self._state, gain)]
+        self._covariance = [[value - ku * first - kv * second
+                             for value, first, second in zip(row, covariance[0], covariance[1])]
+                            for row, (ku, kv) in zip(covariance, gain)]
         self._corrected = True
 
+    def _innovation_information(
+            self, covariance: list[list[float]]) -> tuple[tuple[float, float], ...]:
+        """Inverse of a position's innovation covariance ``C P C^T + N`` (2x2), written out."""
+        a = covariance[0][0] + self.measurement_variance
+        b, c = covariance[0][1], covariance[1][0]
+        d = covariance[1][1] + self.measurement_variance
+        determinant = a * d - b * c
+        return (d / determinant, -b / determinant), (-c / determinant, a / determinant)
+
     @staticmethod
-    def _per_axis(position: float, velocity: float, cross: float = 0.0) -> np.ndarray:
+    def _per_axis(position: float, velocity: float, cross: float = 0.0) -> list[list[float]]:
         """Covariance of ``[u, v, udot, vdot]`` with the same 2x2 on both axes, uncoupled."""
-        return np.kron(np.array([[position, cross], [cross, velocity]]), np.eye(2))
-
-
-def _inverse_2x2(matrix: np.ndarray) -> np.ndarray:
-    """Inverse of a 2x2 (an innovation covariance, positive definite), written out."""
-    (a, b), (c, d) = matrix
-    return np.array([[d, -b], [-c, a]]) / (a * d - b * c)
+        return [[position, 0.0, cross, 0.0], [0.0, position, 0.0, cross],
+                [cross, 0.0, velocity, 0.0], [0.0, cross, 0.0, velocity]]
