@@ -46,9 +46,10 @@ class ControllerConfig:
     from its reference turns towards it instead of backing up along it (the references and
     transitions here all run forwards). ``heading_variance_scale``: with the paper's ``V``
     the filter believes its velocity about ten times less certain than it is (paper
-    scenario: the velocity across the heading varies by 0.5 px^2/s^2 about the truth, the
-    filter says 4.9), so a heading taken at its own variance would outweigh it; 5 is the
-    best of 1, 2, 3, 5, 10, 30 on the paper scenario and the three of issue 17 (README).
+    scenario, position only: the velocity across the heading varies by 0.5 px^2/s^2 about
+    the truth, the filter says 4.9), so a heading taken at its own variance would outweigh
+    it; of 1, 2, 3, 5, 10, 30, 5 is the best on three of the four scenarios of the README's
+    measured-heading table (3 on the steep camera).
     """
 
     sample_time: float = setting(0.1, 'control sample time Ts', 's', 1e-3, 10.0,
