@@ -39,6 +39,9 @@ HEADING_VARIANCE = 0.05 ** 2
 #: once its plan brakes to rest; trajectory_node keeps its default tolerances (0.02 m,
 #: 0.15 rad on the estimate).
 END_POSITION, END_HEADING = 0.01, 0.1
+#: A stop is no goal: the robot comes to rest where its braking curve ends, within the
+#: goal tolerance it would be judged by (the 1 cm target is for goals).
+STOP_POSITION = 0.02
 
 
 @pytest.fixture
@@ -223,7 +226,7 @@ def test_a_stop_during_a_goal_brakes_to_rest_and_cancels_it(rig):
     assert np.hypot(*np.diff(recent[:, 1:3], axis=0).T).sum() < 0.005  # at rest
     # It stopped short of the goal, where the braking curve ended.
     end = braking.after.floor_spline.derivative(np.array(braking.after.duration))
-    assert math.hypot(truth[-1, 1] - end[0], truth[-1, 2] - end[1]) <= END_POSITION
+    assert math.hypot(truth[-1, 1] - end[0], truth[-1, 2] - end[1]) <= STOP_POSITION
 
 
 @pytest.mark.parametrize('message, reason', [

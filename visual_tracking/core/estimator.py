@@ -21,9 +21,11 @@ the same steps: predictions over a fraction ``delta`` of a sample use ``A(delta)
 The paper filters the error ``eps = x_r - x``; since ``x_r`` is known exactly that is the
 same filter, written here on ``x`` so that the reference need not be a double integrator.
 
-Both axes have the same model, noise and measurement times, so they share one 2x2
-covariance; the update is written out in scalars because it runs in every control step
-(filterpy's ``KalmanFilter`` is the independent reference in the tests).
+Both axes have the same model, noise and measurement times, so they would share one 2x2
+covariance; a measured marker heading (:meth:`DelayedKalmanFilter.correct_heading_at`)
+couples them, so the covariance is the 4x4 of ``[u, v, udot, vdot]``. It is written out in
+Python scalars because it runs in every control step (numpy's per-call cost on 4x4 arrays
+tripled the step); filterpy's ``KalmanFilter`` is the independent reference in the tests.
 """
 
 from __future__ import annotations
@@ -75,8 +77,7 @@ class DelayedKalmanFilter:
         self._corrected = False
         self._state = [float(position[0]), float(position[1]),
                        float(velocity[0]), float(velocity[1])]
-        p0, p1 = self.initial_covariance
-        self._covariance = (p0, 0.0, p1)
+        self._covariance = self._per_axis(*self.initial_covariance)
         self._inputs: dict[int, tuple[float, float, float, float]] = {}
         self._newest_input = int(sample) - 1
 
@@ -89,11 +90,11 @@ class DelayedKalmanFilter:
         """
         if time < self._time - _TIME_TOLERANCE:
             return None
-        (predicted_u, predicted_v, _, _), (p00, _, _) = self._propagate(
+        (predicted_u, predicted_v, _, _), covariance = self._propagate(
             self._state, self._covariance, self._time, time)
-        variance = p00 + self.measurement_variance
-        distance = math.hypot(position[0] - predicted_u, position[1] - predicted_v)
-        return distance * distance / variance
+        du, dv = position[0] - predicted_u, position[1] - predicted_v
+        (i00, i01), (i10, i11) = self._innovation_information(covariance)
+        return du * (i00 * du + i01 * dv) + dv * (i10 * du + i11 * dv)
 
     def reanchor(self, time: float, position: np.ndarray, velocity: np.ndarray,
                  covariance: Optional[tuple[float, float, float]] = None) -> bool:
@@ -114,11 +115,11 @@ class DelayedKalmanFilter:
         self._advance_delayed(time)
         self._state = state
         if covariance is None:
-            p0, p1 = self.initial_covariance
-            self._covariance = (p0, 0.0, p1)
+            self._covariance = self._per_axis(*self.initial_covariance)
         else:
-            scale = self.measurement_variance
-            self._covariance = tuple(scale * float(value) for value in covariance)
+            position_variance, cross, velocity_variance = (
+                self.measurement_variance * float(value) for value in covariance)
+            self._covariance = self._per_axis(position_variance, velocity_variance, cross)
         self._corrected = True
         return True
 
@@ -186,6 +187,43 @@ class DelayedKalmanFilter:
         self._update(measured_u, measured_v)
         return True
 
+    def correct_heading_at(self, time: float, image_heading: float, variance: float) -> bool:
+        """
+        Use the marker's image heading (rad, ``atan2(dv, du)``) measured at ``time`` (s).
+
+        A wheeled robot moves along its heading, so its image velocity is parallel to the
+        heading seen (eq 7 maps the floor heading to it): the velocity across the measured
+        heading, ``n^T pdot`` with ``n = [-sin, cos]``, is measured to be zero. A heading
+        error ``delta`` makes that component ``-delta (d^T pdot)`` for the velocity along the
+        heading ``d^T pdot``, so its noise variance is ``(d^T pdot)^2 variance`` (rad^2),
+        from the prediction. Like a position, it corrects the delayed estimate at its capture
+        time (eqs 33-35), and the present follows through the stored inputs. Refused (False)
+        by the rules of :meth:`correct_at` (a heading at the instant already corrected is
+        used), and when both it and the velocity across it are exact (nothing to correct).
+        """
+        image_heading, variance, time = float(image_heading), float(variance), float(time)
+        if not (math.isfinite(image_heading + time + variance) and variance >= 0.0):
+            raise ValueError(f'heading, its variance and its time must be finite, got '
+                             f'{image_heading!r} ({variance!r}) at {time!r}')
+        if (time < self._time - _TIME_TOLERANCE
+                or self._newest_input - self._sample_of(time) >= self.max_delay_steps):
+            return False
+        self._advance_delayed(time)
+        cos_heading, sin_heading = math.cos(image_heading), math.sin(image_heading)
+        along = cos_heading * self._state[2] + sin_heading * self._state[3]
+        across = -sin_heading * self._state[2] + cos_heading * self._state[3]
+        # P H^T for H = [0, 0, -sin, cos]; the update is a rank-one correction along it.
+        spread = [-sin_heading * row[2] + cos_heading * row[3] for row in self._covariance]
+        innovation_variance = (-sin_heading * spread[2] + cos_heading * spread[3]
+                               + along * along * variance)
+        if not innovation_variance > 0.0:
+            return False
+        gain = [value / innovation_variance for value in spread]
+        self._state = [value - k * across for value, k in zip(self._state, gain)]
+        self._covariance = [[value - k * other for value, other in zip(row, spread)]
+                            for row, k in zip(self._covariance, gain)]
+        return True
+
     def present(self, sample: int) -> tuple[np.ndarray, np.ndarray]:
         """Position and velocity estimate at ``sample`` (eqs 36-38)."""
         pu, pv, vu, vv = self.present_state(sample)
@@ -218,18 +256,23 @@ class DelayedKalmanFilter:
         return state[0], state[1], state[2], state[3]
 
     def covariance_at(self, time: float) -> np.ndarray:
-        """Predicted covariance (2x2, shared by both axes) at ``time`` (s)."""
+        """
+        Predicted covariance (2x2) of ``[u, udot]`` at ``time`` (s).
+
+        Both axes share it until a measured heading (:meth:`correct_heading_at`) couples them.
+        """
         self._require_not_before_delayed(time)
-        _, (p00, p01, p11) = self._propagate(self._state, self._covariance, self._time, time)
-        return np.array([[p00, p01], [p01, p11]])
+        _, covariance = self._propagate(self._state, self._covariance, self._time, time)
+        return np.array([[covariance[0][0], covariance[0][2]],
+                         [covariance[2][0], covariance[2][2]]])
 
     def _require_not_before_delayed(self, time: float) -> None:
         if time < self._time - _TIME_TOLERANCE:
             raise ValueError(f't = {time:.6f} s is before the newest measurement used '
                              f'(t = {self._time:.6f} s)')
 
-    def _propagate(self, state: list[float], covariance: tuple[float, float, float] | None,
-                   start: float, end: float) -> tuple[list[float], tuple | None]:
+    def _propagate(self, state: list[float], covariance: list[list[float]] | None,
+                   start: float, end: float) -> tuple[list[float], list[list[float]] | None]:
         """Predict from ``start`` to ``end`` through the held inputs (eqs 36-40)."""
         pu, pv, vu, vv = state
         ts = self.sample_time
@@ -246,12 +289,20 @@ class DelayedKalmanFilter:
             vv += step * velocity_v
             if covariance is not None:
                 # A P A^T + F V F^T with F = I (eq 40); V scales with the time elapsed.
-                p00, p01, p11 = covariance
+                # A P: the position rows take step times the velocity rows; (A P) A^T: the
+                # same for the columns.
+                rows = [[a + step * b for a, b in zip(covariance[0], covariance[2])],
+                        [a + step * b for a, b in zip(covariance[1], covariance[3])],
+                        covariance[2], covariance[3]]
+                covariance = [[r[0] + step * r[2], r[1] + step * r[3], r[2], r[3]]
+                              for r in rows]
                 fraction = step / ts
-                covariance = (p00 + 2.0 * step * p01 + step * step * p11
-                              + self.process_covariance[0] * fraction,
-                              p01 + step * p11,
-                              p11 + self.process_covariance[1] * fraction)
+                position_noise = self.process_covariance[0] * fraction
+                velocity_noise = self.process_covariance[1] * fraction
+                covariance[0][0] += position_noise
+                covariance[1][1] += position_noise
+                covariance[2][2] += velocity_noise
+                covariance[3][3] += velocity_noise
             time += step
         return [pu, pv, vu, vv], covariance
 
@@ -273,16 +324,30 @@ class DelayedKalmanFilter:
         Eq 35 prints the innovation covariance as ``C P(k_d|k) C + N``; it is the prior's,
         ``C P(k_d|k-1) C^T + N``, as used here.
         """
-        p00, p01, p11 = self._covariance
-        innovation_variance = p00 + self.measurement_variance
-        gain_position = p00 / innovation_variance
-        gain_velocity = p01 / innovation_variance
-        innovation_u = measured_u - self._state[0]
-        innovation_v = measured_v - self._state[1]
-        self._state = [self._state[0] + gain_position * innovation_u,
-                       self._state[1] + gain_position * innovation_v,
-                       self._state[2] + gain_velocity * innovation_u,
-                       self._state[3] + gain_velocity * innovation_v]
-        self._covariance = (p00 - gain_position * p00, p01 - gain_position * p01,
-                            p11 - gain_velocity * p01)
+        covariance = self._covariance
+        (i00, i01), (i10, i11) = self._innovation_information(covariance)
+        # K = P C^T (C P C^T + N)^-1, one row of two gains per state entry.
+        gain = [(row[0] * i00 + row[1] * i10, row[0] * i01 + row[1] * i11)
+                for row in covariance]
+        du, dv = measured_u - self._state[0], measured_v - self._state[1]
+        self._state = [value + ku * du + kv * dv
+                       for value, (ku, kv) in zip(self._state, gain)]
+        self._covariance = [[value - ku * first - kv * second
+                             for value, first, second in zip(row, covariance[0], covariance[1])]
+                            for row, (ku, kv) in zip(covariance, gain)]
         self._corrected = True
+
+    def _innovation_information(
+            self, covariance: list[list[float]]) -> tuple[tuple[float, float], ...]:
+        """Inverse of a position's innovation covariance ``C P C^T + N`` (2x2), written out."""
+        a = covariance[0][0] + self.measurement_variance
+        b, c = covariance[0][1], covariance[1][0]
+        d = covariance[1][1] + self.measurement_variance
+        determinant = a * d - b * c
+        return (d / determinant, -b / determinant), (-c / determinant, a / determinant)
+
+    @staticmethod
+    def _per_axis(position: float, velocity: float, cross: float = 0.0) -> list[list[float]]:
+        """Covariance of ``[u, v, udot, vdot]`` with the same 2x2 on both axes, uncoupled."""
+        return [[position, 0.0, cross, 0.0], [0.0, position, 0.0, cross],
+                [cross, 0.0, velocity, 0.0], [0.0, cross, 0.0, velocity]]

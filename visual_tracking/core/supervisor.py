@@ -31,8 +31,9 @@ keeps the robot safe (no ROS here, so the rules are tested without DDS):
   transition curve to the reference is planned and tracked (counted as ``rejoin``). With
   ``rejoin.policy = pause`` the reference clock also stops while the robot is not tracking
   and resumes where it was lost.
-* **Measured heading.** A measurement may carry the marker's image heading; the controller
-  starts from it and uses it at low speed (eq 12 is ill-conditioned there).
+* **Measured heading.** A measurement may carry the marker's image heading and its variance;
+  the controller starts from it, uses it at low speed (eq 12 is ill-conditioned there), and
+  its filter takes it at every speed as the direction of the image velocity.
 * **Lost marker.** Without measurements the estimator's prediction is used (coasting) for
   ``coast_samples`` samples; after that, or after ``measurement_timeout`` s without a fresh
   measurement, the robot decelerates to zero within the acceleration limits and holds zero.
@@ -157,6 +158,7 @@ class _Measurement:
     stamp: float
     position: tuple[float, float]
     heading: Optional[float] = None
+    heading_variance: Optional[float] = None
 
 
 @dataclass(frozen=True)
@@ -368,12 +370,15 @@ class TrackingSupervisor:
                         *self._command)
 
     def add_measurement(self, stamp: float, position: tuple[float, float], now: float,
-                        heading: Optional[float] = None) -> bool:
+                        heading: Optional[float] = None,
+                        heading_variance: Optional[float] = None) -> bool:
         """
         Queue an image position (px) captured at clock time ``stamp``; False if dropped.
 
         ``heading`` is the marker's image heading (rad, ``atan2(dv, du)``) where the marker
-        measures it with a usable variance, else None.
+        measures it with a usable variance, else None; ``heading_variance`` (rad^2) is that
+        variance, which lets the estimator weigh the heading at every speed (None: unknown,
+        the heading is used at a start and at low speed only).
         """
         if not (math.isfinite(stamp) and all(math.isfinite(float(p)) for p in position)):
             self.counters.count('non_finite')
@@ -389,8 +394,11 @@ class TrackingSupervisor:
             return False
         if heading is not None and not math.isfinite(heading):
             heading = None
+        if heading is None or not (heading_variance is not None and heading_variance >= 0.0
+                                   and math.isfinite(heading_variance)):
+            heading_variance = None
         measurement = _Measurement(float(stamp), (float(position[0]), float(position[1])),
-                                   heading)
+                                   heading, heading_variance)
         if self._implies_excess_speed(measurement):
             self.counters.count('too_fast')
             return False
@@ -617,7 +625,7 @@ class TrackingSupervisor:
             screening = self._screen.screen(controller, time, measurement.position)
             if screening is Screening.RE_ANCHORED:
                 self.counters.count('re_anchor')
-                self._use(measurement)
+                self._use(measurement, time)
                 self._used_since_start = 0
                 used = True
                 continue
@@ -626,17 +634,18 @@ class TrackingSupervisor:
                 self.counters.count('outlier')
                 continue
             if controller.correct_at(time, measurement.position):
-                self._use(measurement)
+                self._use(measurement, time)
                 used = True
             else:
                 self.counters.count('too_old')
         return used
 
-    def _use(self, measurement: _Measurement) -> None:
+    def _use(self, measurement: _Measurement, time: float) -> None:
         self._last_used = measurement
         self._used_since_start += 1
         if measurement.heading is not None:
-            self.controller.observe_heading(measurement.position, measurement.heading)
+            self.controller.observe_heading(measurement.position, measurement.heading, time,
+                                            measurement.heading_variance)
             try:
                 self._recent_headings.measured(measurement.stamp, self.camera.floor_heading(
                     measurement.position, measurement.heading))

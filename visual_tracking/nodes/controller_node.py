@@ -28,7 +28,8 @@ estimate is kept); any other restarts tracking. When it plans a transition back 
 reference (:mod:`visual_tracking.core.rejoin`) it publishes the curve on ``rejoin_path``
 (nav_msgs/Path, px, latched) for Foxglove or RViz.
 A ``marker_pose`` whose yaw variance is at most ``max_heading_variance`` carries a measured
-heading, which the controller starts from and uses at low speed.
+heading, which the controller starts from and uses at low speed, and whose filter weighs it
+at every speed by that variance (times ``heading_variance_scale``).
 """
 
 from __future__ import annotations
@@ -156,9 +157,11 @@ class ControllerNode(HealthyNode):
 
     def _on_marker(self, message: PoseWithCovarianceStamped) -> None:
         position = (message.pose.pose.position.x, message.pose.pose.position.y)
-        heading = heading_from_pose(message, self.parameters['max_heading_variance'])
+        heading, heading_variance = heading_from_pose(message,
+                                                      self.parameters['max_heading_variance'])
         stamp = stamp_to_seconds(message.header.stamp)
-        if not self.supervisor.add_measurement(stamp, position, self._now(), heading):
+        if not self.supervisor.add_measurement(stamp, position, self._now(), heading,
+                                               heading_variance):
             self.get_logger().debug(f'marker pose dropped: {position}')
             return
         self.timing.frame(stamp)
