@@ -10,6 +10,7 @@ vt-record and vt-report: a run recorded on either clock, and its metrics from me
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -168,6 +169,55 @@ def test_a_run_on_the_wall_clock_is_recorded(ros_session, tmp_path):
     assert by_topic['/r1/goal_status'][0].status == GoalStatus.STATUS_EXECUTING
     assert by_topic['/diagnostics'][0].status[0].name == 'controller_node: control'
     assert by_topic['/r1/reference'][0].data == 'latched'
+
+
+@pytest.mark.ros(domain_id=186, discovery='LOCALHOST')
+def test_ctrl_c_twice_while_vt_record_is_busy_ends_it_cleanly(ros_session, tmp_path):
+    # A second Ctrl-C lands in the teardown of a recorder that was still taking messages: with
+    # rclpy's own signal handler it raised there (a traceback, exit 1), and a context shut
+    # down under a running callback made rclpy's calls fail.
+    session = ros_session
+    source = session.add(rclpy.create_node('busy_robot', context=session.context))
+    publishers = [source.create_publisher(DiagnosticArray, f'/busy{index}/status', 10)
+                  for index in range(5)]
+    record = subprocess.Popen(node_command('vt-record') + ['--output', str(tmp_path)],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert session.spin_until(lambda: all(publisher.get_subscription_count()
+                                              for publisher in publishers), timeout=60,
+                                  processes=[record])
+        message = _diagnostics('busy_robot: load', {f'key{index}': 'x' * 100
+                                                    for index in range(20)})
+
+        def flood(messages: int) -> None:
+            for _ in range(messages):
+                for publisher in publishers:
+                    publisher.publish(message)
+        flood(200)
+        record.send_signal(signal.SIGINT)
+        flood(20)
+        record.send_signal(signal.SIGINT)
+        while record.poll() is None:
+            flood(1)
+            try:
+                record.wait(timeout=0.01)
+            except subprocess.TimeoutExpired:
+                pass
+        output, errors = record.communicate(timeout=30)
+    finally:
+        if record.poll() is None:
+            record.kill()
+            record.communicate()
+    assert record.returncode == 0, errors
+    assert 'Traceback' not in errors, errors
+    recorded = [(topic, message) for topic, message, _ in read_messages(tmp_path / 'run.mcap')]
+    # Every message that the summary line counts is in the file, closed and readable.
+    summary = output.split('vt-record: wrote ')[-1]
+    counted = {topic: int(count) for topic, count in re.findall(r'(/\S+) (\d+)', summary)}
+    assert counted == {topic: sum(1 for name, _ in recorded if name == topic)
+                       for topic in counted}
+    assert set(counted) == {f'/busy{index}/status' for index in range(5)}
+    assert all(message.status[0].name == 'busy_robot: load' for _, message in recorded)
 
 
 def test_vt_report_of_a_vt_record_recording_agrees_with_vt_demo(tmp_path):

@@ -17,10 +17,8 @@ from pathlib import Path
 import sys
 from typing import Callable, Optional, Sequence
 
-import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidTopicNameException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.utilities import remove_ros_args
@@ -28,6 +26,8 @@ from rclpy.validate_topic_name import validate_topic_name
 
 from visual_tracking.demo.recording import McapRecorder, message_class
 from visual_tracking.nodes.parameters import check_robot_names
+from visual_tracking.nodes.runner import end_process, spin_nodes
+from visual_tracking.nodes.unknown_parameters import check_node_parameters
 
 #: Each robot's topics, under its prefix (``r1/``, or none for the single robot).
 ROBOT_TOPICS = ('marker_pose', 'floor_pose', 'reference', 'reference_path', 'rejoin_path',
@@ -68,6 +68,7 @@ class TopicRecorder:
                  listener: Optional[Listener] = None, cmd_vel_topic: str = 'cmd_vel') -> None:
         self._node = node
         self._mcap = McapRecorder(path)
+        self._closed = False
         # A real base takes its commands further down the robot's namespace
         # (diff_drive_controller/cmd_vel); they are recorded under that name.
         topics = [cmd_vel_topic if topic == 'cmd_vel' else topic for topic in ROBOT_TOPICS]
@@ -107,8 +108,31 @@ class TopicRecorder:
         return callback
 
     def close(self) -> None:
-        """Write the file's summary and close it."""
-        self._mcap.close()
+        """Write the file's summary and close it; once closed, nothing more is done."""
+        if not self._closed:
+            self._closed = True
+            self._mcap.close()
+
+
+class RecorderNode(Node):
+    """The ``vt_record`` node: its :class:`TopicRecorder` is closed as the runner stops it."""
+
+    def __init__(self) -> None:
+        super().__init__('vt_record')
+        self.recorder: Optional[TopicRecorder] = None
+
+    def start(self, path: Path, prefixes: Sequence[str], cmd_vel_topic: str) -> TopicRecorder:
+        """Record to ``path``; say on which clock."""
+        self.recorder = TopicRecorder(self, path, prefixes, cmd_vel_topic=cmd_vel_topic)
+        clock = ('simulated time (/clock)' if self.get_parameter('use_sim_time').value
+                 else 'wall clock')
+        print(f'vt-record: recording to {path} on the {clock}; Ctrl-C stops', flush=True)
+        return self.recorder
+
+    def on_shutdown(self) -> None:
+        """Close the file while the process is still sure to run (the runner bounds the rest)."""
+        if self.recorder is not None:
+            self.recorder.close()
 
 
 def _arguments(argv: Sequence[str]) -> argparse.Namespace:
@@ -139,7 +163,7 @@ def _refuse_cmd_vel_topic(topic: str) -> Optional[str]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Record until Ctrl-C (SIGINT) or SIGTERM; exit 2 on bad arguments."""
+    """Record until Ctrl-C (SIGINT) or SIGTERM, then end the process (exit 0); bad arguments: 2."""
     argv = list(sys.argv[1:] if argv is None else argv)
     args = _arguments(remove_ros_args(argv))
     refusal = check_robot_names(args.robots)
@@ -151,22 +175,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     if refusal is not None:
         print(f'vt-record: {refusal}', file=sys.stderr)
         return 2
-    path.parent.mkdir(parents=True, exist_ok=True)
-    rclpy.init(args=['vt-record', *argv])
-    node = rclpy.create_node('vt_record')
-    recorder = TopicRecorder(node, path, [f'{name}/' for name in args.robots] or [''],
-                             cmd_vel_topic=args.cmd_vel_topic)
-    clock = 'simulated time (/clock)' if node.get_parameter('use_sim_time').value else 'wall clock'
-    print(f'vt-record: recording to {path} on the {clock}; Ctrl-C stops', flush=True)
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        recorder.close()
-        node.destroy_node()
-        rclpy.try_shutdown()
+    arguments = ['vt-record', *argv]
+    recorders: list[TopicRecorder] = []
+
+    def create(nodes: list[Node]) -> None:
+        node = RecorderNode()
+        nodes.append(node)
+        # Before the file exists: a refused start must not leave one that blocks the retry.
+        check_node_parameters(node, arguments)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        recorders.append(node.start(path, [f'{name}/' for name in args.robots] or [''],
+                                    args.cmd_vel_topic))
+
+    # The nodes' own runner: Ctrl-C only sets a flag checked between waits, so it never
+    # lands inside a call into rclpy (rclpy.spin's handler did: an RCLError under load).
+    spin_nodes('vt-record', create, arguments)
+    recorder = recorders[0]
+    recorder.close()
     print(f'vt-record: wrote {path}: '
           + (', '.join(f'{topic} {count}' for topic, count in sorted(recorder.counts.items()))
              or 'no messages'), flush=True)
-    return 0
+    # As the nodes end: the interpreter's finalisation has nothing left to save, and a
+    # second Ctrl-C during it would end the process by the signal.
+    end_process()
