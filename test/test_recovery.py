@@ -19,7 +19,7 @@ from visual_tracking.core.estimator import DelayedKalmanFilter
 from visual_tracking.core.limits import CommandLimits
 from visual_tracking.core.reanchor import ReanchorRule, Screening
 from visual_tracking.core.rejoin import (end_points, ImageState, plan_transition, RejoinConfig,
-                                         TransitionReference)
+                                         RejoinStall, TransitionReference)
 from visual_tracking.core.robot import integrate_unicycle
 from visual_tracking.paths import config_file
 from visual_tracking.sim.live import run_live
@@ -246,3 +246,26 @@ def test_a_measured_heading_shortens_the_start_transient(paper):
     print(f'start transient SAE over the first 8 s: without heading {totals[None]:.0f}, '
           f'with measured heading {totals[0.01]:.0f}')
     assert totals[0.01] < 0.8 * totals[None]
+
+
+def test_rejoins_from_one_place_stall_and_rejoins_that_get_somewhere_do_not():
+    # 3 rejoins within 10 s, each within 30 px of where the first started, is a stall.
+    stuck = RejoinStall(3, 10.0, 30.0)
+    for time, position in ((0.0, (100.0, 200.0)), (2.0, (110.0, 205.0))):
+        stuck.rejoined(time, np.array(position))
+        assert not stuck.stalled(time)  # fewer than 3
+    stuck.rejoined(4.0, np.array([95.0, 190.0]))
+    assert stuck.stalled(4.0)
+    assert stuck.span() == pytest.approx((4.0, math.hypot(10.0, 5.0)))
+    # It lasts while the newest 3 are within the window, then it is over.
+    assert stuck.stalled(10.0) and not stuck.stalled(10.5)
+    # The same rejoins with the robot 40 px further on at the last: progress, no stall.
+    moving = RejoinStall(3, 10.0, 30.0)
+    for time, position in ((0.0, (100.0, 200.0)), (2.0, (110.0, 205.0)), (4.0, (140.0, 200.0))):
+        moving.rejoined(time, np.array(position))
+    assert not moving.stalled(4.0)
+    # Only the newest 3 count: one more from where the last started is no stall either.
+    moving.rejoined(6.0, np.array([140.0, 200.0]))
+    assert not moving.stalled(6.0)
+    moving.rejoined(8.0, np.array([141.0, 201.0]))
+    assert moving.stalled(8.0)

@@ -115,6 +115,43 @@ class RejoinTrigger:
         self._last = time
 
 
+class RejoinStall:
+    """
+    Whether rejoins come without progress: the robot is not doing what it is told.
+
+    A robot whose commands reach nothing (sent to the wrong topic, a base switched off) never
+    moves, and the supervisor keeps planning transitions from where its marker is: the only
+    sign is a rejoin count that climbs. It is stalled while its last ``count`` rejoins were
+    all planned within the last ``window`` s, each from within ``distance`` px (the rejoin
+    distance: an error that large is what the transitions are there to remove) of where the
+    first of them started. A robot pushed off the reference now and then, or placed far from
+    it, rejoins from places far apart, or once; one that follows its transitions stops
+    rejoining, and the stall ends when the oldest of those ``count`` is ``window`` s old.
+    """
+
+    def __init__(self, count: int, window: float, distance: float) -> None:
+        self.count, self.window, self.distance = count, window, distance
+        self._rejoins: list[tuple[float, np.ndarray]] = []
+
+    def rejoined(self, time: float, position: np.ndarray) -> None:
+        """Note a rejoin planned at clock ``time`` (s) from image ``position`` (px)."""
+        self._rejoins = [*self._rejoins[1 - self.count:], (time, np.asarray(position, float))]
+
+    def stalled(self, time: float) -> bool:
+        """Whether, at clock ``time`` (s), the last ``count`` rejoins made no progress."""
+        if len(self._rejoins) < self.count or time - self._rejoins[0][0] > self.window:
+            return False
+        first = self._rejoins[0][1]
+        return all(np.hypot(*(position - first)) <= self.distance
+                   for _, position in self._rejoins[1:])
+
+    def span(self) -> tuple[float, float]:
+        """Seconds from the first rejoin kept to the last; how far (px) any is from the first."""
+        first = self._rejoins[0][1]
+        return (self._rejoins[-1][0] - self._rejoins[0][0],
+                max(float(np.hypot(*(position - first))) for _, position in self._rejoins))
+
+
 @dataclass(frozen=True)
 class ImageState:
     """The robot's image state at a time: position (px), velocity (px/s), acceleration."""

@@ -53,7 +53,7 @@ from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
 from visual_tracking.core.floor_pose import floor_pose
 from visual_tracking.core.settings import settings_from
-from visual_tracking.nodes.health import HealthyNode
+from visual_tracking.nodes.health import DIAGNOSTICS_PERIOD, HealthyNode
 from visual_tracking.nodes.image_messages import image_message
 from visual_tracking.nodes.messages import (camera_info_message, floor_pose_message,
                                             intrinsics_from_camera_info,
@@ -84,8 +84,6 @@ ROBOT_SETTINGS = ('marker_type', 'hsv_min', 'hsv_max', 'rear_hsv_min', 'rear_hsv
                   'aruco_id', 'max_separation_px', 'position_fraction', 'min_area_px',
                   'max_area_px', 'min_fill_ratio', 'max_elongation', 'motion_margin_px',
                   'marker_height')
-#: How often the ``frames`` diagnostics are published (s).
-STATUS_PERIOD = 1.0
 ROBOTS = robots_spec('seen by this camera (each N publishes N/marker_pose)')
 _PIPELINE_SPECS = settings_specs(PipelineConfig)
 #: The pipeline's settings under their own names, and what only this node has: the frame
@@ -183,7 +181,8 @@ class CameraNode(HealthyNode):
             prefix: self.create_publisher(PoseWithCovarianceStamped, f'{prefix}floor_pose', 10)
             for prefix in prefixes}
         self.debug_publisher = self.create_publisher(Image, 'debug_image', NEWEST_FRAME)
-        self.statistics = FrameStatistics(STATUS_PERIOD)
+        # A window per status: each reports the frames since the one before.
+        self.statistics = FrameStatistics(DIAGNOSTICS_PERIOD)
         self.frames = 0
         self.misses: dict[str, int] = {}
         self.capture: Optional[LatestFrameCapture] = None
@@ -207,7 +206,7 @@ class CameraNode(HealthyNode):
             # Best effort: it matches a driver's reliable and best-effort publishers alike.
             self.create_subscription(CameraInfo, self._camera_info_topic(),
                                      self._on_camera_info, NEWEST_FRAME)
-        self.create_timer(STATUS_PERIOD, self._publish_status)
+        self.publish_diagnostics_periodically(self._frames_status)
 
     def _open_capture(self, source: str) -> LatestFrameCapture:
         """Open the own capture with what is asked of it; say what it delivers."""
@@ -407,7 +406,7 @@ class CameraNode(HealthyNode):
         self.misses[reason] = self.misses.get(reason, 0) + 1
         self.get_logger().warning(f'no marker: {reason}', throttle_duration_sec=2.0)
 
-    def _publish_status(self) -> None:
+    def _frames_status(self) -> list[DiagnosticStatus]:
         summary = self.statistics.summary(self._now())
         level = DiagnosticStatus.OK if summary['frames'] else DiagnosticStatus.WARN
         message = 'receiving frames' if summary['frames'] else 'no frames'
@@ -419,7 +418,7 @@ class CameraNode(HealthyNode):
         values += [KeyValue(key=f'missed {reason}', value=str(count))
                    for reason, count in sorted(self.misses.items())]
         values += self._camera_values()
-        self.publish_diagnostics([self.diagnostic_status('frames', level, message, values)])
+        return [self.diagnostic_status('frames', level, message, values)]
 
     def _camera_values(self) -> list[KeyValue]:
         """Return what the camera delivers and which intrinsics undistort, for ``~/status``."""

@@ -17,7 +17,10 @@ stamped with the node's clock at publish time, frame ``base_frame_id``; Twist wi
 minus estimate in px, ``z`` = its norm) and, on ``/diagnostics`` as ``<node>: tracking``
 (diagnostic_msgs/DiagnosticArray at 1 Hz and on every change of state), the state, the
 present tracking error (px), the progress along the reference (fraction done, time to go),
-the counts of dropped measurements, of faults and of recoveries (``rejoin``, ``re_anchor``).
+the counts of dropped measurements, of faults and of recoveries (``rejoin``, ``re_anchor``);
+WARN, with one warning in the log, while ``rejoin.stall_count`` rejoins within
+``rejoin.stall_window`` s make no progress (:class:`~visual_tracking.core.rejoin.RejoinStall`:
+a robot whose commands reach nothing).
 Every step it publishes ``odometry`` (nav_msgs/Odometry, frame ``floor_frame_id``, child
 ``base_frame_id``): the estimate predicted to now, on the floor (m, with its covariance), and
 the command applied as the twist. A new ``reference`` with the same start stamp that, now,
@@ -46,7 +49,7 @@ from visual_tracking.core.control_trigger import CONTROL_TRIGGERS, WATCHDOG_SAMP
 from visual_tracking.core.controller import ControllerConfig, ControlStep
 from visual_tracking.core.limits import CommandLimits
 from visual_tracking.core.mpc import ErrorMPC
-from visual_tracking.core.rejoin import RejoinConfig
+from visual_tracking.core.rejoin import RejoinConfig, RejoinStall
 from visual_tracking.core.settings import settings_from
 from visual_tracking.core.supervisor import (Output, REJOIN_PREFIX, SafetyConfig, State,
                                              supervisor_settings, TrackingSupervisor)
@@ -89,6 +92,12 @@ CONTROLLER_PARAMETERS = [
                   'at the root; also child_frame_id of odometry', read_only=True),
     ParameterSpec('floor_frame_id', 'floor', 'frame_id of odometry (the floor, in m)',
                   read_only=True),
+    ParameterSpec('rejoin.stall_count', 3, 'this many rejoins within rejoin.stall_window s, '
+                  'each planned within rejoin.distance px of where the first started, warn '
+                  'that the robot is not doing what it is told (commands reaching nothing)',
+                  2, 1000),
+    ParameterSpec('rejoin.stall_window', 10.0, 'the time (s) within which '
+                  'rejoin.stall_count rejoins without progress warn', 0.1, 3600.0),
 ]
 
 
@@ -125,6 +134,7 @@ class ControllerNode(HealthyNode):
         self._last_step = -math.inf
         self.last_output: Output | None = None
         self._last_status = -float('inf')
+        self.stall = self._stall_watch()
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -140,9 +150,15 @@ class ControllerNode(HealthyNode):
         return ErrorMPC(config.sample_time, config.horizon, config.state_weight,
                         config.input_weight, config.reference_model)
 
+    def _stall_watch(self) -> RejoinStall:
+        values = self.parameters
+        return RejoinStall(values['rejoin.stall_count'], values['rejoin.stall_window'],
+                           values[f'{REJOIN_PREFIX}distance'])
+
     def _apply(self, changed: dict) -> None:
         """Take accepted runtime changes; tracking restarts with the new tuning."""
         self.supervisor.reconfigure(*self._configs(self.parameters))
+        self.stall = self._stall_watch()
         self.get_logger().info(f'parameters changed: {sorted(changed)}')
 
     def _on_marker(self, message: PoseWithCovarianceStamped) -> None:
@@ -170,11 +186,16 @@ class ControllerNode(HealthyNode):
         start = stamp_to_seconds(message.header.stamp)
         self._frame_id = message.header.frame_id or self._frame_id
         running = start > 0.0
+        # A reference latched before its start (zero stamp) stops only one that was running.
+        was_running = self.supervisor.start_time is not None
         continued = self.supervisor.take_reference(reference if running else None,
                                                    start if running else None, self._now())
+        if running:
+            happened = f'starts at t = {start:.3f} s'
+        else:
+            happened = 'stopped' if was_running else 'received, not started yet'
         self.get_logger().info(
-            f'reference of {reference.duration:.2f} s ' +
-            (f'starts at t = {start:.3f} s' if running else 'stopped') +
+            f'reference of {reference.duration:.2f} s {happened}' +
             (', continuing the tracked one (estimate kept)' if continued else ''))
 
     def _step(self) -> None:
@@ -195,6 +216,7 @@ class ControllerNode(HealthyNode):
             self.timing.command(self._last_step)
             if output.transition is not None:
                 self._publish_transition(output.transition)
+                self._note_rejoin(output.transition)
         now = self._now()
         changed = self.supervisor.state != previous
         if changed or not 0.0 <= now - self._last_status < 1.0:
@@ -220,6 +242,20 @@ class ControllerNode(HealthyNode):
         self.rejoin_publisher.publish(path_message(transition, times, stamp, self._frame_id))
         duration = transition.join - transition.start
         self.get_logger().info(f'rejoining the reference: a {duration:.2f} s transition')
+
+    def _note_rejoin(self, transition) -> None:
+        """Count a rejoin towards a stall; say so (rate-limited) while rejoins get nowhere."""
+        start, _, _ = transition.evaluate(np.array(transition.start))
+        self.stall.rejoined(self._last_step, start)
+        if self.stall.stalled(self._last_step):
+            self.get_logger().warning(
+                f'{self._stall_text()}: is cmd_vel reaching the robot?',
+                throttle_duration_sec=self.parameters['rejoin.stall_window'])
+
+    def _stall_text(self) -> str:
+        seconds, spread = self.stall.span()
+        return (f'{self.stall.count} rejoins in {seconds:.1f} s without progress (all planned '
+                f'within {spread:.0f} px of one place)')
 
     def on_shutdown(self) -> None:
         """Command zero once, on Ctrl-C, if the robot was last told to move."""
@@ -263,8 +299,13 @@ class ControllerNode(HealthyNode):
             level = DiagnosticStatus.WARN
             message += (f'; frames every {interval * 1e3:.1f} ms, but sample_time is '
                         f'{sample_time * 1e3:.1f} ms')
+        stalled = self.stall.stalled(self._now())
+        if stalled:
+            level = DiagnosticStatus.WARN
+            message += f'; {self._stall_text()}'
         counters = self.supervisor.counters
-        values = [KeyValue(key='state', value=state.value)] + [
+        values = [KeyValue(key='state', value=state.value),
+                  KeyValue(key='rejoin_stalled', value=str(stalled).lower())] + [
             KeyValue(key=f'{kind}_{reason}', value=str(count))
             for kind, counts in (('dropped', counters.dropped), ('fault', counters.faults),
                                  ('event', counters.events))

@@ -49,6 +49,9 @@ DIAGNOSTICS_TOPIC = '/diagnostics'
 LEGACY_STATUS_TOPIC = '~/status'
 #: The part of every node's diagnostics that this module fills.
 HEALTH_PART = 'health'
+#: How often (s, node clock) a node publishes its diagnostics unasked, as diagnostic_updater
+#: does: a monitor marks a part stale that it has not heard of for a few seconds.
+DIAGNOSTICS_PERIOD = 1.0
 
 
 class HealthyNode(Node):
@@ -155,6 +158,12 @@ class HealthyNode(Node):
 
     def _health_values(self) -> list[KeyValue]:
         return [KeyValue(key='callback_faults', value=str(self.callback_faults))]
+
+    def publish_diagnostics_periodically(
+            self, statuses: Callable[[], Sequence[DiagnosticStatus]]) -> Timer:
+        """Publish ``statuses()`` and the ``health`` part every :data:`DIAGNOSTICS_PERIOD` s."""
+        return self.create_timer(DIAGNOSTICS_PERIOD,
+                                 lambda: self.publish_diagnostics(statuses()))
 
     def publish_diagnostics(self, statuses: Sequence[DiagnosticStatus],
                             health: Optional[DiagnosticStatus] = None) -> None:

@@ -9,8 +9,9 @@ later, stamped with the capture time; frames can be dropped at random. With
 ``publish_marker_pose`` it also publishes ``marker_pose`` directly (the true image point plus
 Gaussian noise: vision bypassed). ``ground_truth`` (geometry_msgs/PoseStamped, floor pose in
 m) and ``ground_truth_image`` (geometry_msgs/PointStamped, px) give the truth at every
-capture. ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, ``<node>: health``) reports a
-failed callback, and a missing ``/clock`` while it follows one (nodes/health.py). The
+capture. ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) has ``<node>: simulation`` every
+second of the node's clock (the robots, the simulated time, the clock it publishes or
+follows) beside ``<node>: health`` (nodes/health.py). The
 simulation itself is :mod:`visual_tracking.sim.simulated_rig`; this node packs messages.
 
 Robots: ``robots`` (string array, read-only) names them. Empty (the default): one robot, set
@@ -41,6 +42,7 @@ from __future__ import annotations
 from dataclasses import replace
 from typing import Optional
 
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import (PointStamped, PoseStamped, PoseWithCovarianceStamped, Twist,
                                TwistStamped)
 import numpy as np
@@ -187,6 +189,26 @@ class SimRobotNode(HealthyNode):
                               clock=wall)
         if self.owns_clock:
             self._publish_clock()
+        # On the node's clock: the wall clock when this node owns simulated time.
+        self.publish_diagnostics_periodically(lambda: [self._simulation_status()])
+
+    def _simulation_status(self) -> DiagnosticStatus:
+        """The ``simulation`` part: which robots are simulated, and whose clock it runs on."""
+        names = [name for name in self.names if name]
+        robots = (f'{len(names)} robots simulated ({", ".join(names)})' if names
+                  else '1 robot simulated')
+        if not self.owns_clock:
+            clock = 'following the node clock'
+        elif self.parameters['real_time_factor'] > 0.0:
+            clock = f'publishing /clock at {self.parameters["real_time_factor"]:g}x real time'
+        else:
+            clock = 'publishing /clock as advance() is called'
+        return self.diagnostic_status(
+            'simulation', DiagnosticStatus.OK,
+            f'{robots}, simulated time {self.rig.time:.2f} s, {clock}',
+            [KeyValue(key='robots', value=str(len(self.names))),
+             KeyValue(key='sim_time', value=f'{self.rig.time:.3f}'),
+             KeyValue(key='publish_clock', value=str(self.owns_clock).lower())])
 
     def _robot_setups(self, names: list[str]) -> list[RobotSetup]:
         """Describe the robots: one from the plain parameters, or each from its own ``N.*``."""

@@ -18,8 +18,9 @@ or from the controller's ``odometry`` at rest, and keeps ``min_separation`` from
 whose references ``keep_clear_of`` names (the plan that came first has right of way:
 :mod:`visual_tracking.core.keep_clear`). ``start_at`` (builtin_interfaces/Time) sets
 ``t = 0`` of the loaded reference, or the start of the next goal.
-and ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, ``<node>: health``) on a failed
-callback or while ``use_sim_time`` has no ``/clock`` (nodes/health.py).
+``/diagnostics`` (diagnostic_msgs/DiagnosticArray) has ``<node>: goal`` every second and on
+each goal change: what the reference does and the newest goal's report (ERROR while that goal
+is ABORTED), beside ``<node>: health`` (nodes/health.py).
 Services: ``~/start`` (re)starts the reference ``start_delay`` s from now; ``~/stop`` stops it
 (during a goal: brakes along a feasible curve to rest, and the goal is CANCELED).
 Setting ``trajectory_file`` at runtime loads that file; a bad file is refused with the
@@ -216,6 +217,9 @@ class TrajectoryNode(HealthyNode):
                                      lambda message, topic=topic: self._on_other_reference(
                                          topic, message), LATCHED)
         self.create_timer(GOAL_CHECK_PERIOD, self._check_goal)
+        #: The ``goal`` part's level, text and values as the newest goal's report left them.
+        self._goal_report = (DiagnosticStatus.OK, 'no goal yet', [])
+        self.publish_diagnostics_periodically(lambda: [self._goal_status()])
         if self.reference is None:
             self.get_logger().info('no trajectory_file: idle, waiting for goals')
         elif self.parameters['autostart']:
@@ -531,10 +535,28 @@ class TrajectoryNode(HealthyNode):
             self.get_logger().error(text)
         else:
             self.get_logger().info(text)
-        self.publish_diagnostics([self.diagnostic_status(
-            'goal', DiagnosticStatus.ERROR if failed else DiagnosticStatus.OK, text,
-            [KeyValue(key='goal_id', value=str(uuid.UUID(bytes=goal_id))),
-             KeyValue(key='goal_status', value=str(status))])])
+        # An ABORTED goal stays an error on every status until the next goal, as goal_status
+        # (latched) keeps saying it.
+        self._goal_report = (DiagnosticStatus.ERROR if failed else DiagnosticStatus.OK, text,
+                             [KeyValue(key='goal_id', value=str(uuid.UUID(bytes=goal_id))),
+                              KeyValue(key='goal_status', value=str(status))])
+        self.publish_diagnostics([self._goal_status()])
+
+    def _goal_status(self) -> DiagnosticStatus:
+        """The ``goal`` part: what the served reference is doing, and the newest goal's report."""
+        level, text, values = self._goal_report
+        reference, start, now = self.reference, self._start, self._now()
+        if reference is None:
+            plan = 'idle, waiting for goals'
+        elif start is None:
+            plan = f'reference of {reference.duration:.2f} s loaded, not started'
+        elif now < start:
+            plan = f'reference of {reference.duration:.2f} s starts in {start - now:.2f} s'
+        elif now <= start + reference.duration:
+            plan = f'reference at t = {now - start:.2f} of {reference.duration:.2f} s'
+        else:
+            plan = f'reference of {reference.duration:.2f} s ended'
+        return self.diagnostic_status('goal', level, f'{plan}; {text}', values)
 
 
 def main(args=None) -> None:
