@@ -146,7 +146,8 @@ class HealthyNode(Node):
         WARN while the clock is missing or once a callback has failed (the node kept running,
         but something is wrong with it); OK otherwise.
         """
-        if self._clock_missing is not None:
+        # The clock may have come since the last check: a timer it made fire reports here.
+        if self._clock_missing is not None and self.get_clock().now().nanoseconds == 0:
             level, message = DiagnosticStatus.WARN, self._clock_missing
         elif self.callback_faults:
             level = DiagnosticStatus.WARN
