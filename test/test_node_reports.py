@@ -1,6 +1,5 @@
 """
-What the nodes say about themselves: the controller's log and warnings, and diagnostics that
-a monitor never sees go stale.
+What the nodes say about themselves: log lines, diagnostics that never go stale, warnings.
 
 * A reference latched before its start is logged as received, not as stopped; only one that
   ran is stopped.
@@ -39,7 +38,7 @@ class Log:
 
 
 def diagnostics_probe(session):
-    """A node that keeps every status of ``/diagnostics`` as (array stamp, status)."""
+    """Return a node that keeps every status of ``/diagnostics`` as (array stamp, status)."""
     probe = session.add(rclpy.create_node('diagnostics_probe', context=session.context))
     probe.statuses = []
     probe.create_subscription(DiagnosticArray, '/diagnostics', lambda array: probe.statuses.extend(
@@ -97,8 +96,8 @@ def test_trajectory_and_simulator_diagnostics_come_every_second(ros_session):
                       'sim_time': f'{simulator.sim_time:.3f}'}
 
 
-def test_a_robot_whose_commands_go_nowhere_warns_of_rejoins_without_progress(ros_session,
-                                                                           capfd):
+def test_a_robot_whose_commands_go_nowhere_warns_of_rejoins_without_progress(
+        ros_session, capfd):
     session, log = ros_session, Log(capfd)
     probe = diagnostics_probe(session)
     probe.truth = []

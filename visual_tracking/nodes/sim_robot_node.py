@@ -193,7 +193,7 @@ class SimRobotNode(HealthyNode):
         self.publish_diagnostics_periodically(lambda: [self._simulation_status()])
 
     def _simulation_status(self) -> DiagnosticStatus:
-        """The ``simulation`` part: which robots are simulated, and whose clock it runs on."""
+        """Return the ``simulation`` part: the robots simulated, and the clock it runs on."""
         names = [name for name in self.names if name]
         robots = (f'{len(names)} robots simulated ({", ".join(names)})' if names
                   else '1 robot simulated')

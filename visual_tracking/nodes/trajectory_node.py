@@ -543,7 +543,7 @@ class TrajectoryNode(HealthyNode):
         self.publish_diagnostics([self._goal_status()])
 
     def _goal_status(self) -> DiagnosticStatus:
-        """The ``goal`` part: what the served reference is doing, and the newest goal's report."""
+        """Return the ``goal`` part: what the reference is doing, and the newest goal's report."""
         level, text, values = self._goal_report
         reference, start, now = self.reference, self._start, self._now()
         if reference is None:
