@@ -54,7 +54,7 @@ from visual_tracking.core.settings import settings_from
 from visual_tracking.core.supervisor import (Output, REJOIN_PREFIX, SafetyConfig, State,
                                              supervisor_settings, TrackingSupervisor)
 from visual_tracking.core.timing import FrameTiming
-from visual_tracking.nodes.health import HealthyNode
+from visual_tracking.nodes.health import DIAGNOSTICS_PERIOD, HealthyNode
 from visual_tracking.nodes.messages import (BASE_FRAME, heading_from_pose, namespaced_frame,
                                             odometry_message, path_message,
                                             reference_from_message, seconds_to_stamp,
@@ -219,7 +219,7 @@ class ControllerNode(HealthyNode):
                 self._note_rejoin(output.transition)
         now = self._now()
         changed = self.supervisor.state != previous
-        if changed or not 0.0 <= now - self._last_status < 1.0:
+        if changed or not 0.0 <= now - self._last_status < DIAGNOSTICS_PERIOD:
             # Diagnostics at 1 Hz (and on every change of state), as diagnostic_updater does.
             self._last_status = now
             self._publish_status(output)
