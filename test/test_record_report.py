@@ -4,6 +4,8 @@ vt-record and vt-report: a run recorded on either clock, and its metrics from me
 * a recording written by hand, whose measured poses are a known offset from the reference and
   arrive late: the report aligns them by their capture stamps and finds the offset;
 * a node on the wall clock publishing a few messages, recorded and read back;
+* vt-record as a process, busy, given Ctrl-C twice: exit 0, no traceback, every message it
+  counted in the file;
 * a short simulated run through vt-demo, recorded beside it by vt-record on ``/clock``: vt-report
   on that file agrees with the demo's measured metrics.
 """
