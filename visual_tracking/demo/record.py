@@ -68,7 +68,6 @@ class TopicRecorder:
                  listener: Optional[Listener] = None, cmd_vel_topic: str = 'cmd_vel') -> None:
         self._node = node
         self._mcap = McapRecorder(path)
-        self._closed = False
         # A real base takes its commands further down the robot's namespace
         # (diff_drive_controller/cmd_vel); they are recorded under that name.
         topics = [cmd_vel_topic if topic == 'cmd_vel' else topic for topic in ROBOT_TOPICS]
@@ -108,31 +107,38 @@ class TopicRecorder:
         return callback
 
     def close(self) -> None:
-        """Write the file's summary and close it; once closed, nothing more is done."""
-        if not self._closed:
-            self._closed = True
-            self._mcap.close()
+        """Write the file's summary and close it."""
+        self._mcap.close()
 
 
 class RecorderNode(Node):
-    """The ``vt_record`` node: its :class:`TopicRecorder` is closed as the runner stops it."""
+    """The ``vt_record`` node: its file is closed first thing when the runner stops it."""
 
     def __init__(self) -> None:
         super().__init__('vt_record')
-        self.recorder: Optional[TopicRecorder] = None
+        self._recording: Optional[tuple[Path, TopicRecorder]] = None
 
-    def start(self, path: Path, prefixes: Sequence[str], cmd_vel_topic: str) -> TopicRecorder:
+    def start(self, path: Path, prefixes: Sequence[str], cmd_vel_topic: str) -> None:
         """Record to ``path``; say on which clock."""
-        self.recorder = TopicRecorder(self, path, prefixes, cmd_vel_topic=cmd_vel_topic)
+        self._recording = path, TopicRecorder(self, path, prefixes, cmd_vel_topic=cmd_vel_topic)
         clock = ('simulated time (/clock)' if self.get_parameter('use_sim_time').value
                  else 'wall clock')
         print(f'vt-record: recording to {path} on the {clock}; Ctrl-C stops', flush=True)
-        return self.recorder
 
     def on_shutdown(self) -> None:
-        """Close the file while the process is still sure to run (the runner bounds the rest)."""
-        if self.recorder is not None:
-            self.recorder.close()
+        """
+        Close the file and say what it holds, once.
+
+        Before the nodes are destroyed: the runner ends a teardown stuck in the middleware
+        after a bounded time, and the file must be complete by then.
+        """
+        if self._recording is None:
+            return
+        (path, recorder), self._recording = self._recording, None
+        recorder.close()
+        print(f'vt-record: wrote {path}: '
+              + (', '.join(f'{topic} {count}' for topic, count in sorted(recorder.counts.items()))
+                 or 'no messages'), flush=True)
 
 
 def _arguments(argv: Sequence[str]) -> argparse.Namespace:
@@ -176,25 +182,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f'vt-record: {refusal}', file=sys.stderr)
         return 2
     arguments = ['vt-record', *argv]
-    recorders: list[TopicRecorder] = []
+    nodes: list[RecorderNode] = []
 
-    def create(nodes: list[Node]) -> None:
+    def create(created: list[Node]) -> None:
         node = RecorderNode()
+        created.append(node)
         nodes.append(node)
         # Before the file exists: a refused start must not leave one that blocks the retry.
         check_node_parameters(node, arguments)
         path.parent.mkdir(parents=True, exist_ok=True)
-        recorders.append(node.start(path, [f'{name}/' for name in args.robots] or [''],
-                                    args.cmd_vel_topic))
+        node.start(path, [f'{name}/' for name in args.robots] or [''], args.cmd_vel_topic)
 
     # The nodes' own runner: Ctrl-C only sets a flag checked between waits, so it never
     # lands inside a call into rclpy (rclpy.spin's handler did: an RCLError under load).
     spin_nodes('vt-record', create, arguments)
-    recorder = recorders[0]
-    recorder.close()
-    print(f'vt-record: wrote {path}: '
-          + (', '.join(f'{topic} {count}' for topic, count in sorted(recorder.counts.items()))
-             or 'no messages'), flush=True)
+    # The runner calls on_shutdown only while ROS is up: after an external shutdown, here.
+    nodes[0].on_shutdown()
     # As the nodes end: the interpreter's finalisation has nothing left to save, and a
     # second Ctrl-C during it would end the process by the signal.
     end_process()
