@@ -9,30 +9,52 @@ sends each robot four goals: a random place, its mirror image through the field'
 and the place again (so the paths cross twice, and a later plan gives way to an earlier
 one), and a last one that arrives while the robot is still moving (it replaces the third,
 which ends CANCELED). Printed per goal: its outcome,
-the time from its acceptance to its end, the true robot's final position and heading error;
-then the closest approach of any two robots. One figure shows every path.
+the time from its acceptance to its end and its ratio to the straight-line time-optimal bound
+(:func:`~visual_tracking.core.goal_planner.straight_line_time` from where the true robot was
+at the acceptance, at the trajectory_node's ``limit_fraction``), the true robot's final
+position and heading error; then the closest approach of any two robots. One figure shows
+every path.
+
+``vt-demo --robots 3 --goals --processes`` runs the same strategy as an outsider would on the
+rig: every node a process of its own (:mod:`visual_tracking.demo.processes`), the markers
+measured by camera_node's vision in the simulated camera's images, the simulated clock paced
+to the wall clock (``--real-time-factor``), and this process only a client of the contract
+topics (``goal_pose``, ``goal_status``) and of the simulator's ``ground_truth``, which it
+records to MCAP as vt-record does.
 """
 
 from __future__ import annotations
 
+import abc
 import dataclasses
 import math
+import os
 from pathlib import Path
+import signal
+import time
 from typing import Callable, Optional
 
 from action_msgs.msg import GoalStatus
 from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry
 import numpy as np
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.logging import LoggingSeverity
+from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from visual_tracking.core.goal_planner import straight_line_time
+from visual_tracking.demo.params_file import node_parameter
+from visual_tracking.demo.processes import robot_prefixes, start_nodes, stop_nodes
+from visual_tracking.demo.record import TopicRecorder
 from visual_tracking.demo.stepping import run_ready_callbacks
 from visual_tracking.nodes.controller_node import ControllerNode
-from visual_tracking.nodes.messages import quaternion_yaw, stamp_to_seconds, yaw_quaternion
+from visual_tracking.nodes.messages import (quaternion_yaw, seconds_to_stamp, stamp_to_seconds,
+                                            yaw_quaternion)
 from visual_tracking.nodes.sim_robot_node import SimRobotNode
-from visual_tracking.nodes.trajectory_node import TrajectoryNode
+from visual_tracking.nodes.trajectory_node import TRAJECTORY_PARAMETERS, TrajectoryNode
 
 #: Heading noise (rad^2) of the robots' two-colour markers: 0.05 rad standard deviation.
 HEADING_VARIANCE = 0.05 ** 2
@@ -42,9 +64,17 @@ FIELD = ((-0.6, 0.25), (0.6, 1.35))
 WHILE_MOVING = 1.0
 #: Simulated seconds a round may take before the demo gives up on it.
 ROUND_LIMIT = 30.0
+#: Simulated seconds trajectory_node may take to answer a goal.
+ANSWER_LIMIT = 2.0
 DONE = (GoalStatus.STATUS_SUCCEEDED, GoalStatus.STATUS_ABORTED, GoalStatus.STATUS_CANCELED)
 STATUS_NAMES = {GoalStatus.STATUS_SUCCEEDED: 'SUCCEEDED', GoalStatus.STATUS_ABORTED: 'ABORTED',
                 GoalStatus.STATUS_CANCELED: 'CANCELED'}
+#: The issue's targets, reported (not enforced).
+TARGET_POSITION = 0.01
+TARGET_HEADING = 0.1
+TARGET_RATIO = 1.5
+TARGET_SEPARATION = 0.9
+TRAJECTORY_DEFAULTS = {spec.name: spec.default for spec in TRAJECTORY_PARAMETERS}
 
 
 @dataclasses.dataclass
@@ -61,8 +91,94 @@ class Goal:
     goal_id: Optional[bytes] = None
 
 
-class Team:
-    """The team's nodes in one process, and a strategy's view of them."""
+class RunIncomplete(RuntimeError):
+    """The team's processes stopped, or the run outlasted its wall-clock limit."""
+
+
+class Strategy(abc.ABC):
+    """A strategy's view of the team: goals out on ``goal_pose``, ``goal_status`` and truth in."""
+
+    def __init__(self, node: Node, robots: list[str], rig: Path) -> None:
+        self.strategy = node
+        self.robots = robots
+        self.rig = rig
+        self.truth: dict[str, list[tuple[float, float, float, float]]] = {
+            name: [] for name in robots}
+        # Per robot, every goal_status heard, with the time it was heard at.
+        self.status: dict[str, list[tuple[float, GoalStatus]]] = {name: [] for name in robots}
+        self.publishers = {}
+        for name in robots:
+            node.create_subscription(
+                PoseStamped, f'/{name}/ground_truth', lambda m, name=name: self.truth[name]
+                .append((stamp_to_seconds(m.header.stamp), m.pose.position.x,
+                         m.pose.position.y, quaternion_yaw(m.pose.orientation))), 50)
+            node.create_subscription(
+                GoalStatus, f'/{name}/goal_status',
+                lambda m, name=name: self.status[name].append((self.now, m)), 10)
+            self.publishers[name] = node.create_publisher(PoseStamped, f'/{name}/goal_pose', 10)
+
+    @property
+    @abc.abstractmethod
+    def now(self) -> float:
+        """Return the team's time (s): the simulated clock."""
+
+    @abc.abstractmethod
+    def advance(self, until: float) -> None:
+        """Let the team run until its time is ``until`` s."""
+
+    @abc.abstractmethod
+    def ready(self) -> None:
+        """Return once every robot's nodes are up and have an estimate of the robot."""
+
+    @abc.abstractmethod
+    def close(self) -> Optional[str]:
+        """Stop the team; return what went wrong in stopping it, or None."""
+
+    def advance_while(self, busy: Callable[[], bool], limit: float) -> None:
+        """Run until ``busy()`` is false or ``limit`` s of the team's time have passed."""
+        end = self.now + limit
+        while busy() and self.now < end:
+            self.advance(self.now + 0.1)
+
+    def send(self, goal: Goal) -> None:
+        """
+        Publish ``goal`` and wait until its trajectory_node has answered.
+
+        The goal is stamped now, and its answer is the first status with that stamp: a
+        status of an older goal is not mistaken for it. Any status counts, since
+        ``goal_status`` keeps only its newest (depth 1) and ACCEPTED may be overtaken.
+        """
+        message = PoseStamped()
+        message.header.stamp = seconds_to_stamp(self.now)
+        message.header.frame_id = 'floor'
+        message.pose.position.x, message.pose.position.y = goal.position
+        message.pose.orientation = yaw_quaternion(goal.heading)
+        stamp = (message.header.stamp.sec, message.header.stamp.nanosec)
+
+        def answer() -> Optional[GoalStatus]:
+            return next((m for _, m in self.status[goal.robot]
+                         if (m.goal_info.stamp.sec, m.goal_info.stamp.nanosec) == stamp), None)
+        self.publishers[goal.robot].publish(message)
+        self.advance_while(lambda: answer() is None, ANSWER_LIMIT)
+        goal.accepted = self.now
+        heard = answer()
+        goal.goal_id = None if heard is None else bytes(heard.goal_info.goal_id.uuid)
+
+    def trajectory_parameter(self, robot: str, name: str) -> float:
+        """Return parameter ``name`` of ``robot``'s trajectory_node: the rig's, else default."""
+        return float(node_parameter(self.rig, f'/{robot}/trajectory_node', name,
+                                    TRAJECTORY_DEFAULTS[name]))
+
+    def straight_line_bound(self, robot: str, distance: float) -> float:
+        """Return the time-optimal straight drive (s) over ``distance`` at robot's limits."""
+        fraction = self.trajectory_parameter(robot, 'limit_fraction')
+        return straight_line_time(
+            distance, fraction * self.trajectory_parameter(robot, 'max_linear_velocity'),
+            fraction * self.trajectory_parameter(robot, 'max_linear_acceleration'))
+
+
+class Team(Strategy):
+    """The team's nodes in one process, stepped on simulated time as fast as they compute."""
 
     def __init__(self, rig: Path) -> None:
         self.context = Context()
@@ -77,31 +193,16 @@ class Team:
         # The node has no parameter for it: the heading a two-colour marker measures.
         self.simulator.rig.camera_settings = dataclasses.replace(
             self.simulator.rig.camera_settings, heading_noise_variance=HEADING_VARIANCE)
-        self.robots = list(self.simulator.parameters['robots'])
+        robots = list(self.simulator.parameters['robots'])
         self.nodes = [self.simulator]
-        for name in self.robots:
+        for name in robots:
             self.nodes.append(TrajectoryNode(
                 context=self.context, namespace=f'/{name}', cli_args=arguments,
                 parameter_overrides=[Parameter('trajectory_file', value='')]))
             self.nodes.append(ControllerNode(context=self.context, namespace=f'/{name}',
                                              cli_args=arguments))
-        self.strategy = rclpy.create_node('strategy', context=self.context)
-        self.nodes.append(self.strategy)
-        self.truth = {name: [] for name in self.robots}
-        # Per robot, every goal_status heard, with the simulated time it was heard at.
-        self.status: dict[str, list[tuple[float, GoalStatus]]] = {
-            name: [] for name in self.robots}
-        self.publishers = {}
-        for name in self.robots:
-            self.strategy.create_subscription(
-                PoseStamped, f'/{name}/ground_truth', lambda m, name=name: self.truth[name]
-                .append((stamp_to_seconds(m.header.stamp), m.pose.position.x,
-                         m.pose.position.y, quaternion_yaw(m.pose.orientation))), 50)
-            self.strategy.create_subscription(
-                GoalStatus, f'/{name}/goal_status',
-                lambda m, name=name: self.status[name].append((self.now, m)), 10)
-            self.publishers[name] = self.strategy.create_publisher(
-                PoseStamped, f'/{name}/goal_pose', 10)
+        self.nodes.append(rclpy.create_node('strategy', context=self.context))
+        super().__init__(self.nodes[-1], robots, rig)
         for node in self.nodes:
             self.executor.add_node(node)
 
@@ -116,27 +217,9 @@ class Team:
             self.simulator.advance(step)
             run_ready_callbacks(self.executor)
 
-    def advance_while(self, busy: Callable[[], bool], limit: float) -> None:
-        """Step until ``busy()`` is false or ``limit`` s of simulated time have passed."""
-        end = self.now + limit
-        while busy() and self.now < end:
-            self.advance(self.now + 0.1)
-
-    def send(self, goal: Goal) -> None:
-        """Publish ``goal`` and wait until its trajectory_node has answered."""
-        count = len(self.status[goal.robot])
-        message = PoseStamped()
-        message.header.frame_id = 'floor'
-        message.pose.position.x, message.pose.position.y = goal.position
-        message.pose.orientation = yaw_quaternion(goal.heading)
-        self.publishers[goal.robot].publish(message)
-        answers = (GoalStatus.STATUS_ACCEPTED, GoalStatus.STATUS_ABORTED)
-        self.advance_while(lambda: not any(m.status in answers
-                                           for _, m in self.status[goal.robot][count:]), 2.0)
-        goal.accepted = self.now
-        answer = next((m for _, m in self.status[goal.robot][count:] if m.status in answers),
-                      None)
-        goal.goal_id = None if answer is None else bytes(answer.goal_info.goal_id.uuid)
+    def ready(self) -> None:
+        """Run 1 s: the controllers' odometry has the robots before any goal."""
+        self.advance(1.0)
 
     def close(self) -> None:
         """Destroy the nodes and shut the context down."""
@@ -146,7 +229,79 @@ class Team:
         self.context.try_shutdown()
 
 
-def _outcome(team: Team, goal: Goal) -> tuple[int, float]:
+class ProcessTeam(Strategy):
+    """
+    The rig's nodes as processes of their own, and this process a client of their topics.
+
+    Its time is the simulated clock (``/clock``), which sim_robot_node paces to the wall
+    clock at ``real_time_factor``; it records every robot's topics to ``output/run.mcap``.
+    """
+
+    def __init__(self, rig: Path, output: Path, real_time_factor: float,
+                 timeout: float) -> None:
+        prefixes = robot_prefixes(rig)
+        self.processes = start_nodes(rig, dict(os.environ), output, real_time_factor,
+                                     prefixes, idle=True)
+        self.deadline = time.monotonic() + timeout
+        self.context = Context()
+        rclpy.init(args=[], context=self.context)
+        node = rclpy.create_node('vt_demo_strategy', context=self.context, parameter_overrides=[
+            Parameter('use_sim_time', Parameter.Type.BOOL, True)])
+        # The demo's output is its goals, not the topics the recorder finds.
+        node.get_logger().set_level(LoggingSeverity.WARN)
+        super().__init__(node, [prefix.rstrip('/') for prefix in prefixes], rig)
+        self.estimated = set()
+        for name in self.robots:
+            node.create_subscription(Odometry, f'/{name}/odometry',
+                                     lambda _, name=name: self.estimated.add(name), 10)
+        self.recorder = TopicRecorder(node, output / 'run.mcap', prefixes)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(node)
+
+    @property
+    def now(self) -> float:
+        """Return the simulated time (s) of ``/clock``; 0 before it arrives."""
+        return self.strategy.get_clock().now().nanoseconds * 1e-9
+
+    def _spin(self) -> None:
+        stopped = [name for name, process in self.processes.items()
+                   if process.poll() is not None]
+        if stopped:
+            raise RunIncomplete(f'{", ".join(stopped)} stopped')
+        if time.monotonic() > self.deadline:
+            raise RunIncomplete('the wall-clock limit (--timeout) passed')
+        self.executor.spin_once(timeout_sec=0.05)
+
+    def advance(self, until: float) -> None:
+        """Take the team's messages until ``/clock`` reaches ``until`` s."""
+        while self.now < until:
+            self._spin()
+
+    def ready(self) -> None:
+        """Wait until every robot takes goals, answers them and has an estimate."""
+        def connected(name: str) -> bool:
+            return (self.strategy.count_subscribers(f'/{name}/goal_pose') >= 1
+                    and self.strategy.count_publishers(f'/{name}/goal_status') >= 1
+                    and name in self.estimated and bool(self.truth[name]))
+        while not all(connected(name) for name in self.robots):
+            self._spin()
+        settled = time.monotonic() + 0.5  # let DDS match the endpoints it has discovered
+        while time.monotonic() < settled:
+            self._spin()
+
+    def close(self) -> Optional[str]:
+        """Finish the recording, stop the nodes; say which did not stop cleanly."""
+        self.recorder.close()
+        self.executor.shutdown()
+        self.strategy.destroy_node()
+        self.context.try_shutdown()
+        codes = stop_nodes(self.processes)
+        failed = {name: code for name, code in codes.items()
+                  if code not in (0, -signal.SIGINT)}
+        return f'exit codes {failed}' if failed else None
+
+
+def _outcome(team: Strategy, goal: Goal) -> tuple[int, float]:
     """Return the newest status of ``goal`` and the simulated time it was heard (or nan)."""
     own = [(time, m.status) for time, m in team.status[goal.robot]
            if goal.goal_id is not None and bytes(m.goal_info.goal_id.uuid) == goal.goal_id]
@@ -184,18 +339,23 @@ def scripted_goals(rng: np.random.Generator, robots: list[str]) -> list[list[Goa
              for robot, point in zip(robots, points)] for index, points in enumerate(rounds)]
 
 
-def run_goals(rig: Path, output: Path, seed: int = 0) -> int:
-    """Run the scripted strategy on ``rig``; print and plot; 0 if every goal ended."""
-    team = Team(rig)
+def run_goals(team: Strategy, output: Path, seed: int = 0,
+              rounds: Optional[int] = None) -> int:
+    """
+    Run the scripted strategy (its first ``rounds``, or all) on ``team``; print, plot, close.
+
+    Return 0 when the run completed (every goal ended; the targets are reported, not
+    enforced), else 1.
+    """
+    sent: list[Goal] = []
     try:
-        team.advance(1.0)  # the controllers' odometry has the robots before any goal
-        rounds = scripted_goals(np.random.default_rng(seed), team.robots)
-        sent: list[Goal] = []
-        for index, goals in enumerate(rounds):
+        team.ready()
+        plan = scripted_goals(np.random.default_rng(seed), team.robots)[:rounds]
+        for index, goals in enumerate(plan):
             for goal in goals:
                 team.send(goal)
                 sent.append(goal)
-            if index == 2:
+            if index == 2 and index + 1 < len(plan):
                 # The next round comes while these goals are being driven.
                 team.advance(team.now + WHILE_MOVING)
                 continue
@@ -203,30 +363,57 @@ def run_goals(rig: Path, output: Path, seed: int = 0) -> int:
                                                        for goal in goals), ROUND_LIMIT)
         team.advance_while(lambda: any(_outcome(team, goal)[0] not in DONE for goal in sent),
                            ROUND_LIMIT)
-        for goal in sent:
-            goal.status, goal.ended = _outcome(team, goal)
-        _report(team, sent)
-        _plot(team, sent, output / 'goals.png')
-        print(f'vt-demo: wrote {output / "goals.png"}')
-        return 0 if all(goal.status in DONE for goal in sent) else 1
-    finally:
+    except RunIncomplete as error:
+        print(f'vt-demo: the run did not complete: {error}', flush=True)
         team.close()
+        return 1
+    problem = team.close()
+    for goal in sent:
+        goal.status, goal.ended = _outcome(team, goal)
+    _report(team, sent)
+    _plot(team, sent, output / 'goals.png')
+    print(f'vt-demo: wrote {output / "goals.png"}')
+    if problem is not None:
+        print(f'vt-demo: the nodes did not stop cleanly ({problem}); see {output}/', flush=True)
+        return 1
+    return 0 if all(goal.status in DONE for goal in sent) else 1
 
 
-def _report(team: Team, goals: list[Goal]) -> None:
-    """Print each goal's outcome and errors, then the closest approach of any two robots."""
+def _at(path: np.ndarray, time: float) -> np.ndarray:
+    """Return the newest true sample ``(t, x, y, phi)`` of ``path`` at or before ``time``."""
+    return path[max(int(np.searchsorted(path[:, 0], time, side='right')) - 1, 0)]
+
+
+def _report(team: Strategy, goals: list[Goal]) -> None:
+    """
+    Print each goal's outcome, time and errors, the closest approach, and the targets.
+
+    The time to goal runs from its acceptance to its end; its bound is the time-optimal
+    straight drive from where the true robot was at the acceptance.
+    """
     paths = {name: np.array(samples) for name, samples in team.truth.items()}
-    print('robot round  outcome     time   position error  heading error')
+    print('robot round  goal x, y (m), phi (rad)  outcome     time   bound  ratio  '
+          'position error  heading error')
+    reached = []
+    ratios = []
     for goal in goals:
         path = paths[goal.robot]
         ended = goal.ended if math.isfinite(goal.ended) else path[-1, 0]
         ended = max(ended, goal.accepted)  # a refusal ends as it is answered
-        at = path[max(int(np.searchsorted(path[:, 0], ended)) - 1, 0)]
+        at = _at(path, ended)
         error = math.dist(at[1:3], goal.position)
         heading = abs(math.remainder(at[3] - goal.heading, 2.0 * math.pi))
+        bound = team.straight_line_bound(
+            goal.robot, math.dist(_at(path, goal.accepted)[1:3], goal.position))
         outcome = STATUS_NAMES.get(goal.status, 'UNKNOWN')
-        print(f'{goal.robot:>5} {goal.round_number:>5}  {outcome:<10} '
-              f'{ended - goal.accepted:5.2f} s  {1e3 * error:8.1f} mm  {heading:10.3f} rad')
+        taken = ended - goal.accepted
+        if goal.status == GoalStatus.STATUS_SUCCEEDED:
+            reached.append((error, heading))
+            ratios.append(taken / bound)
+        print(f'{goal.robot:>5} {goal.round_number:>5}  {goal.position[0]:6.3f} '
+              f'{goal.position[1]:6.3f} {goal.heading:6.3f}    {outcome:<10} '
+              f'{taken:5.2f} s {bound:5.2f} s {taken / bound:5.2f}'
+              f'  {1e3 * error:8.1f} mm  {heading:10.3f} rad')
     closest = math.inf
     names = list(paths)
     for index, first in enumerate(names):
@@ -236,9 +423,16 @@ def _report(team: Team, goals: list[Goal]) -> None:
                                      for k in (1, 2)])
             closest = min(closest, float(np.hypot(*(paths[first][:, 1:3] - other).T).min()))
     print(f'closest approach of any two robots: {closest:.3f} m')
+    separation = min(team.trajectory_parameter(name, 'min_separation') for name in team.robots)
+    median = f'{np.median(ratios):.2f}' if ratios else 'n/a'
+    print(f'targets: SUCCEEDED {len(reached)} of {len(goals)} (all); of those within '
+          f'{1e3 * TARGET_POSITION:.0f} mm and {TARGET_HEADING} rad '
+          f'{sum(e <= TARGET_POSITION and h <= TARGET_HEADING for e, h in reached)}; '
+          f'time to goal / bound median {median} (<= {TARGET_RATIO}); closest approach '
+          f'{closest:.3f} m (>= {TARGET_SEPARATION * separation:.3f} m)')
 
 
-def _plot(team: Team, goals: list[Goal], path: Path) -> None:
+def _plot(team: Strategy, goals: list[Goal], path: Path) -> None:
     """Draw every robot's true floor path and its goals (arrows: the goal headings)."""
     import matplotlib
     matplotlib.use('Agg')

@@ -21,7 +21,9 @@ from typing import Optional, Sequence
 from visual_tracking.demo.params_file import node_parameter
 from visual_tracking.nodes.team_start import TEAM_START_REMAP
 from visual_tracking.nodes.unknown_parameters import NODE_NAMES
+from visual_tracking.parameter_files import PARAMETERS_KEY
 from visual_tracking.paths import config_file
+import yaml
 
 #: The rig's nodes, in the order they are started: controller_node first, sim_robot_node
 #: (the camera and the clock) last.
@@ -86,12 +88,20 @@ def node_names(prefixes: Sequence[str]) -> list[str]:
 
 
 def start_nodes(rig: Path, environment: dict, log_directory: Path, real_time_factor: float,
-                prefixes: Sequence[str] = ('',)) -> dict[str, subprocess.Popen]:
+                prefixes: Sequence[str] = ('',), idle: bool = False
+                ) -> dict[str, subprocess.Popen]:
     """
     Start the nodes of :func:`node_names` on the parameter file ``rig``.
 
     Each logs to ``<log_directory>/<name>.log`` (a robot's in its folder: ``r1/...``).
+    ``idle``: every trajectory_node starts without its ``trajectory_file``, waiting for goals.
     """
+    idle_file = log_directory / 'idle_trajectory_nodes.yaml'
+    if idle:
+        # A later file beats the rig's own section for the node; a -p value would not.
+        idle_file.write_text(yaml.safe_dump({
+            f'/{prefix}trajectory_node': {PARAMETERS_KEY: {'trajectory_file': ''}}
+            for prefix in prefixes}))
     processes = {}
     for name in node_names(prefixes):
         namespace, _, node = name.rpartition('/')
@@ -106,6 +116,8 @@ def start_nodes(rig: Path, environment: dict, log_directory: Path, real_time_fac
         if node == 'trajectory_node':
             # The observer starts the references once every node is connected.
             arguments += ['-p', 'autostart:=false']
+            if idle:
+                arguments += ['--params-file', str(idle_file)]
         log_path = log_directory / f'{name}.log'
         log_path.parent.mkdir(parents=True, exist_ok=True)
         log = open(log_path, 'w')

@@ -14,7 +14,8 @@ names ``robots``) runs the camera and the simulator once and a controller and a 
 node per robot ``N`` in namespace ``/N``; all references start together, and each robot's
 metrics, samples and node logs go to ``OUTPUT/N/``, beside one figure and one MCAP file.
 ``--robots 3 --goals`` drives the team by runtime goals instead
-(:mod:`visual_tracking.demo.goals`).
+(:mod:`visual_tracking.demo.goals`), in one process on simulated time; with ``--processes``
+through the nodes started as above, their camera_node's vision, on the wall clock.
 """
 
 from __future__ import annotations
@@ -34,6 +35,9 @@ from visual_tracking.paths import config_file
 
 #: The shipped simulated rigs, by number of robots.
 RIGS = {1: 'sim_rig.yaml', 3: 'soccer_rig_3.yaml'}
+#: Wall-clock limits (s): of a run of the references; of four rounds of goals on wall time.
+TIMEOUT = 180.0
+GOALS_TIMEOUT = 400.0
 
 
 def _sample_time(rig: Path, prefix: str) -> float:
@@ -50,6 +54,13 @@ def _image_size(rig: Path) -> tuple[int, int]:
                  for name in ('image_width', 'image_height'))
 
 
+def _positive(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f'{value} is not a positive number')
+    return value
+
+
 def _arguments(argv: Sequence[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog='vt-demo',
                                      description=__doc__.strip().splitlines()[0])
@@ -64,11 +75,17 @@ def _arguments(argv: Sequence[str] | None) -> argparse.Namespace:
                         help='ROS_DOMAIN_ID (default: from the process id, 100..199)')
     parser.add_argument('--real-time-factor', type=float, default=1.0,
                         help='simulated seconds per wall second')
-    parser.add_argument('--timeout', type=float, default=180.0, help='wall-clock limit (s)')
+    parser.add_argument('--timeout', type=float, default=None,
+                        help='wall-clock limit (s); default 180, with --goals --processes 400')
     parser.add_argument('--goals', action='store_true',
                         help='a team driven by runtime goals from a scripted strategy, in one '
                         'process on simulated time (demo/goals.py)')
+    parser.add_argument('--processes', action='store_true',
+                        help='with --goals: every node a process of its own, the markers seen '
+                        "by camera_node's vision, on the wall clock (--real-time-factor)")
     parser.add_argument('--seed', type=int, default=0, help="the strategy's seed (--goals)")
+    parser.add_argument('--rounds', type=_positive, default=None,
+                        help="the strategy's first N rounds of goals (--goals; default all)")
     return parser.parse_args(argv)
 
 
@@ -78,14 +95,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     rig = Path(args.rig) if args.rig else config_file(RIGS[args.robots])
     output = Path(args.output)
     output.mkdir(parents=True, exist_ok=True)
+    if args.processes and not args.goals:
+        print('vt-demo: --processes is for --goals (the other demos always run processes)',
+              file=sys.stderr)
+        return 2
     if args.goals:
         if not robot_prefixes(rig)[0]:
             print('vt-demo: --goals needs a team rig (--robots 3)', file=sys.stderr)
             return 2
-        # One process: its nodes talk to each other and to no one else.
-        use_ros_domain(args.domain_id, 'OFF')
-        from visual_tracking.demo.goals import run_goals
-        return run_goals(rig, output, args.seed)
+        if not args.processes:
+            # One process: its nodes talk to each other and to no one else.
+            use_ros_domain(args.domain_id, 'OFF')
+            from visual_tracking.demo.goals import run_goals, Team
+            return run_goals(Team(rig), output, args.seed, args.rounds)
+        domain = use_ros_domain(args.domain_id)
+        from visual_tracking.demo.goals import ProcessTeam, run_goals
+        print(f'vt-demo: starting {", ".join(node_names(robot_prefixes(rig)))} on '
+              f'ROS_DOMAIN_ID={domain} (logs in {output}/)', flush=True)
+        team = ProcessTeam(rig, output, args.real_time_factor,
+                           GOALS_TIMEOUT if args.timeout is None else args.timeout)
+        return run_goals(team, output, args.seed, args.rounds)
     domain = use_ros_domain(args.domain_id)
     # rclpy reads the environment at import.
     from visual_tracking.demo.observer import observe
@@ -95,7 +124,8 @@ def main(argv: Sequence[str] | None = None) -> int:
           f'(logs in {output}/)')
     processes = start_nodes(rig, dict(os.environ), output, args.real_time_factor, prefixes)
     try:
-        wall_seconds = observe(output / 'run.mcap', processes, args.timeout, prefixes)
+        wall_seconds = observe(output / 'run.mcap', processes,
+                               TIMEOUT if args.timeout is None else args.timeout, prefixes)
     finally:
         codes = stop_nodes(processes)
     failed = {name: code for name, code in codes.items() if code not in (0, -signal.SIGINT)}
