@@ -8,6 +8,7 @@ prints is checked against what its recording says the true robots did.
 
 import math
 import os
+import re
 import subprocess
 import sys
 
@@ -24,6 +25,17 @@ pytestmark = pytest.mark.ros
 ROBOTS = ('r1', 'r2', 'r3')
 NAMES = {GoalStatus.STATUS_SUCCEEDED: 'SUCCEEDED', GoalStatus.STATUS_ABORTED: 'ABORTED',
          GoalStatus.STATUS_CANCELED: 'CANCELED'}
+
+
+def _field(name: str, unit: str = '') -> str:
+    return rf'(?P<{name}>-?[0-9.]+)' + (f' {unit}' if unit else '')
+
+
+#: A row of the demo's table, of round 0.
+ROW = re.compile(r'\s*(?P<robot>r\d)\s+0\s+' + r'\s+'.join([
+    _field('x'), _field('y'), _field('phi'), _field('answer', 's'), '(?P<outcome>[A-Z]+)',
+    _field('time', 's'), _field('bound', 's'), _field('ratio'), _field('position', 'mm'),
+    _field('heading', 'rad')]) + '$')
 #: The soccer rig's trajectory_nodes keep the defaults: limit_fraction 0.5 of 0.5 m/s, 3 m/s^2.
 SPEED, ACCELERATION = 0.5 * 0.5, 0.5 * 3.0
 
@@ -56,27 +68,31 @@ def test_the_goals_demo_in_processes_prints_what_the_true_robots_did(tmp_path):
     result = subprocess.run(demo, env=environment, capture_output=True, text=True, timeout=200)
     print(result.stdout)
     assert result.returncode == 0, result.stdout + result.stderr
-    rows = {line.split()[0]: line.split() for line in result.stdout.splitlines()
-            if line.split() and line.split()[0] in ROBOTS}
+    rows = {}
+    for line in result.stdout.splitlines():
+        match = ROW.match(line)
+        if match:
+            rows[match['robot']] = match
     assert set(rows) == set(ROBOTS)
     truth, status = _recorded(output / 'run.mcap')
     for robot, row in rows.items():
-        x, y, heading = (float(value) for value in row[2:5])
+        goal = (float(row['x']), float(row['y']))
         # One goal per robot: every status recorded is this goal's, the last one its end.
         accepted, (ended, final) = status[robot][0][0], status[robot][-1]
-        assert row[5] == NAMES[final]
-        assert float(row[6]) == pytest.approx(ended - accepted, abs=0.1)
+        assert row['outcome'] == NAMES[final]
+        assert float(row['time']) == pytest.approx(ended - accepted, abs=0.1)
         start, end = _at(truth[robot], accepted), _at(truth[robot], ended)
-        bound = straight_line_time(math.dist(start[1:3], (x, y)), SPEED, ACCELERATION)
-        assert float(row[8]) == pytest.approx(bound, abs=0.02)
-        assert float(row[10]) == pytest.approx(float(row[6]) / bound, abs=0.02)
-        error = math.dist(end[1:3], (x, y))
-        assert float(row[11]) == pytest.approx(1e3 * error, abs=1.0)
-        assert float(row[13]) == pytest.approx(
-            abs(math.remainder(end[3] - heading, 2.0 * math.pi)), abs=0.01)
+        bound = straight_line_time(math.dist(start[1:3], goal), SPEED, ACCELERATION)
+        assert float(row['bound']) == pytest.approx(bound, abs=0.02)
+        assert float(row['ratio']) == pytest.approx(float(row['time']) / bound, abs=0.02)
+        error = math.dist(end[1:3], goal)
+        assert float(row['position']) == pytest.approx(1e3 * error, abs=1.0)
+        assert float(row['heading']) == pytest.approx(
+            abs(math.remainder(end[3] - float(row['phi']), 2.0 * math.pi)), abs=0.01)
+        assert 0.0 < float(row['answer']) < 2.0
         # Through vision and eight processes the robot still gets there (the 1 cm
         # is reported, not tested: the final approach is the controller's).
-        assert error < 0.05 < math.dist(start[1:3], (x, y))
+        assert error < 0.05 < math.dist(start[1:3], goal)
     closest = min(float(np.hypot(*(truth[first][:, 1:3] - np.column_stack(
         [np.interp(truth[first][:, 0], truth[second][:, 0], truth[second][:, k])
          for k in (1, 2)])).T).min())

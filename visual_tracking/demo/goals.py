@@ -85,6 +85,7 @@ class Goal:
     round_number: int
     position: tuple[float, float]
     heading: float
+    sent: float = math.nan
     accepted: float = math.nan
     ended: float = math.nan
     status: int = GoalStatus.STATUS_UNKNOWN
@@ -155,14 +156,18 @@ class Strategy(abc.ABC):
         message.pose.orientation = yaw_quaternion(goal.heading)
         stamp = (message.header.stamp.sec, message.header.stamp.nanosec)
 
-        def answer() -> Optional[GoalStatus]:
-            return next((m for _, m in self.status[goal.robot]
+        def answer() -> Optional[tuple[float, GoalStatus]]:
+            return next(((time, m) for time, m in self.status[goal.robot]
                          if (m.goal_info.stamp.sec, m.goal_info.stamp.nanosec) == stamp), None)
+        goal.sent = self.now
         self.publishers[goal.robot].publish(message)
         self.advance_while(lambda: answer() is None, ANSWER_LIMIT)
-        goal.accepted = self.now
         heard = answer()
-        goal.goal_id = None if heard is None else bytes(heard.goal_info.goal_id.uuid)
+        if heard is None:
+            goal.accepted = self.now
+        else:
+            goal.accepted, status = heard
+            goal.goal_id = bytes(status.goal_info.goal_id.uuid)
 
     def trajectory_parameter(self, robot: str, name: str) -> float:
         """Return parameter ``name`` of ``robot``'s trajectory_node: the rig's, else default."""
@@ -388,14 +393,17 @@ def _report(team: Strategy, goals: list[Goal]) -> None:
     """
     Print each goal's outcome, time and errors, the closest approach, and the targets.
 
-    The time to goal runs from its acceptance to its end; its bound is the time-optimal
-    straight drive from where the true robot was at the acceptance.
+    The answer is the time from sending the goal to hearing its first status: on the wall
+    clock it holds the planning, which ``replan_lead`` must cover. The time to goal runs from
+    its acceptance to its end; its bound is the time-optimal straight drive from where the
+    true robot was at the acceptance.
     """
     paths = {name: np.array(samples) for name, samples in team.truth.items()}
-    print('robot round  goal x, y (m), phi (rad)  outcome     time   bound  ratio  '
+    print('robot round  goal x, y (m), phi (rad)  answer  outcome     time   bound  ratio  '
           'position error  heading error')
     reached = []
     ratios = []
+    late = []
     for goal in goals:
         path = paths[goal.robot]
         ended = goal.ended if math.isfinite(goal.ended) else path[-1, 0]
@@ -407,11 +415,14 @@ def _report(team: Strategy, goals: list[Goal]) -> None:
             goal.robot, math.dist(_at(path, goal.accepted)[1:3], goal.position))
         outcome = STATUS_NAMES.get(goal.status, 'UNKNOWN')
         taken = ended - goal.accepted
+        answer = goal.accepted - goal.sent
+        if answer > team.trajectory_parameter(goal.robot, 'replan_lead'):
+            late.append(answer)
         if goal.status == GoalStatus.STATUS_SUCCEEDED:
             reached.append((error, heading))
             ratios.append(taken / bound)
         print(f'{goal.robot:>5} {goal.round_number:>5}  {goal.position[0]:6.3f} '
-              f'{goal.position[1]:6.3f} {goal.heading:6.3f}    {outcome:<10} '
+              f'{goal.position[1]:6.3f} {goal.heading:6.3f}   {answer:4.2f} s  {outcome:<10} '
               f'{taken:5.2f} s {bound:5.2f} s {taken / bound:5.2f}'
               f'  {1e3 * error:8.1f} mm  {heading:10.3f} rad')
     closest = math.inf
@@ -423,6 +434,9 @@ def _report(team: Strategy, goals: list[Goal]) -> None:
                                      for k in (1, 2)])
             closest = min(closest, float(np.hypot(*(paths[first][:, 1:3] - other).T).min()))
     print(f'closest approach of any two robots: {closest:.3f} m')
+    if late:
+        print(f'answered after replan_lead (its plan starts before it is published): '
+              f'{len(late)} of {len(goals)} goals, up to {max(late):.2f} s')
     separation = min(team.trajectory_parameter(name, 'min_separation') for name in team.robots)
     median = f'{np.median(ratios):.2f}' if ratios else 'n/a'
     print(f'targets: SUCCEEDED {len(reached)} of {len(goals)} (all); of those within '
