@@ -35,7 +35,7 @@ import time
 from typing import Callable, Optional
 
 from action_msgs.msg import GoalStatus
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PointStamped, PoseStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 import rclpy
@@ -44,6 +44,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.logging import LoggingSeverity
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from visual_tracking.core.goal_planner import straight_line_time
 from visual_tracking.demo.params_file import node_parameter
@@ -51,10 +52,11 @@ from visual_tracking.demo.processes import robot_prefixes, start_nodes, stop_nod
 from visual_tracking.demo.record import TopicRecorder
 from visual_tracking.demo.stepping import run_ready_callbacks
 from visual_tracking.nodes.controller_node import ControllerNode
-from visual_tracking.nodes.messages import (quaternion_yaw, seconds_to_stamp, stamp_to_seconds,
+from visual_tracking.nodes.messages import (quaternion_yaw, reference_from_message,
+                                            reference_start, seconds_to_stamp, stamp_to_seconds,
                                             yaw_quaternion)
 from visual_tracking.nodes.sim_robot_node import SimRobotNode
-from visual_tracking.nodes.trajectory_node import TRAJECTORY_PARAMETERS, TrajectoryNode
+from visual_tracking.nodes.trajectory_node import LATCHED, TRAJECTORY_PARAMETERS, TrajectoryNode
 
 #: Heading noise (rad^2) of the robots' two-colour markers: 0.05 rad standard deviation.
 HEADING_VARIANCE = 0.05 ** 2
@@ -74,6 +76,11 @@ TARGET_POSITION = 0.01
 TARGET_HEADING = 0.1
 TARGET_RATIO = 1.5
 TARGET_SEPARATION = 0.9
+#: No transient at a replan: the true tracking error (px) in the second after it may exceed
+#: the error in the second before by this much (the issue's test).
+TARGET_TRANSIENT = 0.5
+#: The windows (s) before a replan is sent and after it is answered that are compared.
+TRANSIENT_WINDOW = 1.0
 TRAJECTORY_DEFAULTS = {spec.name: spec.default for spec in TRAJECTORY_PARAMETERS}
 
 
@@ -105,8 +112,12 @@ class Strategy(abc.ABC):
         self.rig = rig
         self.truth: dict[str, list[tuple[float, float, float, float]]] = {
             name: [] for name in robots}
-        # Per robot, every goal_status heard, with the time it was heard at.
+        # Per robot, every goal_status and reference heard, with the time it was heard at.
         self.status: dict[str, list[tuple[float, GoalStatus]]] = {name: [] for name in robots}
+        self.references: dict[str, list[tuple[float, MultiDOFJointTrajectory]]] = {
+            name: [] for name in robots}
+        self.truth_image: dict[str, list[tuple[float, float, float]]] = {
+            name: [] for name in robots}
         self.publishers = {}
         for name in robots:
             node.create_subscription(
@@ -116,6 +127,13 @@ class Strategy(abc.ABC):
             node.create_subscription(
                 GoalStatus, f'/{name}/goal_status',
                 lambda m, name=name: self.status[name].append((self.now, m)), 10)
+            node.create_subscription(
+                MultiDOFJointTrajectory, f'/{name}/reference',
+                lambda m, name=name: self.references[name].append((self.now, m)), LATCHED)
+            node.create_subscription(
+                PointStamped, f'/{name}/ground_truth_image',
+                lambda m, name=name: self.truth_image[name].append(
+                    (stamp_to_seconds(m.header.stamp), m.point.x, m.point.y)), 50)
             self.publishers[name] = node.create_publisher(PoseStamped, f'/{name}/goal_pose', 10)
 
     @property
@@ -389,6 +407,32 @@ def _at(path: np.ndarray, time: float) -> np.ndarray:
     return path[max(int(np.searchsorted(path[:, 0], time, side='right')) - 1, 0)]
 
 
+def _replan_errors(team: Strategy, goal: Goal) -> Optional[tuple[float, float]]:
+    """
+    Return the true tracking errors (px, worst) around a replan while moving, else None.
+
+    A goal's reference continues the running one when its ``t = 0`` is before the goal was
+    sent; it equals the old one until the switch, so the error is taken against it in the
+    second before the goal was sent and in the second after it was answered.
+    """
+    heard = [message for time, message in team.references[goal.robot]
+             if goal.sent <= time <= goal.accepted + 0.5]
+    start = None if not heard else reference_start(heard[0])
+    if start is None or start >= goal.sent:
+        return None
+    reference = reference_from_message(heard[0])
+    truth = np.array(team.truth_image[goal.robot])
+
+    def worst(begin: float, end: float) -> float:
+        inside = truth[(truth[:, 0] >= begin) & (truth[:, 0] < end)]
+        if not len(inside):
+            return math.nan
+        position = reference.evaluate(inside[:, 0] - start)[0]
+        return float(np.hypot(*(inside[:, 1:3] - position).T).max())
+    return (worst(goal.sent - TRANSIENT_WINDOW, goal.sent),
+            worst(goal.accepted, goal.accepted + TRANSIENT_WINDOW))
+
+
 def _report(team: Strategy, goals: list[Goal]) -> None:
     """
     Print each goal's outcome, time and errors, the closest approach, and the targets.
@@ -434,6 +478,14 @@ def _report(team: Strategy, goals: list[Goal]) -> None:
                                      for k in (1, 2)])
             closest = min(closest, float(np.hypot(*(paths[first][:, 1:3] - other).T).min()))
     print(f'closest approach of any two robots: {closest:.3f} m')
+    transients = []
+    for goal in goals:
+        errors = _replan_errors(team, goal)
+        if errors is not None:
+            transients.append(errors[1] - errors[0])
+            print(f'replan while moving, {goal.robot} round {goal.round_number}: true tracking '
+                  f'error {errors[0]:.2f} px (worst, {TRANSIENT_WINDOW:.0f} s before it was '
+                  f'sent), {errors[1]:.2f} px ({TRANSIENT_WINDOW:.0f} s after its answer)')
     if late:
         print(f'answered after replan_lead (its plan starts before it is published): '
               f'{len(late)} of {len(goals)} goals, up to {max(late):.2f} s')
@@ -443,7 +495,10 @@ def _report(team: Strategy, goals: list[Goal]) -> None:
           f'{1e3 * TARGET_POSITION:.0f} mm and {TARGET_HEADING} rad '
           f'{sum(e <= TARGET_POSITION and h <= TARGET_HEADING for e, h in reached)}; '
           f'time to goal / bound median {median} (<= {TARGET_RATIO}); closest approach '
-          f'{closest:.3f} m (>= {TARGET_SEPARATION * separation:.3f} m)')
+          f'{closest:.3f} m (>= {TARGET_SEPARATION * separation:.3f} m); replans while moving '
+          f'{len(transients)}, worst rise of the error '
+          + (f'{max(transients):.2f} px' if transients else 'n/a')
+          + f' (<= {TARGET_TRANSIENT} px)')
 
 
 def _plot(team: Strategy, goals: list[Goal], path: Path) -> None:
