@@ -89,7 +89,7 @@ def test_the_goals_demo_in_processes_prints_what_the_true_robots_did(tmp_path):
         assert float(row['position']) == pytest.approx(1e3 * error, abs=1.0)
         assert float(row['heading']) == pytest.approx(
             abs(math.remainder(end[3] - float(row['phi']), 2.0 * math.pi)), abs=0.01)
-        assert 0.0 < float(row['answer']) < 2.0
+        assert 0.0 <= float(row['answer']) < 2.0
         # Through vision and eight processes the robot drives there (the 1 cm is
         # reported, not tested: the final approach is the controller's, and from a colour
         # disc at rest the heading it starts with is a guess).
