@@ -10,6 +10,7 @@ trajectory_node starts idle (no trajectory file) and plans to each ``goal_pose``
 
 import dataclasses
 import math
+import time
 
 from action_msgs.msg import GoalStatus
 from builtin_interfaces.msg import Time
@@ -23,7 +24,7 @@ from rclpy.parameter import Parameter
 from ros_harness import rig_arguments, step_team
 from std_srvs.srv import Trigger
 
-from visual_tracking.core.goal_planner import SplicedReference
+from visual_tracking.core.goal_planner import GoalPlanner, SplicedReference
 from visual_tracking.nodes.controller_node import ControllerNode
 from visual_tracking.nodes.messages import quaternion_yaw, stamp_to_seconds, yaw_quaternion
 from visual_tracking.nodes.sim_robot_node import SimRobotNode
@@ -282,3 +283,39 @@ def test_start_at_sets_when_the_next_goal_starts(rig):
     send(session, probe, pose_message(0.5, 0.7, 0.6))
     assert trajectory.goal.switch == pytest.approx(3.5)
     assert trajectory.start_time == pytest.approx(3.5)
+
+
+def test_a_plan_that_outlasts_replan_lead_is_planned_again_to_start_after_it(ros_session,
+                                                                             monkeypatch):
+    """On the wall clock a loaded machine can plan for longer than replan_lead (0.2 s)."""
+    session = ros_session
+    finished = []
+    plan = GoalPlanner.plan
+
+    def slow_plan(planner, start, targets):
+        if not finished:
+            time.sleep(0.4)
+        result = plan(planner, start, targets)
+        finished.append(time.time())
+        return result
+
+    monkeypatch.setattr(GoalPlanner, 'plan', slow_plan)
+    trajectory = session.add(TrajectoryNode(
+        context=session.context, cli_args=rig_arguments(),
+        parameter_overrides=[Parameter('trajectory_file', value=''),
+                             Parameter('use_sim_time', value=False)]))
+    probe = session.add(rclpy.create_node('probe', context=session.context))
+    probe.status = []
+    probe.create_subscription(GoalStatus, 'goal_status', probe.status.append, 10)
+    probe.goal = probe.create_publisher(PoseStamped, 'goal_pose', 10)
+    odometry = Odometry()
+    odometry.header.frame_id = 'floor'
+    odometry.pose.pose.position.x, odometry.pose.pose.position.y = START_POSE[:2]
+    odometry.pose.pose.orientation = yaw_quaternion(START_POSE[2])
+    publisher = probe.create_publisher(Odometry, 'odometry', 10)
+    assert session.spin_until(lambda: publisher.publish(odometry) or trajectory.odometry,
+                              timeout=5.0)
+    accepted = send(session, probe, pose_message(0.5, 0.7, 0.6))
+    assert accepted.status == GoalStatus.STATUS_ACCEPTED
+    assert len(finished) == 2  # the slow plan, and the one planned again
+    assert trajectory.goal.switch > finished[0]

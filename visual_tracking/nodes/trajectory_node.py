@@ -364,8 +364,19 @@ class TrajectoryNode(HealthyNode):
             requested, self._next_start = max(requested, self._next_start), None
         try:
             targets = self._targets(header.frame_id, poses)
-            switch = max(requested, now + self.parameters['replan_lead'])
-            reference, start, switch, duration = self._plan_from(switch, targets)
+            lead = self.parameters['replan_lead']
+            reference, start, switch, duration = self._plan_from(max(requested, now + lead),
+                                                                 targets)
+            finished = self._now()
+            if finished > switch:
+                # Planning (keeping clear, on a loaded machine) outlasted replan_lead: the
+                # plan would take over in the past, from a state the robot has left. Plan
+                # once more, to take over as long after now as this plan took.
+                took = finished - now
+                self.get_logger().warning(f'planning took {took:.3f} s, more than replan_lead '
+                                          f'({lead} s): planned again to start later')
+                reference, start, switch, duration = self._plan_from(
+                    max(requested, finished + took + lead), targets)
         except GoalRefused as error:
             self._report(goal_id, stamp, GoalStatus.STATUS_ABORTED, f'goal refused: {error}')
             return
