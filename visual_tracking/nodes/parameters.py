@@ -258,6 +258,18 @@ def as_declared_float(parameter: Parameter, declared: Parameter.Type) -> Paramet
     return Parameter(parameter.name, declared, number)
 
 
+def _given_value(node: Node, name: str) -> Parameter:
+    """
+    Return the value the node was given for ``name``, whatever its type.
+
+    rclpy has no public view of a node's overrides, but a dynamically typed declaration
+    takes the override of any type: declared so, read, and undeclared again.
+    """
+    parameter = node.declare_parameter(name, None, ParameterDescriptor(dynamic_typing=True))
+    node.undeclare_parameter(name)
+    return parameter
+
+
 #: Nodes whose runtime changes already go through :func:`_accept_integers_for_floats`.
 _WIDENED_NODES: weakref.WeakSet = weakref.WeakSet()
 
@@ -317,16 +329,17 @@ def declare(node: Node, specs: Sequence[ParameterSpec],
     """
     by_name = {spec.name: spec for spec in specs}
     mistyped = {}
-    overrides = node._parameter_overrides  # private, as in unknown_parameters
     for spec in specs:
         initial = spec.parameter_type() if spec.declared_without_value() else spec.default
-        if spec.name in overrides and not spec.names_list():
-            overrides[spec.name] = as_declared_float(overrides[spec.name],
-                                                     spec.parameter_type())
         try:
             node.declare_parameter(spec.name, initial, spec.descriptor())
         except InvalidParameterTypeException:
-            given = overrides[spec.name]
+            given = _given_value(node, spec.name)
+            widened = as_declared_float(given, spec.parameter_type())
+            if widened is not given and not spec.names_list():
+                node.declare_parameter(spec.name, widened.value, spec.descriptor(),
+                                       ignore_override=True)
+                continue
             mistyped[spec.name] = (f'{spec.name} must be of type '
                                    f'{spec.parameter_type().name.lower()}, got {given.value!r} '
                                    f'({given.type_.name.lower()})')
