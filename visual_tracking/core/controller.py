@@ -288,14 +288,21 @@ class VisualServoController:
         # Only to set the compensator's linearisation point to the estimate (held_motion's).
         compensator.command((pu, pv), (vu, vv), (0.0, 0.0))
         speed, omega = self.limits.apply(self.command, wanted, ts)
-        motion = compensator.held_motion(speed, omega, speed, ts)
-        self.estimator.record_input(sample, motion.velocity_input, motion.position_input)
-        self._last_input = motion.velocity_input
-        compensator.advance(speed, omega, ts)
-        self.command = (speed, omega)
+        motion = self._send(sample, speed, omega, speed)
         ru, rv = self._samples.at(sample)[0:2]
         return ControlStep(speed, omega, (ru, rv), (pu, pv), (vu, vv), motion.velocity_input,
                            compensator.heading)
+
+    def _send(self, sample: int, speed: float, omega: float, next_zeta: float):
+        """Hold ``(speed, omega)`` over sample ``k``: tell the estimator the held motion."""
+        compensator = self._require_started()
+        ts = self.config.sample_time
+        motion = compensator.held_motion(speed, omega, next_zeta, ts)
+        self.estimator.record_input(sample, motion.velocity_input, motion.position_input)
+        self._last_input = motion.velocity_input
+        compensator.advance(next_zeta, omega, ts)
+        self.command = (speed, omega)
+        return motion
 
     def _require_started(self) -> DynamicCompensator:
         if self.compensator is None or self._samples is None:
@@ -338,10 +345,6 @@ class VisualServoController:
         half_reach = 0.5 * limits.max_linear_acceleration * ts
         next_zeta = min(max(zeta + ts * wanted.zeta_rate, speed - half_reach, slowest),
                         speed + half_reach, limits.max_linear_velocity)
-        motion = compensator.held_motion(speed, omega, next_zeta, ts)
-        self.estimator.record_input(sample, motion.velocity_input, motion.position_input)
-        self._last_input = motion.velocity_input
-        compensator.advance(next_zeta, omega, ts)
-        self.command = (speed, omega)
+        motion = self._send(sample, speed, omega, next_zeta)
         return ControlStep(speed, omega, (ru, rv), (pu, pv), (vu, vv), motion.velocity_input,
                            wanted.heading)
