@@ -42,6 +42,11 @@ END_POSITION, END_HEADING = 0.01, 0.1
 #: A stop is no goal: the robot comes to rest where its braking curve ends, within the
 #: goal tolerance it would be judged by (the 1 cm target is for goals).
 STOP_POSITION = 0.02
+#: trajectory_node's default goal_timeout (s): a goal has ended (SUCCEEDED or ABORTED) by then.
+GOAL_TIMEOUT = 5.0
+#: How long (s) the final approach may take after the plan: a turn, a creep and the frames
+#: at rest it waits for after each (a camera latency, then settle_measurements frames).
+APPROACH_TIME = 3.0
 
 
 @pytest.fixture
@@ -119,7 +124,7 @@ def test_a_goal_from_rest_is_reached_in_position_heading_and_time(rig):
     # A zero stamp means now: the goal's stamp is its arrival time, for a client to match.
     assert stamp_to_seconds(accepted.goal_info.stamp) == pytest.approx(1.0, abs=0.05)
     goal = trajectory.goal
-    final = run_until_done(session, simulator, probe, goal.end + 3.0)
+    final = run_until_done(session, simulator, probe, goal.end + GOAL_TIMEOUT + 0.5)
     assert final.status == GoalStatus.STATUS_SUCCEEDED
     assert bytes(final.goal_info.goal_id.uuid) == bytes(accepted.goal_info.goal_id.uuid)
     assert [m.status for m in probe.status] == [1, 2, 4]
@@ -129,7 +134,7 @@ def test_a_goal_from_rest_is_reached_in_position_heading_and_time(rig):
           f'{1e3 * math.hypot(x - 0.5, y - 0.7):.1f} mm, {wrapped(yaw - 0.6):.3f} rad')
     assert math.hypot(x - 0.5, y - 0.7) <= END_POSITION
     assert abs(wrapped(yaw - 0.6)) <= END_HEADING
-    assert simulator.sim_time <= goal.end + 1.0
+    assert simulator.sim_time <= goal.end + APPROACH_TIME
 
 
 def test_a_replan_while_moving_hands_over_c2_and_causes_no_transient(rig):
@@ -159,7 +164,7 @@ def test_a_replan_while_moving_hands_over_c2_and_causes_no_transient(rig):
     print(f'true tracking error: {before.max():.2f} px before the switch, '
           f'{after.max():.2f} px after')
     assert after.max() <= before.max() + 0.5
-    final = run_until_done(session, simulator, probe, trajectory.goal.end + 3.0)
+    final = run_until_done(session, simulator, probe, trajectory.goal.end + GOAL_TIMEOUT + 0.5)
     assert final.status == GoalStatus.STATUS_SUCCEEDED
 
 
@@ -199,7 +204,7 @@ def test_five_waypoints_are_passed_and_the_last_is_reached(rig):
     path.header.frame_id = 'floor'
     path.poses = [pose_message(x, y) for x, y in points]
     assert send(session, probe, path, probe.path).status == GoalStatus.STATUS_ACCEPTED
-    final = run_until_done(session, simulator, probe, trajectory.goal.end + 3.0)
+    final = run_until_done(session, simulator, probe, trajectory.goal.end + GOAL_TIMEOUT + 0.5)
     assert final.status == GoalStatus.STATUS_SUCCEEDED
     truth = np.array(probe.truth)
     passed = [np.hypot(truth[:, 1] - x, truth[:, 2] - y).min() for x, y in points[:-1]]

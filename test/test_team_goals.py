@@ -74,16 +74,14 @@ def test_a_crossing_swap_keeps_min_separation(ros_session):
         assert session.spin_until(lambda name=name: status[name], timeout=5.0)
         assert status[name][-1] == GoalStatus.STATUS_ACCEPTED
         step_team(session, simulator, simulator.sim_time + 0.2)
-    end = max(node.goal.end for node in nodes.values()) + 2.0
+    # Every goal has ended (SUCCEEDED or ABORTED) goal_timeout (5 s) after its plan.
+    end = max(node.goal.end for node in nodes.values()) + 5.5
     done = (GoalStatus.STATUS_SUCCEEDED, GoalStatus.STATUS_ABORTED)
     while simulator.sim_time < end and not all(s[-1] in done for s in status.values()):
         step_team(session, simulator, simulator.sim_time + 0.2)
-    reached = {name: truth[name][-1] for name in ROBOTS}
-    # A goal is reached on the estimate; the final approach may still be settling the
-    # posture (a last creep or turn): the robots end where they are once it is finished.
-    while simulator.sim_time < end + 5.0 and any(
-            controller.supervisor.state != 'finished' for controller in controllers.values()):
-        step_team(session, simulator, simulator.sim_time + 0.2)
+    # A goal is judged once the controller's final approach is over (tracking_state): the
+    # robot stands where it ends, so the truth now is the truth when it was reached.
+    assert all(controller.supervisor.state == 'finished' for controller in controllers.values())
     paths = {name: np.array(truth[name]) for name in ROBOTS}
     times = paths['r1'][:, 0]
     other = np.column_stack([np.interp(times, paths['r2'][:, 0], paths['r2'][:, k])
@@ -93,13 +91,9 @@ def test_a_crossing_swap_keeps_min_separation(ros_session):
                    abs(math.remainder(paths[name][-1, 3] - START[name][2], 2.0 * math.pi)))
             for name, other in zip(ROBOTS, reversed(ROBOTS))}
     print(f'swap: closest approach {closest:.3f} m (min_separation {MIN_SEPARATION} m), ends '
-          + ', '.join(f'{n} {1e3 * e[0]:.1f} mm, {e[1]:.3f} rad off' for n, e in ends.items())
-          + '; when reached ' + ', '.join(
-              f'{n} {1e3 * math.dist(reached[n][1:3], START[o][:2]):.1f} mm, '
-              f'{abs(math.remainder(reached[n][3] - START[n][2], 2.0 * math.pi)):.3f} rad'
-              for n, o in zip(ROBOTS, reversed(ROBOTS))))
+          + ', '.join(f'{n} {1e3 * e[0]:.1f} mm, {e[1]:.3f} rad off' for n, e in ends.items()))
     # The issue's targets: at least 0.9 min_separation between the true robots, every goal
-    # SUCCEEDED, 1 cm and 0.1 rad (the truth at rest once the final approach is over).
+    # SUCCEEDED, 1 cm and 0.1 rad against the true robot when its goal was reached.
     assert closest >= 0.9 * MIN_SEPARATION
     assert all(s[-1] == GoalStatus.STATUS_SUCCEEDED for s in status.values())
     assert all(error[0] <= END_POSITION and error[1] <= END_HEADING for error in ends.values())

@@ -26,7 +26,10 @@ the command applied as the twist. A new ``reference`` with the same start stamp 
 is where the tracked one is and moves as it does is swapped in without a restart (the
 estimate is kept); any other restarts tracking. When it plans a transition back to the
 reference (:mod:`visual_tracking.core.rejoin`) it publishes the curve on ``rejoin_path``
-(nav_msgs/Path, px, latched) for Foxglove or RViz.
+(nav_msgs/Path, px, latched) for Foxglove or RViz. ``tracking_state`` (std_msgs/String,
+latched) gives the supervisor's state by name on every change (``tracking``,
+``final_approach``, ``finished``, ...): trajectory_node waits for the final approach to end
+before it judges a goal.
 A ``marker_pose`` whose yaw variance is at most ``max_heading_variance`` carries a measured
 heading, which the controller starts from and uses at low speed, and whose filter weighs it
 at every speed by that variance (times ``heading_variance_scale``).
@@ -42,6 +45,7 @@ from geometry_msgs.msg import PoseWithCovarianceStamped, Twist, TwistStamped, Ve
 from nav_msgs.msg import Odometry, Path
 import numpy as np
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from visual_tracking.core.camera import GroundPlaneCamera
@@ -123,6 +127,9 @@ class ControllerNode(HealthyNode):
         self.error_publisher = self.create_publisher(Vector3Stamped, 'tracking_error', 10)
         self.rejoin_publisher = self.create_publisher(Path, 'rejoin_path', LATCHED)
         self.odometry_publisher = self.create_publisher(Odometry, 'odometry', 10)
+        self.state_publisher = self.create_publisher(String, 'tracking_state', LATCHED)
+        self._published_state: State | None = None
+        self._publish_state()
         self._frame_id = 'camera'
         self.create_subscription(PoseWithCovarianceStamped, 'marker_pose', self._on_marker, 10)
         self.create_subscription(MultiDOFJointTrajectory, 'reference', self._on_reference,
@@ -188,6 +195,13 @@ class ControllerNode(HealthyNode):
             f'reference of {reference.duration:.2f} s ' +
             (f'starts at t = {start:.3f} s' if running else 'stopped') +
             (', continuing the tracked one (estimate kept)' if continued else ''))
+        self._publish_state()
+
+    def _publish_state(self) -> None:
+        """Publish ``tracking_state`` when the supervisor's state is not the one last sent."""
+        if self.supervisor.state != self._published_state:
+            self._published_state = self.supervisor.state
+            self.state_publisher.publish(String(data=self.supervisor.state.value))
 
     def _step(self) -> None:
         """Run the supervisor now and publish what it decides."""
@@ -196,6 +210,7 @@ class ControllerNode(HealthyNode):
         output = self.supervisor.tick(self._last_step)
         if self.supervisor.state != previous:
             self._log_transition(previous)
+        self._publish_state()
         self.last_output = output
         estimate = self.supervisor.estimate(self._last_step)
         if estimate is not None:

@@ -33,6 +33,11 @@ UNKNOWN_VARIANCE = 1e9
 IMAGE_JOINT = 'image'
 #: REP 105's robot body frame; each robot of a team has its own under its namespace.
 BASE_FRAME = 'base_link'
+#: controller_node's ``tracking_state`` (std_msgs/String, latched) while it turns and creeps
+#: the robot onto the end of a reference that came to rest (the supervisor's
+#: ``State.FINAL_APPROACH``): a goal is not reached while it lasts, though the robot may
+#: stand still between its moves.
+SETTLING_STATE = 'final_approach'
 
 
 def namespaced_frame(namespace: str, frame: str) -> str:

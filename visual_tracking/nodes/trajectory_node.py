@@ -17,7 +17,10 @@ from the running reference at ``now + replan_lead`` (a C2 hand-over on the same 
 or from the controller's ``odometry`` at rest, and keeps ``min_separation`` from the robots
 whose references ``keep_clear_of`` names (the plan that came first has right of way:
 :mod:`visual_tracking.core.keep_clear`). ``start_at`` (builtin_interfaces/Time) sets
-``t = 0`` of the loaded reference, or the start of the next goal.
+``t = 0`` of the loaded reference, or the start of the next goal. A goal is reached once
+its plan has ended, the controller's ``odometry`` is at rest within ``xy_goal_tolerance``
+and ``yaw_goal_tolerance``, and its ``tracking_state`` (std_msgs/String, latched) is not
+the final approach (the robot may pause between the approach's moves).
 and ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, ``<node>: health``) on a failed
 callback or while ``use_sim_time`` has no ``/clock`` (nodes/health.py).
 Services: ``~/start`` (re)starts the reference ``start_delay`` s from now; ``~/stop`` stops it
@@ -45,7 +48,7 @@ import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from std_msgs.msg import Header
+from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
@@ -62,8 +65,8 @@ from visual_tracking.file_schema import load_trajectory, ScenarioError
 from visual_tracking.nodes.health import HealthyNode
 from visual_tracking.nodes.messages import (path_message, quaternion_yaw,
                                             reference_from_message, reference_message,
-                                            seconds_to_stamp, stamp_to_seconds,
-                                            UNKNOWN_VARIANCE)
+                                            seconds_to_stamp, SETTLING_STATE,
+                                            stamp_to_seconds, UNKNOWN_VARIANCE)
 from visual_tracking.nodes.parameters import (check_homography, declare, homography_spec,
                                               ParameterRefusal, ParameterSpec, settings_specs)
 from visual_tracking.nodes.runner import spin_node
@@ -209,6 +212,10 @@ class TrajectoryNode(HealthyNode):
         self.create_subscription(PoseStamped, 'goal_pose', self._on_goal_pose, 10)
         self.create_subscription(PathMessage, 'waypoints', self._on_waypoints, 10)
         self.create_subscription(Odometry, 'odometry', self._on_odometry, 10)
+        #: The controller's state; None until it says one (a controller without the topic is
+        #: judged by its odometry alone).
+        self.tracking_state: Optional[str] = None
+        self.create_subscription(String, 'tracking_state', self._on_tracking_state, LATCHED)
         self.create_subscription(Time, 'start_at', self._on_start_at, 10)
         self._tracks: dict[str, Track] = {}
         for topic in self.parameters['keep_clear_of']:
@@ -341,6 +348,9 @@ class TrajectoryNode(HealthyNode):
         self.odometry = Odometry2D((pose.pose.position.x, pose.pose.position.y),
                                    quaternion_yaw(pose.pose.orientation) if known else None,
                                    twist.linear.x != 0.0 or twist.angular.z != 0.0)
+
+    def _on_tracking_state(self, message: String) -> None:
+        self.tracking_state = message.data
 
     # Goals ------------------------------------------------------------------------------
 
@@ -492,7 +502,8 @@ class TrajectoryNode(HealthyNode):
         if goal.status != GoalStatus.STATUS_EXECUTING or now < goal.end:
             return
         error = self._goal_error(goal.target)
-        if error is not None and not self.odometry.moving and (
+        settling = self.tracking_state == SETTLING_STATE
+        if error is not None and not self.odometry.moving and not settling and (
                 error[0] <= self.parameters['xy_goal_tolerance']
                 and error[1] <= self.parameters['yaw_goal_tolerance']):
             self._end_goal(GoalStatus.STATUS_SUCCEEDED,
