@@ -9,18 +9,22 @@ regulated pure pursuit stop chasing the position there too and turn to the goal 
 once the reference's floor speed stays below ``heading_speed`` to its end (it *crawls*), the
 feedback stops and the posture is settled by moves of their own, each from rest to rest:
 
-* **turn** on the spot to the end heading;
-* **settle**: hold still until ``settle_measurements`` frames captured at rest are in (the
-  camera's latency has passed), and take the position as the mean of the positions they
-  measured and the heading as the circular mean of their headings (a point marker measures
-  none: the heading is the one the turns carried). The estimator's position lags the robot
-  to the end of a plan by millimetres and converges at rest only over a second: the mean of
-  the frames of a robot known to be at rest has no such bias;
-* **creep** straight, forwards or backwards, by the distance to the end point along the
-  heading, if it is more than ``position_tolerance`` (the robot overshoots the end of a plan
-  along its approach, by about the distance its estimate lagged it); the sideways part is
-  left, as closing it would cost two more turns;
-* turn again if the heading is more than ``heading_tolerance`` off, else **done**: zero.
+* **turn** on the spot to the end heading, and **creep** straight, forwards or backwards, by
+  the distance to the end point along it if that is more than ``position_tolerance`` (the
+  robot overshoots the end of a plan along its approach, by about the distance its
+  estimate lagged it): both sized on the estimate, without a stop between them;
+* **settle**: hold still until ``settle_measurements`` frames captured at rest (from the
+  first zero command sent) are in (the camera's latency has passed), and take the position
+  as the mean of the positions they measured and the heading as the circular mean of their
+  headings (a point marker measures none: the heading is the one the turns carried). The
+  estimator's position lags the robot to the end of a plan by millimetres and converges at
+  rest only over a second: the mean of the frames of a robot known to be at rest has no
+  such bias;
+* **correct** once, on those means: turn to the end heading if it is more than
+  ``heading_tolerance`` off and creep along it if the end point is more than
+  ``position_tolerance`` ahead or behind; more than ``SIDEWAYS`` tolerances to the side,
+  face the end point, creep there and turn back first. Then **done**: zero (no settle
+  after the correction: nothing would be done with what it measured).
 
 Each move is sized when it starts and run open loop on what was commanded (``remaining =
 size - Ts sum(command)``), at most ``limit_fraction`` of the rate and acceleration limits,
@@ -63,14 +67,14 @@ class FinalApproachConfig:
                                         1e-4, 1.0)
     heading_tolerance: float = setting(0.03, 'turn again if the heading is farther than this '
                                        'from the end heading', 'rad', 1e-4, math.pi)
-    limit_fraction: float = setting(0.5, 'fraction of the rate and acceleration limits the '
+    limit_fraction: float = setting(1.0, 'fraction of the rate and acceleration limits the '
                                     'turns and creeps use', '', 0.01, 1.0)
-    settle_measurements: int = setting(8, 'frames captured at rest that are waited for '
+    settle_measurements: int = setting(16, 'frames captured at rest that are waited for '
                                        'before the posture is judged', '', 1, 1000)
     entry_distance: float = setting(0.02, 'while the reference brakes to its end, the '
                                     'approach begins once the robot is this close to the end '
                                     'point and slower than heading_speed', 'm', 0.0, 1.0)
-    timeout: float = setting(5.0, 'the approach ends this long after it began, whatever is '
+    timeout: float = setting(4.0, 'the approach ends this long after it began, whatever is '
                              'left', 's', 0.0, 600.0)
 
 
@@ -184,14 +188,17 @@ class Phase(str, Enum):
     DONE = 'done'
 
 
-#: Creeps after the first, each on the positions measured at rest: one more is a correction
-#: of the first; more would chase the measurement noise.
-MAX_CREEPS = 3
-#: Sideways of the end point by more than this many position tolerances (1 cm by default),
-#: the robot faces it and creeps there, which costs two more turns and settles: less is
-#: left, as the mean of a settle's frames is itself uncertain by millimetres far from the
-#: camera, and chasing that would run out the timeout with the robot facing sideways.
-SIDEWAYS = 2.5
+#: Rounds of corrections, each planned on the means of a settle, after the moves that begin
+#: the approach (planned on the estimate, which lags the robot to the end of its plan). A
+#: mean is itself uncertain by millimetres (a frame is 7-11 mm noisy on the floor far from
+#: the camera, the mean of 16 about 2-3 mm): a second round corrected that noise as often
+#: as the first round's error and ran out the timeout with the robot facing sideways
+#: (issue 18: 12 of 72 approaches on the ROS-free rig took over 4.5 s). The last round's
+#: moves end the approach without a settle after them: nothing would be done with it.
+MAX_CORRECTIONS = 1
+#: Sideways of the end point by more than this many position tolerances (8 mm by default),
+#: the correction faces it, creeps there and turns back (two more turns); less is left.
+SIDEWAYS = 2.0
 #: A move is spread over at least this many samples: a command held a little longer or
 #: shorter than a sample (the ticks jitter) then costs a small part of it.
 _MOVE_SAMPLES = 3
@@ -230,6 +237,11 @@ class FinalApproach:
     :meth:`sent` is told the command really sent (after the limits) and when. A move counts
     each command over the time it was really held, to the next decision: a tick may come a
     little early or late, or repeat a sample's command.
+
+    Moves are planned in runs from rest to rest: each is sized from the posture the moves
+    before it leave (``_pose``: carried open loop, a turn on the spot ends on the heading
+    it turned to, a creep moves the position along its heading), so a turn and the creep
+    after it need no settle between them.
     """
 
     def __init__(self, end: ReferenceEnd, config: FinalApproachConfig, limits: CommandLimits,
@@ -241,11 +253,14 @@ class FinalApproach:
         self.began = now
         self.phase = Phase.SETTLE
         self._move: Optional[_Move] = None
+        self._planned: deque[Phase] = deque()
+        self._pose: tuple[tuple[float, float], float] = (end.position, end.heading)
         self._rest_since: Optional[float] = None
         self._headings: list[float] = []
         self._positions: list[tuple[float, float]] = []
         self._sent: Optional[tuple[float, float, float]] = None
-        self._creep_along: Optional[float] = None
+        self._turn_to: deque[float] = deque()
+        self.corrections = 0
         self.turns = 0
         self.creeps = 0
 
@@ -301,32 +316,28 @@ class FinalApproach:
             self._move.remaining -= (speed if self.phase is Phase.CREEP else omega) * (
                 now - since)
             if self._move.finished:
-                if self.phase is Phase.TURN and self._creep_along is not None:
-                    self._creep(position, self._creep_along, sample_time)
-                else:
-                    self._settle()
+                self._next_planned(sample_time)
         self._sent = None
         if now - self.began > self.config.timeout:
             self.phase = Phase.DONE
         if self.phase is Phase.DONE:
             return 0.0, 0.0
         if self.phase is Phase.SETTLE:
-            if command != (0.0, 0.0):
+            if command != (0.0, 0.0) or self._rest_since is None or (
+                    len(self._positions) < self.config.settle_measurements):
                 return 0.0, 0.0
-            if self._rest_since is None:
-                self._rest_since = now
-            if len(self._positions) < self.config.settle_measurements:
+            self._correct(position, heading, sample_time)
+            if self.phase in (Phase.SETTLE, Phase.DONE):
                 return 0.0, 0.0
-            self._next_move(position, heading, sample_time)
-            if self.phase is Phase.DONE:
-                return 0.0, 0.0
-        move = self._move
-        wanted = move.command(sample_time)
+        wanted = self._move.command(sample_time)
         return (wanted, 0.0) if self.phase is Phase.CREEP else (0.0, wanted)
 
     def sent(self, now: float, command: tuple[float, float]) -> None:
         """Take the command ``(v, omega)`` sent at ``now`` (s), held to the next decision."""
         self._sent = (now, command[0], command[1])
+        if self.phase is Phase.SETTLE and self._rest_since is None and command == (0.0, 0.0):
+            # At rest from the first zero sent: the frames captured from now on count.
+            self._rest_since = now
 
     def begin(self, position: tuple[float, float], heading: float, sample_time: float) -> None:
         """
@@ -337,11 +348,31 @@ class FinalApproach:
         measure its posture: at rest it is reached (trajectory_node judges a goal on the
         estimate of a robot at rest), so it should not stop before.
         """
-        self._turn(heading, self.end.heading, sample_time)
-        if self.phase is Phase.TURN:
-            self._creep_along = self.end.heading
+        self._plan((position, heading), [self.end.heading], sample_time)
+
+    def _plan(self, pose: tuple[tuple[float, float], float], turns: list[float],
+              sample_time: float) -> None:
+        """From ``pose``, turn to each of ``turns`` and creep abreast of the end after each."""
+        self._pose = pose
+        self._turn_to = deque(turns)
+        self._planned = deque([Phase.TURN, Phase.CREEP] * len(turns))
+        self._next_planned(sample_time)
+
+    def _next_planned(self, sample_time: float) -> None:
+        """Start the next planned move that is not within its tolerance; none left: settle."""
+        self._move = None
+        while self._planned:
+            kind = self._planned.popleft()
+            if kind is Phase.TURN:
+                self._turn(self._turn_to.popleft(), sample_time)
+            else:
+                self._creep(sample_time)
+            if self._move is not None:
+                return
+        if self.corrections >= MAX_CORRECTIONS:
+            self.phase = Phase.DONE
         else:
-            self._creep(position, self.end.heading, sample_time)
+            self._settle()
 
     def _settle(self) -> None:
         self.phase = Phase.SETTLE
@@ -350,56 +381,50 @@ class FinalApproach:
         self._headings = []
         self._positions = []
 
-    def _turn(self, heading: float, towards: float, sample_time: float) -> None:
-        angle = math.remainder(towards - heading, 2.0 * math.pi)
-        fraction = self.config.limit_fraction
+    def _turn(self, towards: float, sample_time: float) -> None:
+        angle = math.remainder(towards - self._pose[1], 2.0 * math.pi)
         if abs(angle) <= self.config.heading_tolerance:
-            self._settle()
             return
+        fraction = self.config.limit_fraction
         self.phase = Phase.TURN
         self.turns += 1
+        self._pose = (self._pose[0], towards)
         self._move = _Move(angle, fraction * self.limits.max_angular_velocity,
                            fraction * self.limits.max_angular_acceleration,
                            self.config.heading_tolerance, sample_time)
 
-    def _next_move(self, position: tuple[float, float], heading: float,
-                   sample_time: float) -> None:
-        """At rest and settled: turn, creep, or be done."""
+    def _correct(self, position: tuple[float, float], heading: float,
+                 sample_time: float) -> None:
+        """At rest and settled: plan a round of corrections, or be done."""
         measured = self.measured_heading()
         heading = heading if measured is None else measured
         position = self.measured_position() or position
+        self.corrections += 1
         offset = np.subtract(self.end.position, position)
         sideways = abs(offset[1] * math.cos(heading) - offset[0] * math.sin(heading))
-        if sideways > SIDEWAYS * self.config.position_tolerance and self.creeps < MAX_CREEPS:
+        turns = [self.end.heading]
+        if sideways > SIDEWAYS * self.config.position_tolerance and self.corrections == 1:
             # Off to the side: face the end point (or away, backing up), creep, turn back.
             facing = math.atan2(offset[1], offset[0])
             if abs(math.remainder(facing - heading, 2.0 * math.pi)) > 0.5 * math.pi:
                 facing += math.pi
-            self._turn(heading, facing, sample_time)
-            if self.phase is Phase.TURN:
-                self._creep_along = facing
-                return
-        if abs(math.remainder(self.end.heading - heading, 2.0 * math.pi)) > (
-                self.config.heading_tolerance):
-            self._turn(heading, self.end.heading, sample_time)
-            return
-        if self.creeps < MAX_CREEPS:
-            self._creep(position, heading, sample_time)
-        if self.phase is Phase.SETTLE:
-            self.phase = Phase.DONE
+            turns = [facing, self.end.heading]
+        self._plan((position, heading), turns, sample_time)
+        if self.phase is Phase.SETTLE and self._rest_since is None:
+            self.phase = Phase.DONE  # nothing to correct
 
-    def _creep(self, position: tuple[float, float], heading: float,
-               sample_time: float) -> None:
-        """Creep along ``heading`` to abreast of the end point, if farther than tolerated."""
-        self._creep_along = None
-        along = ((self.end.position[0] - position[0]) * math.cos(heading)
-                 + (self.end.position[1] - position[1]) * math.sin(heading))
+    def _creep(self, sample_time: float) -> None:
+        """Creep along the heading to abreast of the end point, if farther than tolerated."""
+        (x, y), heading = self._pose
+        direction = (math.cos(heading), math.sin(heading))
+        along = ((self.end.position[0] - x) * direction[0]
+                 + (self.end.position[1] - y) * direction[1])
         if abs(along) <= self.config.position_tolerance:
-            self._settle()
             return
         fraction = self.config.limit_fraction
         self.phase = Phase.CREEP
         self.creeps += 1
+        self._pose = ((x + along * direction[0], y + along * direction[1]), heading)
         self._move = _Move(along, min(self.heading_speed,
                                       fraction * self.limits.max_linear_velocity),
                            fraction * self.limits.max_linear_acceleration,
