@@ -33,6 +33,10 @@ XY_TOLERANCE, YAW_TOLERANCE = 0.02, 0.15
 END_POSITION, END_HEADING = 0.01, 0.1
 #: A two-colour marker's heading noise (rad^2), as demo/goals.py and test_goals.py use.
 HEADING_VARIANCE = 0.05 ** 2
+#: How long (s) an approach may take: a turn and a creep, a settle (the camera latency and
+#: settle_measurements frames), and one round of corrections (at worst facing the end point
+#: sideways, creeping there and turning back).
+APPROACH_BUDGET = 3.5
 #: Plans from rest: (start x, y, heading), (goal x, y, heading); floor m and rad.
 GOALS = [((0.0, 0.5, 0.0), (0.5, 0.7, 0.6)),
          ((0.0, 0.5, 0.0), (-0.4, 1.0, 2.0)),
@@ -48,12 +52,12 @@ def plan(start, goal):
 
 
 def drive(start, goal, start_time, heading_variance=HEADING_VARIANCE, seed=0,
-          approach=FinalApproachConfig(), extra=6.0):
+          approach=FinalApproachConfig(), extra=6.0, states=None):
     """
     Track the plan from ``start_time`` (clock s, ticks every 0.1 s from 0) to its end + extra.
 
     Returns the true pose (x, y, phi) when the goal would first be reached, that at the
-    end, and the supervisor.
+    end, and the supervisor; ``states`` (a list) gets the supervisor's state at each tick.
     """
     reference = plan(start, goal)
     supervisor = TrackingSupervisor(CAMERA, ControllerConfig(), CommandLimits(), aligned=True,
@@ -73,6 +77,8 @@ def drive(start, goal, start_time, heading_variance=HEADING_VARIANCE, seed=0,
         command = (0.0, 0.0) if output is None else (output.linear_velocity,
                                                      output.angular_velocity)
         rig.command(0, *command)
+        if states is not None:
+            states.append((tick, supervisor.state))
         estimate = supervisor.estimate(tick)
         if reached is None and tick >= end and command == (0.0, 0.0) and (
                 estimate is not None and estimate.floor.heading is not None
@@ -109,6 +115,23 @@ def test_a_goal_is_reached_within_1_cm_and_0_1_rad_of_the_true_robot(start, goal
     assert at_reached[0] <= END_POSITION and at_reached[1] <= END_HEADING
     assert at_end[0] <= END_POSITION and at_end[1] <= END_HEADING
     assert supervisor.state is State.FINISHED
+
+
+@pytest.mark.parametrize('seed', range(4))
+@pytest.mark.parametrize('start, goal', [*GOALS, ((0.0, 0.5, 0.0), (-0.2, 1.0, 2.97))])
+def test_the_approach_finishes_by_itself_within_its_budget_and_on_target(start, goal, seed):
+    # Far from the camera a frame is 7-11 mm noisy on the floor: corrections chasing the
+    # noise of a settle's means repeated, and some approaches ran out their timeout
+    # mid-turn (one ended 0.9 rad off). One round of corrections always finishes.
+    states = []
+    _, final, supervisor = drive(start, goal, 1.05, seed=seed, states=states)
+    approaching = [tick for tick, state in states if state is State.FINAL_APPROACH]
+    assert supervisor.state is State.FINISHED
+    duration = approaching[-1] - approaching[0] + TS
+    print(f'goal {goal}, seed {seed}: the approach took {duration:.2f} s')
+    assert duration <= APPROACH_BUDGET < FinalApproachConfig().timeout
+    distance, heading = errors(final, goal)
+    assert distance <= END_POSITION and heading <= END_HEADING
 
 
 def test_with_a_point_marker_the_turns_carry_the_heading():

@@ -44,9 +44,10 @@ END_POSITION, END_HEADING = 0.01, 0.1
 STOP_POSITION = 0.02
 #: trajectory_node's default goal_timeout (s): a goal has ended (SUCCEEDED or ABORTED) by then.
 GOAL_TIMEOUT = 5.0
-#: How long (s) the final approach may take after the plan: a turn, a creep and the frames
-#: at rest it waits for after each (a camera latency, then settle_measurements frames).
-APPROACH_TIME = 3.0
+#: How long (s) the final approach may take after the plan: a turn and a creep, the frames
+#: at rest it waits for (a camera latency, then settle_measurements frames), one round of
+#: corrections (before issue 18's fix: 2.24 s here).
+APPROACH_TIME = 2.2
 
 
 @pytest.fixture
@@ -135,6 +136,14 @@ def test_a_goal_from_rest_is_reached_in_position_heading_and_time(rig):
     assert math.hypot(x - 0.5, y - 0.7) <= END_POSITION
     assert abs(wrapped(yaw - 0.6)) <= END_HEADING
     assert simulator.sim_time <= goal.end + APPROACH_TIME
+
+
+def test_the_final_approach_ends_before_its_goal_times_out(rig):
+    # A goal is judged only once the approach is over: one that ends later could be reached
+    # and still be ABORTED.
+    _, _, trajectory, controller, _ = rig
+    assert (controller.get_parameter('final_approach.timeout').value
+            < trajectory.get_parameter('goal_timeout').value)
 
 
 def test_a_replan_while_moving_hands_over_c2_and_causes_no_transient(rig):
