@@ -191,10 +191,10 @@ class Phase(str, Enum):
 #: Rounds of corrections, each planned on the means of a settle, after the moves that begin
 #: the approach (planned on the estimate, which lags the robot to the end of its plan). A
 #: mean is itself uncertain by millimetres (a frame is 7-11 mm noisy on the floor far from
-#: the camera, the mean of 16 about 2-3 mm): a second round corrected that noise as often
-#: as the first round's error and ran out the timeout with the robot facing sideways
-#: (issue 18: 12 of 72 approaches on the ROS-free rig took over 4.5 s). The last round's
-#: moves end the approach without a settle after them: nothing would be done with it.
+#: the camera, the mean of 16 about 2-3 mm): further rounds mostly chased that noise
+#: (creeps of 5-8 mm, alternating in sign) and ran out the timeout, once mid-turn with the
+#: robot 0.9 rad off (issue 18). The last round's moves end the approach without a settle
+#: after them: nothing would be done with what it measured.
 MAX_CORRECTIONS = 1
 #: Sideways of the end point by more than this many position tolerances (8 mm by default),
 #: the correction faces it, creeps there and turns back (two more turns); less is left.
@@ -359,7 +359,7 @@ class FinalApproach:
         self._next_planned(sample_time)
 
     def _next_planned(self, sample_time: float) -> None:
-        """Start the next planned move that is not within its tolerance; none left: settle."""
+        """Start the next planned move not within its tolerance; none left: settle, or done."""
         self._move = None
         while self._planned:
             kind = self._planned.popleft()
@@ -410,8 +410,6 @@ class FinalApproach:
                 facing += math.pi
             turns = [facing, self.end.heading]
         self._plan((position, heading), turns, sample_time)
-        if self.phase is Phase.SETTLE and self._rest_since is None:
-            self.phase = Phase.DONE  # nothing to correct
 
     def _creep(self, sample_time: float) -> None:
         """Creep along the heading to abreast of the end point, if farther than tolerated."""
