@@ -1,6 +1,7 @@
 """
-package.xml declares every package the installed code imports, so ``rosdep install`` and
-``colcon build`` on a full ROS 2 install give a package that runs.
+package.xml declares every package the installed code imports.
+
+So ``rosdep install`` and ``colcon build`` on a full ROS 2 install give a package that runs.
 
 Here the ROS packages come from PyPI wheels, so a missing ``<exec_depend>`` would go
 unnoticed (``std_msgs`` once did). Each top-level import of ``visual_tracking/`` is
