@@ -16,7 +16,8 @@ import pytest
 
 from visual_tracking.core.camera import GroundPlaneCamera
 from visual_tracking.core.controller import ControllerConfig
-from visual_tracking.core.final_approach import FinalApproachConfig, reference_end
+from visual_tracking.core.final_approach import (FinalApproach, FinalApproachConfig, Phase,
+                                                 reference_end, ReferenceEnd)
 from visual_tracking.core.goal_planner import FloorState, GoalPlanner, PoseTarget
 from visual_tracking.core.hermite import HermiteReference, knot_times
 from visual_tracking.core.limits import CommandLimits
@@ -157,3 +158,27 @@ def test_a_reference_that_ends_moving_has_no_final_approach():
     moving = HermiteReference(np.array([0.0, 1.0]), np.array([[300.0, 300.0], [340.0, 300.0]]),
                               np.array([[40.0, 0.0], [40.0, 0.0]]), np.zeros((2, 2)))
     assert reference_end(CAMERA, moving, ControllerConfig().heading_speed, TS) is None
+
+
+def test_a_correction_ends_the_approach_and_forgets_the_means_measured_before_it():
+    # Noise-free frames of a robot 10 mm short of the end point: one settle, one creep.
+    approach = FinalApproach(ReferenceEnd((0.0, 0.0), 0.0, 0.0, 0.0), FinalApproachConfig(),
+                             CommandLimits(), ControllerConfig().heading_speed, 0.0)
+    x, command = -0.010, (0.0, 0.0)
+    approach.begin((0.0, 0.0), 0.0, TS)  # the estimate has it there: nothing to move
+    settled, after = None, []
+    for tick in np.arange(0.0, 3.0, TS):
+        for stamp in tick + np.arange(2) * 0.05:
+            approach.observe(stamp, (x, 0.0), 0.0)
+        command = approach.decide(tick, (x, 0.0), 0.0, command, TS)
+        approach.sent(tick, command)
+        x += command[0] * TS
+        if approach.phase is Phase.CREEP and settled is None:
+            settled = tick
+        if approach.done:
+            after.append(approach.settled_pose())
+            break
+    assert approach.done and approach.creeps == 1
+    assert x == pytest.approx(0.0, abs=0.1 * FinalApproachConfig().position_tolerance)
+    assert after == [None]  # not the mean of the frames before the creep
+    assert tick - settled <= 0.5, 'a settle after the correction'

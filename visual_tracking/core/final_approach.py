@@ -319,6 +319,8 @@ class FinalApproach:
                 self._next_planned(sample_time)
         self._sent = None
         if now - self.began > self.config.timeout:
+            if self._move is not None:
+                self._settle()  # cut short: the settle's means are of the robot before
             self.phase = Phase.DONE
         if self.phase is Phase.DONE:
             return 0.0, 0.0
@@ -369,10 +371,10 @@ class FinalApproach:
                 self._creep(sample_time)
             if self._move is not None:
                 return
+        # The frames of the settle before were of the robot before these moves: forgotten.
+        self._settle()
         if self.corrections >= MAX_CORRECTIONS:
             self.phase = Phase.DONE
-        else:
-            self._settle()
 
     def _settle(self) -> None:
         self.phase = Phase.SETTLE
