@@ -16,7 +16,8 @@ import pytest
 
 from visual_tracking.core.camera import GroundPlaneCamera
 from visual_tracking.core.controller import ControllerConfig
-from visual_tracking.core.final_approach import FinalApproachConfig, reference_end
+from visual_tracking.core.final_approach import (FinalApproach, FinalApproachConfig, Phase,
+                                                 reference_end, ReferenceEnd)
 from visual_tracking.core.goal_planner import FloorState, GoalPlanner, PoseTarget
 from visual_tracking.core.hermite import HermiteReference, knot_times
 from visual_tracking.core.limits import CommandLimits
@@ -33,6 +34,10 @@ XY_TOLERANCE, YAW_TOLERANCE = 0.02, 0.15
 END_POSITION, END_HEADING = 0.01, 0.1
 #: A two-colour marker's heading noise (rad^2), as demo/goals.py and test_goals.py use.
 HEADING_VARIANCE = 0.05 ** 2
+#: How long (s) an approach may take: a turn and a creep, a settle (the camera latency and
+#: settle_measurements frames), and one round of corrections (at worst facing the end point
+#: sideways, creeping there and turning back).
+APPROACH_BUDGET = 3.5
 #: Plans from rest: (start x, y, heading), (goal x, y, heading); floor m and rad.
 GOALS = [((0.0, 0.5, 0.0), (0.5, 0.7, 0.6)),
          ((0.0, 0.5, 0.0), (-0.4, 1.0, 2.0)),
@@ -48,12 +53,12 @@ def plan(start, goal):
 
 
 def drive(start, goal, start_time, heading_variance=HEADING_VARIANCE, seed=0,
-          approach=FinalApproachConfig(), extra=6.0):
+          approach=FinalApproachConfig(), extra=6.0, states=None):
     """
     Track the plan from ``start_time`` (clock s, ticks every 0.1 s from 0) to its end + extra.
 
     Returns the true pose (x, y, phi) when the goal would first be reached, that at the
-    end, and the supervisor.
+    end, and the supervisor; ``states`` (a list) gets the supervisor's state at each tick.
     """
     reference = plan(start, goal)
     supervisor = TrackingSupervisor(CAMERA, ControllerConfig(), CommandLimits(), aligned=True,
@@ -73,6 +78,8 @@ def drive(start, goal, start_time, heading_variance=HEADING_VARIANCE, seed=0,
         command = (0.0, 0.0) if output is None else (output.linear_velocity,
                                                      output.angular_velocity)
         rig.command(0, *command)
+        if states is not None:
+            states.append((tick, supervisor.state))
         estimate = supervisor.estimate(tick)
         if reached is None and tick >= end and command == (0.0, 0.0) and (
                 estimate is not None and estimate.floor.heading is not None
@@ -111,6 +118,23 @@ def test_a_goal_is_reached_within_1_cm_and_0_1_rad_of_the_true_robot(start, goal
     assert supervisor.state is State.FINISHED
 
 
+@pytest.mark.parametrize('seed', range(4))
+@pytest.mark.parametrize('start, goal', [*GOALS, ((0.0, 0.5, 0.0), (-0.2, 1.0, 2.97))])
+def test_the_approach_finishes_by_itself_within_its_budget_and_on_target(start, goal, seed):
+    # Far from the camera a frame is 7-11 mm noisy on the floor: corrections chasing the
+    # noise of a settle's means repeated, and some approaches ran out their timeout
+    # mid-turn (one ended 0.9 rad off). One round of corrections always finishes.
+    states = []
+    _, final, supervisor = drive(start, goal, 1.05, seed=seed, states=states)
+    approaching = [tick for tick, state in states if state is State.FINAL_APPROACH]
+    assert supervisor.state is State.FINISHED
+    duration = approaching[-1] - approaching[0] + TS
+    print(f'goal {goal}, seed {seed}: the approach took {duration:.2f} s')
+    assert duration <= APPROACH_BUDGET < FinalApproachConfig().timeout
+    distance, heading = errors(final, goal)
+    assert distance <= END_POSITION and heading <= END_HEADING
+
+
 def test_with_a_point_marker_the_turns_carry_the_heading():
     start, goal = GOALS[0]
     reached, final, _ = drive(start, goal, 1.05, heading_variance=None)
@@ -134,3 +158,27 @@ def test_a_reference_that_ends_moving_has_no_final_approach():
     moving = HermiteReference(np.array([0.0, 1.0]), np.array([[300.0, 300.0], [340.0, 300.0]]),
                               np.array([[40.0, 0.0], [40.0, 0.0]]), np.zeros((2, 2)))
     assert reference_end(CAMERA, moving, ControllerConfig().heading_speed, TS) is None
+
+
+def test_a_correction_ends_the_approach_and_forgets_the_means_measured_before_it():
+    # Noise-free frames of a robot 10 mm short of the end point: one settle, one creep.
+    approach = FinalApproach(ReferenceEnd((0.0, 0.0), 0.0, 0.0, 0.0), FinalApproachConfig(),
+                             CommandLimits(), ControllerConfig().heading_speed, 0.0)
+    x, command = -0.010, (0.0, 0.0)
+    approach.begin((0.0, 0.0), 0.0, TS)  # the estimate has it there: nothing to move
+    settled, after = None, []
+    for tick in np.arange(0.0, 3.0, TS):
+        for stamp in tick + np.arange(2) * 0.05:
+            approach.observe(stamp, (x, 0.0), 0.0)
+        command = approach.decide(tick, (x, 0.0), 0.0, command, TS)
+        approach.sent(tick, command)
+        x += command[0] * TS
+        if approach.phase is Phase.CREEP and settled is None:
+            settled = tick
+        if approach.done:
+            after.append(approach.settled_pose())
+            break
+    assert approach.done and approach.creeps == 1
+    assert x == pytest.approx(0.0, abs=0.1 * FinalApproachConfig().position_tolerance)
+    assert after == [None]  # not the mean of the frames before the creep
+    assert tick - settled <= 0.5, 'a settle after the correction'
