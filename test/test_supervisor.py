@@ -211,6 +211,25 @@ def test_a_reference_that_continues_the_tracked_one_keeps_the_estimate(paper):
     assert estimate_offset(supervisor, paper, 34) < 1.0
 
 
+@pytest.mark.parametrize('late, continues', [(0.4, True), (1.5, False)])
+def test_a_plan_whose_switch_passed_before_it_came_continues_the_tracked_one(
+        paper, late, continues):
+    """On a loaded machine a plan can arrive after the switch it was made for."""
+    supervisor = supervisor_for(paper)
+    run(supervisor, paper, 30)
+    tracker = supervisor.controller
+    now = START + 3.0
+    switch = 3.0 - late
+    position, velocity, _ = paper.reference.evaluate(np.array(switch))
+    # From the switch on, the same position and velocity, then it turns away: C1 there.
+    away = BezierSpline([BezierCurve([position, position + velocity, position + velocity
+                                      + (0.0, 10.0), position + 1.5 * velocity + (0.0, 20.0)],
+                                     3.0)])
+    changed = SplicedReference(paper.reference, away, switch)
+    assert supervisor.take_reference(changed, START, now) is continues
+    assert (supervisor.controller is tracker) is continues
+
+
 class Displaced:
     """A reference moved by ``offset`` px."""
 

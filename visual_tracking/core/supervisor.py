@@ -179,6 +179,12 @@ class Estimate:
 #: velocity (px/s): closer than the measurement noise, so swapping it in is no disturbance.
 CONTINUITY_POSITION = 0.5
 CONTINUITY_VELOCITY = 2.0
+#: A plan for a switch that came before it arrived (replan_lead, 0.2 s, outrun by planning
+#: and delivery on a loaded machine: up to 0.64 s seen on the wall clock) still continues the
+#: tracked one if it did so at some instant of the last CONTINUITY_LOOKBACK s and, now, is
+#: within LATE_POSITION px of it: the two parted since, by less than a restart would cost.
+CONTINUITY_LOOKBACK = 1.0
+LATE_POSITION = 3.0
 
 #: The final approach's first turn starts from the mean of this many recent measured
 #: headings (carried over their latency): 0.25 s of frames at 20 fps.
@@ -282,8 +288,10 @@ class TrackingSupervisor:
         A reference with the same ``t = 0`` that is, at ``now``, where the tracked one is and
         moving as it does (within ``CONTINUITY_POSITION`` px and ``CONTINUITY_VELOCITY``
         px/s) is swapped in keeping the estimate: a change of plan ahead of the robot causes
-        no restart. Any other is taken by :meth:`set_reference` (a restart, and a rejoin
-        if the robot is far from it). Not while a transition is being tracked, whose curve
+        no restart. So is one that did so at an instant of the last ``CONTINUITY_LOOKBACK`` s
+        and is now within ``LATE_POSITION`` px: a plan whose switch passed before it came.
+        Any other is taken by :meth:`set_reference` (a restart, and a rejoin if the robot is
+        far from it). Not while a transition is being tracked, whose curve
         the new reference does not continue.
         """
         controller = self.controller
@@ -294,11 +302,7 @@ class TrackingSupervisor:
                     and now - self.grid_origin < controller.transition.join)):
             self.set_reference(reference, start_time)
             return False
-        time = now - self.start_time
-        old_position, old_velocity, _ = self.reference.evaluate(np.array(time))
-        new_position, new_velocity, _ = reference.evaluate(np.array(time))
-        if not (np.hypot(*(new_position - old_position)) <= CONTINUITY_POSITION
-                and np.hypot(*(new_velocity - old_velocity)) <= CONTINUITY_VELOCITY):
+        if not self._continues(reference, now - self.start_time):
             self.set_reference(reference, start_time)
             return False
         self.reference = reference
@@ -310,6 +314,17 @@ class TrackingSupervisor:
         controller.continue_with(tracked, round((now - self.grid_origin)
                                                 / self.config.sample_time))
         return True
+
+    def _continues(self, reference: Reference, time: float) -> bool:
+        """Whether ``reference`` continues the tracked one at reference time ``time`` (s)."""
+        times = time - np.arange(0.0, CONTINUITY_LOOKBACK + 1e-9, 0.01)
+        times = times[times >= min(time, 0.0)]  # before the start: now alone
+        old_position, old_velocity, _ = self.reference.evaluate(times)
+        new_position, new_velocity, _ = reference.evaluate(times)
+        parted = np.hypot(*(new_position - old_position).T)
+        agreed = (parted <= CONTINUITY_POSITION) & (
+            np.hypot(*(new_velocity - old_velocity).T) <= CONTINUITY_VELOCITY)
+        return bool(agreed[0] or (agreed.any() and parted[0] <= LATE_POSITION))
 
     def _reference_end(self, reference: Optional[Reference]) -> Optional[ReferenceEnd]:
         """How ``reference`` comes to rest, if the final approach is to settle it there."""
