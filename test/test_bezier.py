@@ -310,3 +310,22 @@ def test_speed_heading_and_turn_rate_of_a_circle_match_the_closed_form(radius, r
     np.testing.assert_allclose(np.exp(1j * bezier.curve_heading(velocity)), np.exp(1j * heading),
                                atol=1e-12)
     np.testing.assert_allclose(bezier.angular_velocity(velocity, acceleration), rate)
+
+
+@pytest.mark.parametrize('order, law_order', [(7, 1), (7, 4), (7, 5), (3, 2)])
+def test_a_curve_composed_with_a_polynomial_time_law_is_exactly_a_bb_curve(order, law_order,
+                                                                          rng):
+    # r(lambda(u)) with lambda a polynomial of order m is a polynomial of order b m: its
+    # control points, evaluated by eq 41 written out, give r at lambda(u) to rounding.
+    points = rng.uniform(0.0, 500.0, size=(order + 1, 2))
+    power = rng.uniform(-0.5, 0.5, size=law_order + 1)
+    law = bezier.power_to_bernstein(power)
+    u = np.linspace(0.0, 1.0, 101)
+    np.testing.assert_allclose(bernstein_sum(law, u),
+                               sum(a * u ** j for j, a in enumerate(power)), atol=1e-12)
+    composed = bezier.composed_control_points(points, law)
+    assert composed.shape == (order * law_order + 1, 2)
+    lam = sum(a * u ** j for j, a in enumerate(power))
+    expected = np.stack([bernstein_sum(points, value) for value in lam])
+    actual = np.stack([bernstein_sum(composed, value) for value in u])
+    np.testing.assert_allclose(actual, expected, atol=1e-9)

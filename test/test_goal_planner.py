@@ -13,7 +13,7 @@ from bezier_truth import eq43_44
 import numpy as np
 import pytest
 
-from visual_tracking.bench.goals import bench
+from visual_tracking.bench.goals import bench, random_pose
 from visual_tracking.core.bezier import BezierSpline, ProjectedReference, Waypoint
 from visual_tracking.core.camera import GroundPlaneCamera
 from visual_tracking.core.goal_planner import (floor_state, FloorState, GoalPlanner,
@@ -105,6 +105,38 @@ def test_a_straight_goal_takes_at_most_one_and_a_half_times_the_optimal_bound(pl
     assert_within_limits(plan.floor_spline, camera)
 
 
+@pytest.mark.parametrize('goal', [(0.6, 0.2), (1.0, 0.2)])
+def test_a_straight_drive_cruises_at_the_speed_limit_within_6_percent_of_the_bound(
+        planner, camera, goal):
+    # The time law, not the curve's own parametrisation, sets the pace: the drive speeds up,
+    # cruises at the speed limit and brakes, as the bang-coast-bang bound does. Driving
+    # the curve at a uniform pace (a bell-shaped speed) took 1.10 and 1.14 times the bound.
+    start = FloorState((0.0, 0.2), heading=0.0)
+    plan = planner.plan(start, [PoseTarget(goal, 0.0)])
+    bound = straight_line_time(math.dist(start.position, goal), FRACTION * 0.5, FRACTION * 3.0)
+    assert plan.duration <= 1.06 * bound
+    motion = assert_within_limits(plan.floor_spline, camera)
+    assert np.mean(motion['speed'] >= 0.95 * FRACTION * LIMITS.max_linear_velocity) > 0.6
+    assert_c2_at_every_joint(plan.floor_spline)
+
+
+def test_random_goals_take_a_median_of_at_most_one_and_a_half_times_the_bound(camera):
+    # The issue's target on goals with random headings (as vt-bench-goals draws them), at
+    # the default limit_fraction; driving the curves at a uniform pace took 1.89.
+    planner = GoalPlanner(camera, IMAGE_SIZE, LIMITS, PlannerConfig())
+    fraction = planner.config.limit_fraction
+    rng = np.random.default_rng(4)
+    ratios = []
+    for _ in range(30):
+        start, goal = random_pose(rng, planner), random_pose(rng, planner)
+        plan = planner.plan(FloorState(start.position, heading=start.heading), [goal])
+        ratios.append(plan.duration / straight_line_time(
+            math.dist(start.position, goal.position), fraction * LIMITS.max_linear_velocity,
+            fraction * LIMITS.max_linear_acceleration))
+    assert min(ratios) >= 1.0
+    assert np.median(ratios) <= 1.5
+
+
 @pytest.mark.parametrize('goal', [(0.6, 0.2), (0.3, 0.25), (1.0, 0.2)])
 def test_a_plan_from_rest_is_as_short_as_its_shape_allows(planner, goal):
     # A straight drive is bound by the speed limit: any shorter timing of the same curve
@@ -142,20 +174,24 @@ def test_a_goal_from_rest_leaves_along_the_heading_and_arrives_at_rest_facing_th
     assert np.all(np.hypot(*acceleration) > 0.0)
 
 
-def test_five_waypoints_give_a_c2_spline_through_them_within_the_limits(planner, camera):
-    waypoints = [PoseTarget(p) for p in [(0.3, 0.3), (0.5, 0.6), (0.2, 0.9), (-0.2, 0.8)]]
-    goal = PoseTarget((-0.3, 0.4), -1.5)
-    plan = planner.plan(FloorState((0.0, 0.2), heading=0.0), waypoints + [goal])
-    segments = plan.floor_spline.segments
-    assert len(segments) == 5
-    for index, (left, right) in enumerate(zip(segments, segments[1:])):
-        np.testing.assert_allclose(left.control_points[-1], waypoints[index].position,
-                                   atol=1e-12)
+def assert_c2_at_every_joint(spline):
+    """Position, velocity and acceleration continuous to 1e-9 where one piece meets the next."""
+    for index, (left, right) in enumerate(zip(spline.segments, spline.segments[1:])):
         for derivative, (before, after) in enumerate(zip(end_motion(left, True),
                                                          end_motion(right, False))):
             scale = max(1.0, float(np.max(np.abs(before))))
             np.testing.assert_allclose(before, after, atol=1e-9 * scale,
                                        err_msg=f'join {index}, derivative {derivative}')
+
+
+def test_five_waypoints_give_a_c2_spline_through_them_within_the_limits(planner, camera):
+    waypoints = [PoseTarget(p) for p in [(0.3, 0.3), (0.5, 0.6), (0.2, 0.9), (-0.2, 0.8)]]
+    goal = PoseTarget((-0.3, 0.4), -1.5)
+    plan = planner.plan(FloorState((0.0, 0.2), heading=0.0), waypoints + [goal])
+    assert len(plan.leg_times) == 6 and plan.leg_times[-1] == pytest.approx(plan.duration)
+    passed = plan.floor_spline.derivative(np.asarray(plan.leg_times[1:-1]))
+    np.testing.assert_allclose(passed, [w.position for w in waypoints], atol=1e-12)
+    assert_c2_at_every_joint(plan.floor_spline)
     assert_within_limits(plan.floor_spline, camera)
     assert plan.limit_usage <= FRACTION
 

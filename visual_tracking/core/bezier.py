@@ -44,6 +44,55 @@ def derivative_control_points(control_points: np.ndarray, derivative: int) -> np
     return factorial(order) / factorial(order - derivative) * differences
 
 
+def _binomials(order: int) -> np.ndarray:
+    return np.array([comb(order, i) for i in range(order + 1)], dtype=float)
+
+
+def bernstein_product(first: np.ndarray, second: np.ndarray) -> np.ndarray:
+    """
+    Bernstein coefficients of products of polynomials given by theirs.
+
+    ``first`` is ``(..., m + 1, D)`` (D values per coefficient), ``second`` ``(..., n + 1)``;
+    ``B_{i,m} B_{j,n} = C(m, i) C(n, j) / C(m + n, i + j) B_{i+j,m+n}``: exact, and the
+    coefficients stay as well scaled as the factors'.
+    """
+    first, second = np.asarray(first, dtype=float), np.asarray(second, dtype=float)
+    m, n = first.shape[-2] - 1, second.shape[-1] - 1
+    scaled = first * _binomials(m)[:, None]
+    weights = second * _binomials(n)
+    product = np.zeros(np.broadcast_shapes(first.shape[:-2], second.shape[:-1])
+                       + (m + n + 1, first.shape[-1]))
+    for j in range(n + 1):
+        product[..., j:j + m + 1, :] += weights[..., j, None, None] * scaled
+    return product / _binomials(m + n)[:, None]
+
+
+def power_to_bernstein(coefficients: Sequence[float]) -> np.ndarray:
+    """Bernstein coefficients of ``sum_j a_j u^j`` (``u^j = sum_{i>=j} C(i,j)/C(m,j) B_{i,m}``)."""
+    a = np.asarray(coefficients, dtype=float)
+    m = a.shape[-1] - 1
+    conversion = np.array([[comb(i, j) / comb(m, j) if j <= i else 0.0 for j in range(m + 1)]
+                           for i in range(m + 1)])
+    return a @ conversion.T
+
+
+def composed_control_points(control_points: np.ndarray, law: np.ndarray) -> np.ndarray:
+    """
+    Control points of ``r(lambda(u))``: a BB curve of order ``b`` driven by a time law.
+
+    ``law`` holds the Bernstein coefficients of ``lambda(u)`` (order ``m``, ``(..., m + 1)``)
+    and ``control_points`` is ``(..., b + 1, D)``; the result, ``(..., b m + 1, D)``, is the
+    BB curve of order ``b m`` in ``u``, exactly (de Casteljau's recursion run on
+    polynomials: ``q_i <- (1 - lambda) q_i + lambda q_{i+1}``, each product exact).
+    """
+    law = np.asarray(law, dtype=float)[..., None, :]
+    level = np.asarray(control_points, dtype=float)[..., None, :]
+    while level.shape[-3] > 1:
+        level = (bernstein_product(level[..., :-1, :, :], 1.0 - law)
+                 + bernstein_product(level[..., 1:, :, :], law))
+    return level[..., 0, :, :]
+
+
 def end_point_derivative(control_points: np.ndarray, derivative: int, at_end: bool) -> np.ndarray:
     """``d^d r / d lambda^d`` at ``lambda = 0`` (eq 43) or ``lambda = 1`` (eq 44)."""
     points = np.asarray(control_points, dtype=float)

@@ -56,8 +56,9 @@ from typing import Optional, Sequence
 import numpy as np
 
 from visual_tracking.core.bezier import (bernstein_basis, BezierCurve, BezierSpline,
+                                         composed_control_points,
                                          derivative_control_points, map_derivatives,
-                                         ProjectedReference, Reference)
+                                         power_to_bernstein, ProjectedReference, Reference)
 from visual_tracking.core.camera import GroundPlaneCamera
 from visual_tracking.core.limits import CommandLimits
 from visual_tracking.core.rejoin import curve_points
@@ -73,6 +74,8 @@ _COARSE_CHUNK = 4
 _BISECTIONS = 5
 #: The chosen plan is checked on a grid this many times denser than the search's.
 _VERIFY = 16
+#: The pace a geometry allows is found on a grid this many times denser than the check's.
+_PACE_GRID = 2
 #: Stretches in time tried at most per plan from a moving start (from rest one is exact).
 _STRETCHES = 6
 #: Waypoints closer than this (m) to the point before them are dropped (a leg needs length).
@@ -140,6 +143,8 @@ class GoalPlan:
     """The poses passed, with any loop or approach waypoint the planner added."""
     limit_usage: float
     """Largest fraction of any command limit the plan needs (at most ``limit_fraction``)."""
+    leg_times: tuple[float, ...]
+    """Times (s) at which the plan leaves the start and each target: one leg between two."""
 
     @property
     def duration(self) -> float:
@@ -216,24 +221,29 @@ class GoalPlanner:
         self.limits = limits
         self.config = config
         self._grids: dict[int, tuple[np.ndarray, list[np.ndarray]]] = {}
-        # d^2 r / dlambda^2 and d^3 r / dlambda^3 at lambda = 0 and 1: at a rest end.
         order = config.leg_order
+        # Bernstein to power coefficients, and j! / (j - k)! of d^k/dlambda^k of lambda^j.
+        self._to_power = np.array([[(-1) ** (j - i) * math.comb(order, i)
+                                    * math.comb(order - i, j - i) if i <= j else 0.0
+                                    for i in range(order + 1)] for j in range(order + 1)])
+        self._falling = [np.array([math.perm(j, k) for j in range(k, order + 1)], dtype=float)
+                         for k in range(4)]
+        # d^2 p / dlambda^2 and d^3 p / dlambda^3 at lambda = 0 and 1: at a rest end.
         self._end_operators = [derivative_control_points(np.eye(order + 1), k)[[0, -1]]
                                for k in (2, 3)]
 
     def _grid(self, samples: int) -> tuple[np.ndarray, list[np.ndarray]]:
         """
-        Midpoints of ``samples`` intervals per leg and ``d^k r / dlambda^k`` there (k < 4).
+        Midpoints of ``samples`` intervals per leg and ``d^k p / dlambda^k`` there (k < 3).
 
-        Each derivative is one matrix acting on the control points, made once per density:
-        never exactly at a rest end, where ``r' = 0``.
+        Each derivative is one matrix acting on the control points, made once per density.
         """
         if samples not in self._grids:
             order = self.config.leg_order
             lam = (np.arange(samples) + 0.5) / samples
             self._grids[samples] = (lam, [bernstein_basis(order - k, lam)
                                           @ derivative_control_points(np.eye(order + 1), k)
-                                          for k in range(4)])
+                                          for k in range(3)])
         return self._grids[samples]
 
     def in_view(self, floor_points: np.ndarray) -> np.ndarray:
@@ -265,11 +275,10 @@ class GoalPlanner:
             raise GoalRefused('no plan keeps within the limits and the camera view '
                               f'(limit_fraction {self.config.limit_fraction}, view_margin '
                               f'{self.config.view_margin} px, up to {self.config.longest_plan} s)')
-        _, usage, points, durations, variant = best
-        spline = BezierSpline([BezierCurve(leg, float(span))
-                               for leg, span in zip(points, durations)])
+        _, usage, points, durations, law, variant = best
+        spline = law.spline(points, durations)
         return GoalPlan(spline, ProjectedReference(spline, self.camera.homography), variant,
-                        float(usage))
+                        float(usage), tuple(float(t) for t in law.leg_times()))
 
     # Checks and extra waypoints ---------------------------------------------------------
 
@@ -341,7 +350,7 @@ class GoalPlanner:
 
     def _fastest(self, start: FloorState, targets: tuple[PoseTarget, ...], within: float):
         """
-        (T, usage, points, durations) of the fastest feasible plan for ``targets``, or None.
+        (T, usage, points, durations, law) of the fastest feasible plan, or None.
 
         None too if none is faster than ``within`` s (another variant's plan). Stretching
         (:meth:`_stretched`) finds it; the slower search over ``T`` is left for a moving
@@ -353,32 +362,38 @@ class GoalPlanner:
         # From rest the stretch is exact: a plan it cannot time, no duration makes feasible.
         if found is not None or start.at_rest or math.isfinite(within):
             return found
-        return self._searched(start, targets, positions, chords, np.asarray(_REST_FRACTIONS),
-                              within)
+        return self._searched(start, targets, positions, chords, self._shapes(start), within)
+
+    @staticmethod
+    def _shapes(start: FloorState) -> np.ndarray:
+        """Candidate rest-end shapes: both ends from rest, the goal's only when moving."""
+        return np.asarray(_REST_SHAPES if start.at_rest else _REST_FRACTIONS)
 
     def _stretched(self, start: FloorState, targets: tuple[PoseTarget, ...],
                    positions: np.ndarray, chords: np.ndarray, within: float):
         """
         :meth:`_fastest` by stretching each shape's plan until it just keeps the limits.
 
-        From rest every end velocity scales as ``1 / T`` and every end acceleration as
-        ``1 / T^2``, so the control points do not depend on ``T``: stretching the plan by
-        ``s`` divides speed and turn rates by ``s`` and accelerations by ``s^2``. One
-        evaluation (at any ``T``) gives the shortest feasible ``T`` in closed form. A moving
-        start's fixed velocity and acceleration do not scale: the same stretch, repeated,
-        converges to the shortest ``T`` in a few steps. The plan chosen is checked again on
-        a grid :data:`_VERIFY` times as dense, and stretched by what that finds.
+        From rest every end velocity of the geometry scales as ``1 / T`` and its time law's
+        pieces as ``T``, so the plan in ``t / T`` does not depend on ``T``: stretching it by ``s``
+        divides speed and turn rates by ``s`` and accelerations by ``s^2``. One evaluation
+        (at any ``T``) gives the shortest feasible ``T`` in closed form. A moving start's
+        fixed velocity and acceleration do not scale: the same stretch, repeated, converges
+        to the shortest ``T`` in a few steps. The plan chosen is checked again on a grid
+        :data:`_VERIFY` times as dense, and stretched by what that finds.
         """
         fraction, longest = self.config.limit_fraction, min(within, self.config.longest_plan)
-        shapes = np.asarray(_REST_SHAPES if start.at_rest else _REST_FRACTIONS)
+        shapes = self._shapes(start)
         shares = chords / chords.sum()
         totals = np.full(len(shapes), straight_line_time(
             float(chords.sum()), fraction * self.limits.max_linear_velocity,
             fraction * self.limits.max_linear_acceleration))
         feasible = np.full(len(shapes), np.inf)
         for _ in range(_STRETCHES):
-            stretch = self._stretch(start, targets, positions, chords,
-                                    totals[:, None] * shares, shapes)
+            stretch, law = self._stretch(start, targets, positions, chords,
+                                         totals[:, None] * shares, shapes)
+            # Time driven per second of geometry, fixed per shape from rest.
+            pace = law.driven() / totals
             feasible = np.where(stretch <= 1.0, np.minimum(feasible, totals), feasible)
             finite = np.isfinite(stretch)
             if np.all(~finite | ((stretch <= 1.0) & (stretch > 1.0 - 1e-6))):
@@ -388,30 +403,30 @@ class GoalPlanner:
             if start.at_rest:  # exact: the check on the dense grid below confirms it
                 feasible = np.where(finite, totals, np.inf)
                 break
-        best = int(np.argmin(feasible))
+        best = int(np.argmin(feasible * pace))
         total, shape = float(feasible[best]), shapes[best:best + 1]
         samples = _VERIFY * self.config.check_samples
         for _ in range(2):
-            if not total <= longest:
+            if not total * pace[best] <= longest:
                 return None
-            rates, accelerations, points, durations = self._demands(
+            rates, accelerations, points, durations, law = self._demands(
                 start, targets, positions, chords, total * shares[None, :], shape, samples)
             used = float(max(rates[0], accelerations[0]))
             if used <= fraction:
-                return total, used, points[0], durations[0]
+                return float(law.driven()[0]), used, points[0], durations[0], law
             total *= max(rates[0] / fraction, math.sqrt(accelerations[0] / fraction)) * (
                 1.0 + 1e-9)
         return None
 
     def _stretch(self, start: FloorState, targets: tuple[PoseTarget, ...],
                  positions: np.ndarray, chords: np.ndarray, durations: np.ndarray,
-                 shapes: np.ndarray, samples: Optional[int] = None) -> np.ndarray:
-        """By how much each candidate must be stretched in time to keep within the limits."""
+                 shapes: np.ndarray, samples: Optional[int] = None):
+        """By how much each candidate must be stretched to keep the limits, and its time law."""
         fraction = self.config.limit_fraction
-        rates, accelerations = self._demands(start, targets, positions, chords, durations,
-                                             shapes, samples)[:2]
+        rates, accelerations, _, _, law = self._demands(start, targets, positions, chords,
+                                                        durations, shapes, samples)
         with np.errstate(invalid='ignore'):
-            return np.maximum(rates / fraction, np.sqrt(accelerations / fraction))
+            return np.maximum(rates / fraction, np.sqrt(accelerations / fraction)), law
 
     def _searched(self, start: FloorState, targets: tuple[PoseTarget, ...],
                   positions: np.ndarray, chords: np.ndarray, shapes: np.ndarray, within: float):
@@ -447,24 +462,24 @@ class GoalPlanner:
             ok = self._usage(start, targets, positions, chords, middle,
                              shapes[shape_index])[0] <= fraction
             high, low = np.where(ok, middle, high), np.where(ok, low, middle)
-        best = int(np.argmin(high))
-        used, points, durations = self._usage(start, targets, positions, chords,
-                                              high[best:best + 1],
-                                              shapes[shape_index[best]:shape_index[best] + 1])
-        return float(high[best]), float(used[0]), points[0], durations[0]
+        used, points, durations, law = self._usage(start, targets, positions, chords, high,
+                                                   shapes[shape_index])
+        best = int(np.argmin(law.driven()))
+        law = law.take(best)
+        return float(law.driven()[0]), float(used[best]), points[best], durations[best], law
 
     def _usage(self, start: FloorState, targets: tuple[PoseTarget, ...], positions: np.ndarray,
                chords: np.ndarray, totals: np.ndarray, shapes: np.ndarray):
         """
         Fraction of the limits needed by each candidate ``(total, shape)`` (inf: not in view).
 
-        Returns it with the candidates' control points ``(n, legs, b + 1, 2)`` and leg
-        durations ``(n, legs)``.
+        Returns it with the candidates' control points ``(n, legs, b + 1, 2)``, leg
+        durations ``(n, legs)`` and time laws.
         """
         durations = np.asarray(totals, dtype=float)[:, None] * (chords / chords.sum())[None, :]
-        rates, accelerations, points, durations = self._demands(start, targets, positions,
-                                                                chords, durations, shapes)
-        return np.maximum(rates, accelerations), points, durations
+        rates, accelerations, points, durations, law = self._demands(
+            start, targets, positions, chords, durations, shapes)
+        return np.maximum(rates, accelerations), points, durations, law
 
     def _demands(self, start: FloorState, targets: tuple[PoseTarget, ...],
                  positions: np.ndarray, chords: np.ndarray, durations: np.ndarray,
@@ -472,33 +487,50 @@ class GoalPlanner:
         """
         Largest fractions of the rate limits and of the acceleration limits per candidate.
 
+        The geometry ``p`` (legs of ``durations``, s of geometric time ``tau``) is driven by
+        its :class:`_TimeLaw` ``tau(t)``; the chain rule gives ``r' = p' tau'``,
+        ``r'' = p'' tau'^2 + p' tau''``, ``r''' = p''' tau'^3 + 3 p'' tau' tau'' + p' tau'''``
+        at ``samples`` instants per leg (midpoints in ``t``, never exactly at a rest end).
         The rates (speed, turn rate, turn between samples) scale as ``1 / T`` under a time
-        scaling of a fixed geometry, the accelerations (tangential, angular) as ``1 / T^2``.
-        Both are inf for a candidate out of view or with a non-finite figure. Returns them
-        with the control points ``(n, legs, b + 1, 2)`` and leg durations ``(n, legs)``.
+        scaling, the accelerations (tangential, angular) as ``1 / T^2``. Both are inf for a
+        candidate out of view or with a non-finite figure. Returns them with the control
+        points ``(n, legs, b + 1, 2)``, leg durations ``(n, legs)`` and the time laws.
         """
         order = self.config.leg_order
+        limits = self.limits
         durations = np.asarray(durations, dtype=float)
         velocities, accelerations = self._motion_at_points(start, targets, positions, chords,
                                                            durations, shapes)
         points = curve_points(
             (positions[:-1], velocities[:, :-1], accelerations[:, :-1]),
             (positions[1:], velocities[:, 1:], accelerations[:, 1:]), durations, order)
-        span = durations[..., None, None]
-        # At a rest end (r' = 0, no sample there) the acceleration is all tangential and the
-        # turn rate tends to (r'' x r''') / (2 |r''|^2): both can peak there.
-        ends = [(0, 0), (-1, 1)] if start.at_rest else [(-1, 1)]
-        legs, sides = (list(index) for index in zip(*ends))
-        end_acceleration, end_jerk = (
-            (self._end_operators[index] @ points / span ** k)[:, legs, sides]
-            for index, k in ((0, 2), (1, 3)))
+        count = samples or self.config.check_samples
+        lam, operators = self._grid(_PACE_GRID * self.config.check_samples)
+        first, second = (operators[k] @ points / durations[..., None, None] ** k for k in (1, 2))
         with np.errstate(all='ignore'):
-            rest_turn_rate = np.abs(end_acceleration[..., 0] * end_jerk[..., 1]
-                                    - end_acceleration[..., 1] * end_jerk[..., 0]) / (
-                2.0 * np.sum(end_acceleration ** 2, axis=-1))
-        rest_acceleration = np.linalg.norm(end_acceleration, axis=-1)
-        lam, operators = self._grid(samples or self.config.check_samples)
-        first, second, third = (operators[k] @ points / span ** k for k in (1, 2, 3))
+            # The pace each point allows alone: its speed and turn rate, and (roughly, the
+            # pace's own change left out) its acceleration, in geometric time.
+            allowed = 1.0 / np.maximum(np.maximum(
+                np.linalg.norm(first, axis=-1) / limits.max_linear_velocity,
+                np.abs(first[..., 0] * second[..., 1] - first[..., 1] * second[..., 0])
+                / np.sum(first ** 2, axis=-1) / limits.max_angular_velocity),
+                np.sqrt(np.linalg.norm(second, axis=-1) / limits.max_linear_acceleration))
+        law = _TimeLaw.design(start.at_rest, durations, lam, allowed)
+        times, tau_rates, leg = law.samples(max(count // _PACE_PIECES, 2))
+        lam = np.clip(leg, 0.0, 1.0)
+        # At instants the law sets, not on a fixed grid: the power basis, one power each.
+        powers = lam[..., None] ** np.arange(order + 1)
+        coefficients = self._to_power @ points
+        geometric = []
+        for k in range(4):
+            derivative = coefficients[..., k:, :] * self._falling[k][:, None]
+            geometric.append(powers[..., :order + 1 - k] @ derivative
+                             / durations[..., None, None] ** k)
+        rate, change, jerk = (value[..., None] for value in tau_rates)
+        first = geometric[1] * rate
+        second = geometric[2] * rate ** 2 + geometric[1] * change
+        third = (geometric[3] * rate ** 3 + 3.0 * geometric[2] * rate * change
+                 + geometric[1] * jerk)
         speed_squared = np.sum(first ** 2, axis=-1)
         speed = np.sqrt(speed_squared)
         cross = first[..., 0] * second[..., 1] - first[..., 1] * second[..., 0]
@@ -508,16 +540,28 @@ class GoalPlanner:
             turn_acceleration = ((first[..., 0] * third[..., 1] - first[..., 1] * third[..., 0])
                                  / speed_squared - 2.0 * cross * dot / speed_squared ** 2)
             tangential = dot / speed
+            # At a rest end (p' = 0, no sample there; tau'' = 0 at a knot) r'' = p'' tau'^2
+            # is all tangential; the turn rate tends to tau' (p'' x p3) / (2 |p''|^2), p3 the
+            # third derivative.
+            ends = [(0, 0), (-1, 1)] if start.at_rest else [(-1, 1)]
+            legs, sides = (list(index) for index in zip(*ends))
+            end_pace = law.pace[:, legs, [-side for side in sides]]
+            end_acceleration, end_jerk = (
+                (self._end_operators[index] @ points
+                 / durations[..., None, None] ** k)[:, legs, sides]
+                for index, k in ((0, 2), (1, 3)))
+            rest_turn_rate = end_pace * np.abs(
+                end_acceleration[..., 0] * end_jerk[..., 1]
+                - end_acceleration[..., 1] * end_jerk[..., 0]) / (
+                2.0 * np.sum(end_acceleration ** 2, axis=-1))
+            rest_acceleration = np.linalg.norm(end_acceleration, axis=-1) * end_pace ** 2
         # Between two samples the heading turns by at most what the turn rate allows: a cusp
         # (the curve stopping and reversing) passes between samples unseen by omega itself.
         direction = first.reshape(len(durations), -1, 2)
         later, earlier = direction[:, 1:], direction[:, :-1]
         turn = np.abs(np.arctan2(earlier[..., 0] * later[..., 1] - earlier[..., 1] * later[..., 0],
                                  np.sum(earlier * later, axis=-1)))
-        times = (durations[..., None] * lam[None, None, :]
-                 + np.cumsum(durations, axis=1)[..., None] - durations[..., None])
         turned = turn / np.diff(times.reshape(len(durations), -1), axis=1)
-        limits = self.limits
         rates = np.maximum(np.maximum(
             speed / limits.max_linear_velocity,
             np.abs(turn_rate) / limits.max_angular_velocity).max(axis=(1, 2)),
@@ -527,11 +571,10 @@ class GoalPlanner:
             np.abs(tangential) / limits.max_linear_acceleration,
             np.abs(turn_acceleration) / limits.max_angular_acceleration).max(axis=(1, 2)),
             rest_acceleration.max(axis=1) / limits.max_linear_acceleration)
-        floor = operators[0] @ points
-        visible = self.in_view(floor).all(axis=(1, 2))
+        visible = self.in_view(geometric[0]).all(axis=(1, 2))
         valid = visible & np.isfinite(rates) & np.isfinite(accelerations)
         return (np.where(valid, rates, np.inf), np.where(valid, accelerations, np.inf),
-                points, durations)
+                points, durations, law)
 
     def _motion_at_points(self, start: FloorState, targets: tuple[PoseTarget, ...],
                           positions: np.ndarray, chords: np.ndarray, durations: np.ndarray,
@@ -574,6 +617,121 @@ class GoalPlanner:
             accelerations[:, index] = (velocities[:, index + 1] - velocities[:, index - 1]) / (
                 around[:, None])
         return velocities, accelerations
+
+
+#: Knots of the time law in each leg's lambda: close at the ends, where a rest end
+#: accelerates (the pace there is set by the acceleration, further in by the speed).
+_KNOTS = np.array([0.0, 0.03, 0.08, 0.15, 0.25, 0.4, 0.6, 0.75, 0.85, 0.92, 0.97, 1.0])
+_PACE_PIECES = len(_KNOTS) - 1
+
+
+@dataclass(frozen=True)
+class _TimeLaw:
+    """
+    The time laws ``tau(t)`` of ``n`` candidates: the pace along each leg's geometry.
+
+    Each leg is cut into :data:`_PACE_PIECES` equal pieces of its ``lambda`` at ``knots``.
+    At every knot the pace is ``tau' = pace`` and ``tau'' = 0``; between two knots it
+    changes along ``3 u^2 - 2 u^3`` (``tau`` is quartic in ``t``), so ``tau`` is C2, and so
+    is the plan wherever its geometry is. A rest end needs no ramp: the geometry itself
+    starts (and ends) at rest, ``p' = 0``.
+    """
+
+    knots: np.ndarray
+    pace: np.ndarray
+    spans: np.ndarray
+    durations: np.ndarray
+
+    @classmethod
+    def design(cls, at_rest: bool, durations: np.ndarray, lam: np.ndarray,
+               allowed: np.ndarray) -> '_TimeLaw':
+        """
+        Time laws for geometries of leg ``durations`` (s, ``(n, legs)``).
+
+        ``allowed`` (``(n, legs, samples)`` at ``lam``) is the pace each point allows alone;
+        from rest each knot takes the least around it, scaled so the fastest is 1 (the
+        stretch sets the scale). From a moving start the pace stays 1: its velocity and
+        acceleration are the geometry's at ``tau' = 1``.
+        """
+        candidates, legs = durations.shape
+        knots = np.broadcast_to(_KNOTS, (candidates, legs, len(_KNOTS)))
+        if at_rest:
+            # Half-way to the neighbouring knots: the pace there is a blend of the two.
+            before = 0.5 * (knots + np.concatenate([knots[..., :1], knots[..., :-1]], axis=-1))
+            after = 0.5 * (knots + np.concatenate([knots[..., 1:], knots[..., -1:]], axis=-1))
+            near = (lam >= before[..., None]) & (lam <= after[..., None])
+            finite = np.where(np.isfinite(allowed), allowed, np.inf)[:, :, None, :]
+            pace = np.where(near, finite, np.inf).min(axis=-1)
+            joint = np.minimum(pace[:, :-1, -1], pace[:, 1:, 0])
+            pace[:, :-1, -1], pace[:, 1:, 0] = joint, joint
+            # A steady pace next to rest: there the acceleration |p''| tau'^2 sets it, and
+            # the piece stays the leg's own curve (order b, as well evaluated as the leg).
+            for leg, near in ((0, [0, 1]), (-1, [-1, -2])):
+                pace[:, leg, near] = pace[:, leg, near].min(axis=-1, keepdims=True)
+            fastest = np.max(np.where(np.isfinite(pace), pace, 0.0), axis=(1, 2))
+            with np.errstate(all='ignore'):
+                pace = np.where(np.isfinite(pace) & (fastest[:, None, None] > 0.0),
+                                pace / fastest[:, None, None], 1.0)
+        else:
+            pace = np.ones_like(knots)
+        spans = np.diff(knots, axis=-1) * durations[..., None]
+        return cls(knots, pace, 2.0 * spans / (pace[..., :-1] + pace[..., 1:]), durations)
+
+    def take(self, index: int) -> '_TimeLaw':
+        """The law of candidate ``index`` alone."""
+        part = slice(index, index + 1)
+        return _TimeLaw(self.knots[part], self.pace[part], self.spans[part],
+                        self.durations[part])
+
+    def driven(self) -> np.ndarray:
+        """Time (s) each candidate takes to drive its plan."""
+        return self.spans.sum(axis=(1, 2))
+
+    def leg_times(self) -> np.ndarray:
+        """Times (s) at which the (first) candidate starts each leg, and its end."""
+        return np.concatenate([[0.0], np.cumsum(self.spans[0].sum(axis=-1))])
+
+    def samples(self, count: int) -> tuple[np.ndarray, tuple[np.ndarray, ...], np.ndarray]:
+        """
+        ``count`` midpoints per piece: times ``t``, ``(tau', tau'', tau''')`` and ``lambda``.
+
+        Each of shape ``(n, legs, pieces * count)``.
+        """
+        u = (np.arange(count) + 0.5) / count
+        span = self.spans[..., None]
+        starts = (np.cumsum(self.spans.reshape(len(self.spans), -1), axis=1).reshape(
+            self.spans.shape) - self.spans)[..., None]
+        before, after = self.pace[..., :-1, None], self.pace[..., 1:, None]
+        change = after - before
+        local = span * (before * u + change * (u ** 3 - 0.5 * u ** 4))
+        values = (starts + u * span, before + change * (3.0 * u ** 2 - 2.0 * u ** 3),
+                  change * (6.0 * u - 6.0 * u ** 2) / span, change * (6.0 - 12.0 * u) / span ** 2,
+                  self.knots[..., :-1, None] + local / self.durations[..., None, None])
+        flat = [np.reshape(value, self.spans.shape[:2] + (-1,)) for value in values]
+        return flat[0], tuple(flat[1:4]), flat[4]
+
+    def spline(self, points: np.ndarray, durations: np.ndarray) -> BezierSpline:
+        """
+        The (first) candidate driven: each piece a leg's curve composed with its law.
+
+        A piece's ``lambda(u)`` is a polynomial of order 4 (1 at a steady pace), so leg
+        order ``b`` composed with it is a BB curve of order ``4 b`` (``b``), exactly
+        (:func:`~visual_tracking.core.bezier.composed_control_points`).
+        """
+        times = self.spans[0]
+        before, after = self.pace[0, :, :-1], self.pace[0, :, 1:]
+        step = times * (after - before) / durations[:, None]
+        linear = np.stack([self.knots[0, :, :-1], times * before / durations[:, None]],
+                          axis=-1)
+        curves = np.broadcast_to(points[:, None], times.shape + points.shape[1:])
+        quartic = composed_control_points(curves, power_to_bernstein(np.concatenate(
+            [linear, np.stack([np.zeros_like(step), step, -0.5 * step], axis=-1)], axis=-1)))
+        linear = composed_control_points(curves, power_to_bernstein(linear))
+        steady = step == 0.0
+        pieces = [BezierCurve(linear[leg, index] if steady[leg, index] else quartic[leg, index],
+                              float(times[leg, index]))
+                  for leg in range(len(times)) for index in range(times.shape[1])]
+        return BezierSpline(pieces)
 
 
 def _unit(vector: np.ndarray) -> np.ndarray:

@@ -173,7 +173,7 @@ def _detours(approach: Approach, min_separation: float) -> list[np.ndarray]:
 
 def _with_detour(plan: GoalPlan, time: float, detour: np.ndarray) -> list[PoseTarget]:
     """Return the plan's targets with ``detour`` inserted in the leg driven at ``time``."""
-    leg = int(np.clip(np.searchsorted(plan.floor_spline.breaks, time, side='right') - 1,
+    leg = int(np.clip(np.searchsorted(plan.leg_times, time, side='right') - 1,
                       0, len(plan.targets) - 1))
     targets = list(plan.targets)
     targets.insert(leg, PoseTarget((float(detour[0]), float(detour[1]))))
