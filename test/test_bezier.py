@@ -313,8 +313,8 @@ def test_speed_heading_and_turn_rate_of_a_circle_match_the_closed_form(radius, r
 
 
 @pytest.mark.parametrize('order, law_order', [(7, 1), (7, 4), (7, 5), (3, 2)])
-def test_a_curve_composed_with_a_polynomial_time_law_is_exactly_a_bb_curve(order, law_order,
-                                                                          rng):
+def test_a_curve_composed_with_a_polynomial_time_law_is_exactly_a_bb_curve(
+        order, law_order, rng):
     # r(lambda(u)) with lambda a polynomial of order m is a polynomial of order b m: its
     # control points, evaluated by eq 41 written out, give r at lambda(u) to rounding.
     points = rng.uniform(0.0, 500.0, size=(order + 1, 2))

@@ -1,5 +1,5 @@
 """
-Planning a drive to a goal at runtime: a time-scaled C2 Bernstein-Bezier spline on the floor.
+Planning a drive to a goal at runtime: a C2 Bernstein-Bezier spline on the floor, and its pace.
 
 A goal (and the waypoints before it) arrives while the robot is at rest or already following
 a reference. The plan starts from the state at the switch time ``t_s``: the running
@@ -26,22 +26,41 @@ starts in) is reached by a forward loop: one extra waypoint ahead and to one sid
 whose heading points back against the way it is approached gets an approach waypoint behind
 it. Both sides, and no extra waypoint at all, are tried; the fastest feasible wins.
 
-**Timing.** The legs last in proportion to their chords, ``Lambda_j = T d_j / sum d``. The
-total ``T`` is the shortest for which every point keeps within ``limit_fraction`` of the
-command limits (0.5 by default: on a camera 0.2 s late the feedback needs the rest): speed
-``|r'|``, turn rate ``omega = r' x r'' / |r'|^2`` (eq 47), tangential acceleration
+**Timing: the geometry and its time law.** The spline above, ``p(tau)``, is the geometry:
+its legs last ``Lambda_j = G d_j / sum d`` of geometric time ``tau``. A time law ``tau(t)``
+drives along it: ``r(t) = p(tau(t))``, so ``r' = p' tau'`` and
+``r'' = p'' tau'^2 + p' tau''``. Driven at a uniform pace (``tau = t``) a leg's speed is
+bell-shaped, and its fastest point decides the whole duration. Instead each leg is cut at
+knots (close together at the ends, :data:`_KNOTS`), and from rest the pace ``tau'`` at a
+knot is the least that the points around it allow alone (speed ``|p'| tau'``, turn rate
+``|p' x p''| / |p'|^2 tau'`` and, roughly, acceleration ``|p''| tau'^2`` within the
+limits), scaled so the fastest knot has pace 1: the plan cruises at the speed limit and
+slows only through its bends. Between two knots the pace blends along ``3 u^2 - 2 u^3``
+with ``tau'' = 0`` at both, so ``tau`` is C2 and quartic in ``t`` on each piece; next to a
+rest end the pace is steady (the geometry itself starts and ends at rest, ``p' = 0``, and
+speeds up there at ``|p''| tau'^2``). A BB curve of order ``b`` composed with a polynomial
+of order 4 is exactly a BB curve of order ``4 b``
+(:func:`~visual_tracking.core.bezier.composed_control_points`): the plan is a C2 BB spline
+of such pieces (eqs 55-60: C2 where the geometry and the law both are), mapped by eq 61 as
+before. A moving start keeps the pace 1 (its velocity and acceleration are the geometry's
+at ``t_s``, so the hand-over stays C2) and is driven as designed.
+
+The total ``G`` is the shortest for which every point keeps within ``limit_fraction`` of
+the command limits (0.5 by default: on a camera 0.2 s late the feedback needs the rest):
+speed ``|r'|``, turn rate ``omega = r' x r'' / |r'|^2`` (eq 47), tangential acceleration
 ``r' . r'' / |r'|`` and angular acceleration ``domega/dt``, evaluated analytically on the
 floor at ``check_samples`` instants per leg, and the turn between neighbouring instants
 (a cusp, where the curve stops and reverses, hides between samples from omega itself),
-and at a rest end, where ``r' = 0``, the acceleration ``|r''|`` and the limit of the turn
-rate, ``r'' x r''' / (2 |r''|^2)``. :mod:`visual_tracking.core.rejoin` checks its
-transitions on the floor the same way, by differences. From rest the control points do not
-depend on ``T`` (every end velocity is a multiple of ``1 / T``, every end acceleration of
-``1 / T^2``), so a plan stretched in time by ``s`` has its speed and turn rates divided by
-``s`` and its accelerations by ``s^2``: one evaluation gives each shape's shortest ``T`` in
-closed form. A moving start's velocity and acceleration are fixed, and the same stretch,
-repeated, converges in a few steps (a search over ``T`` is the fallback). The plan chosen is
-checked again on a grid 16 times as dense and stretched by what that finds.
+and at a rest end, where ``r' = 0``, the acceleration ``|p''| tau'^2`` and the limit of the
+turn rate, ``tau'`` times ``p'' x p_3 / (2 |p''|^2)`` (``p_3`` the third derivative).
+:mod:`visual_tracking.core.rejoin` checks its transitions on the floor the same way, by
+differences. From rest the control points of the geometry do not depend on ``G`` (every
+end velocity is a multiple of ``1 / G``, every end acceleration of ``1 / G^2``) and neither
+do the paces, so a plan stretched in time by ``s`` has its speed and turn rates divided by
+``s`` and its accelerations by ``s^2``: one evaluation gives each shape's shortest duration
+in closed form. A moving start's velocity and acceleration are fixed, and the same
+stretch, repeated, converges in a few steps (a search over ``G`` is the fallback). The plan
+chosen is checked again on a grid 16 times as dense and stretched by what that finds.
 
 **View.** Every sampled point must be inside the image by ``view_margin`` px; a goal or a
 waypoint outside it is refused before any search.
@@ -74,8 +93,6 @@ _COARSE_CHUNK = 4
 _BISECTIONS = 5
 #: The chosen plan is checked on a grid this many times denser than the search's.
 _VERIFY = 16
-#: The pace a geometry allows is found on a grid this many times denser than the check's.
-_PACE_GRID = 2
 #: Stretches in time tried at most per plan from a moving start (from rest one is exact).
 _STRETCHES = 6
 #: Waypoints closer than this (m) to the point before them are dropped (a leg needs length).
@@ -505,21 +522,14 @@ class GoalPlanner:
             (positions[:-1], velocities[:, :-1], accelerations[:, :-1]),
             (positions[1:], velocities[:, 1:], accelerations[:, 1:]), durations, order)
         count = samples or self.config.check_samples
-        lam, operators = self._grid(_PACE_GRID * self.config.check_samples)
-        first, second = (operators[k] @ points / durations[..., None, None] ** k for k in (1, 2))
-        with np.errstate(all='ignore'):
-            # The pace each point allows alone: its speed and turn rate, and (roughly, the
-            # pace's own change left out) its acceleration, in geometric time.
-            allowed = 1.0 / np.maximum(np.maximum(
-                np.linalg.norm(first, axis=-1) / limits.max_linear_velocity,
-                np.abs(first[..., 0] * second[..., 1] - first[..., 1] * second[..., 0])
-                / np.sum(first ** 2, axis=-1) / limits.max_angular_velocity),
-                np.sqrt(np.linalg.norm(second, axis=-1) / limits.max_linear_acceleration))
-        law = _TimeLaw.design(start.at_rest, durations, lam, allowed)
+        law = _TimeLaw.design(start.at_rest, durations, *self._allowed_pace(points, durations)
+                              if start.at_rest else (None, None))
         times, tau_rates, leg = law.samples(max(count // _PACE_PIECES, 2))
         lam = np.clip(leg, 0.0, 1.0)
-        # At instants the law sets, not on a fixed grid: the power basis, one power each.
-        powers = lam[..., None] ** np.arange(order + 1)
+        # At instants the law sets, not on a fixed grid: the power basis (products, as a
+        # float power costs several times more).
+        powers = np.cumprod(np.concatenate([np.ones(lam.shape + (1,)), np.broadcast_to(
+            lam[..., None], lam.shape + (order,))], axis=-1), axis=-1)
         coefficients = self._to_power @ points
         geometric = []
         for k in range(4):
@@ -575,6 +585,28 @@ class GoalPlanner:
         valid = visible & np.isfinite(rates) & np.isfinite(accelerations)
         return (np.where(valid, rates, np.inf), np.where(valid, accelerations, np.inf),
                 points, durations, law)
+
+    def _allowed_pace(self, points: np.ndarray,
+                      durations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """
+        Return the grid, and the pace ``tau'`` each point allows alone, ``(n, legs, grid)``.
+
+        Its speed and turn rate, and (roughly, the pace's own change left out) its
+        acceleration bound it, in geometric time.
+        """
+        limits = self.limits
+        lam, operators = self._grid(self.config.check_samples)
+        # One product for all candidates and legs: (grid, b + 1) @ (b + 1, n legs 2).
+        flat = np.moveaxis(points, -2, 0).reshape(points.shape[-2], -1)
+        first, second = (np.moveaxis((operators[k] @ flat).reshape(
+            (len(lam),) + points.shape[:-2] + (2,)), 0, -2) / durations[..., None, None] ** k
+            for k in (1, 2))
+        with np.errstate(all='ignore'):
+            return lam, 1.0 / np.maximum(np.maximum(
+                np.linalg.norm(first, axis=-1) / limits.max_linear_velocity,
+                np.abs(first[..., 0] * second[..., 1] - first[..., 1] * second[..., 0])
+                / np.sum(first ** 2, axis=-1) / limits.max_angular_velocity),
+                np.sqrt(np.linalg.norm(second, axis=-1) / limits.max_linear_acceleration))
 
     def _motion_at_points(self, start: FloorState, targets: tuple[PoseTarget, ...],
                           positions: np.ndarray, chords: np.ndarray, durations: np.ndarray,
@@ -643,12 +675,13 @@ class _TimeLaw:
     durations: np.ndarray
 
     @classmethod
-    def design(cls, at_rest: bool, durations: np.ndarray, lam: np.ndarray,
-               allowed: np.ndarray) -> '_TimeLaw':
+    def design(cls, at_rest: bool, durations: np.ndarray, lam: Optional[np.ndarray],
+               allowed: Optional[np.ndarray]) -> '_TimeLaw':
         """
-        Time laws for geometries of leg ``durations`` (s, ``(n, legs)``).
+        Return time laws for geometries of leg ``durations`` (s, ``(n, legs)``).
 
-        ``allowed`` (``(n, legs, samples)`` at ``lam``) is the pace each point allows alone;
+        ``allowed`` (``(n, legs, samples)`` at ``lam``) is the pace each point allows alone
+        (:meth:`GoalPlanner._allowed_pace`, from rest only);
         from rest each knot takes the least around it, scaled so the fastest is 1 (the
         stretch sets the scale). From a moving start the pace stays 1: its velocity and
         acceleration are the geometry's at ``tau' = 1``.
@@ -656,12 +689,12 @@ class _TimeLaw:
         candidates, legs = durations.shape
         knots = np.broadcast_to(_KNOTS, (candidates, legs, len(_KNOTS)))
         if at_rest:
-            # Half-way to the neighbouring knots: the pace there is a blend of the two.
-            before = 0.5 * (knots + np.concatenate([knots[..., :1], knots[..., :-1]], axis=-1))
-            after = 0.5 * (knots + np.concatenate([knots[..., 1:], knots[..., -1:]], axis=-1))
-            near = (lam >= before[..., None]) & (lam <= after[..., None])
-            finite = np.where(np.isfinite(allowed), allowed, np.inf)[:, :, None, :]
-            pace = np.where(near, finite, np.inf).min(axis=-1)
+            # Each knot takes the least from half-way to the one before to half-way to the
+            # next (between them the pace is a blend of the two): these spans cut the leg.
+            starts = np.searchsorted(lam, np.concatenate([[0.0], 0.5 * (_KNOTS[1:]
+                                                                        + _KNOTS[:-1])]))
+            pace = np.minimum.reduceat(np.where(np.isfinite(allowed), allowed, np.inf),
+                                       np.minimum(starts, len(lam) - 1), axis=-1)
             joint = np.minimum(pace[:, :-1, -1], pace[:, 1:, 0])
             pace[:, :-1, -1], pace[:, 1:, 0] = joint, joint
             # A steady pace next to rest: there the acceleration |p''| tau'^2 sets it, and
@@ -678,22 +711,22 @@ class _TimeLaw:
         return cls(knots, pace, 2.0 * spans / (pace[..., :-1] + pace[..., 1:]), durations)
 
     def take(self, index: int) -> '_TimeLaw':
-        """The law of candidate ``index`` alone."""
+        """Return the law of candidate ``index`` alone."""
         part = slice(index, index + 1)
         return _TimeLaw(self.knots[part], self.pace[part], self.spans[part],
                         self.durations[part])
 
     def driven(self) -> np.ndarray:
-        """Time (s) each candidate takes to drive its plan."""
+        """Return the time (s) each candidate takes to drive its plan."""
         return self.spans.sum(axis=(1, 2))
 
     def leg_times(self) -> np.ndarray:
-        """Times (s) at which the (first) candidate starts each leg, and its end."""
+        """Return the times (s) at which the (first) candidate starts each leg, and its end."""
         return np.concatenate([[0.0], np.cumsum(self.spans[0].sum(axis=-1))])
 
     def samples(self, count: int) -> tuple[np.ndarray, tuple[np.ndarray, ...], np.ndarray]:
         """
-        ``count`` midpoints per piece: times ``t``, ``(tau', tau'', tau''')`` and ``lambda``.
+        Return ``count`` midpoints per piece: ``t``, ``(tau', tau'', tau''')``, ``lambda``.
 
         Each of shape ``(n, legs, pieces * count)``.
         """
@@ -712,7 +745,7 @@ class _TimeLaw:
 
     def spline(self, points: np.ndarray, durations: np.ndarray) -> BezierSpline:
         """
-        The (first) candidate driven: each piece a leg's curve composed with its law.
+        Return the (first) candidate driven: each piece a leg's curve composed with its law.
 
         A piece's ``lambda(u)`` is a polynomial of order 4 (1 at a steady pace), so leg
         order ``b`` composed with it is a BB curve of order ``4 b`` (``b``), exactly
