@@ -93,6 +93,9 @@ _COARSE_CHUNK = 4
 _BISECTIONS = 5
 #: The chosen plan is checked on a grid this many times denser than the search's.
 _VERIFY = 16
+#: The pace a geometry allows is found on a grid this many times denser than the check's
+#: (the end knots are 0.03 apart).
+_PACE_GRID = 2
 #: Stretches in time tried at most per plan from a moving start (from rest one is exact).
 _STRETCHES = 6
 #: Waypoints closer than this (m) to the point before them are dropped (a leg needs length).
@@ -595,7 +598,7 @@ class GoalPlanner:
         acceleration bound it, in geometric time.
         """
         limits = self.limits
-        lam, operators = self._grid(self.config.check_samples)
+        lam, operators = self._grid(_PACE_GRID * self.config.check_samples)
         # One product for all candidates and legs: (grid, b + 1) @ (b + 1, n legs 2).
         flat = np.moveaxis(points, -2, 0).reshape(points.shape[-2], -1)
         first, second = (np.moveaxis((operators[k] @ flat).reshape(
