@@ -11,6 +11,7 @@ The :class:`Reference` interface of every reference trajectory is here too, with
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from math import comb, factorial
 from typing import Protocol, Sequence
 
@@ -44,6 +45,7 @@ def derivative_control_points(control_points: np.ndarray, derivative: int) -> np
     return factorial(order) / factorial(order - derivative) * differences
 
 
+@lru_cache(maxsize=None)
 def _binomials(order: int) -> np.ndarray:
     return np.array([comb(order, i) for i in range(order + 1)], dtype=float)
 

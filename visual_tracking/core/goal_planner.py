@@ -286,11 +286,29 @@ class GoalPlanner:
         target out of view, a goal where the robot already is, or no feasible plan.
         """
         targets = self._checked(start, targets)
+        variants = [(variant, *self._chords(start, variant))
+                    for variant in self._variants(start, targets)]
+        timed = [(found, variant) for variant in variants
+                 if (found := self._stretched(start, *variant)) is not None]
+        # The dense check only lengthens a plan: once a checked plan is no longer than the
+        # next estimate, no other variant can beat it.
         best = None
-        for variant in self._variants(start, targets):
-            found = self._fastest(start, variant, math.inf if best is None else best[0])
-            if found is not None and (best is None or found[0] < best[0]):
-                best = (*found, variant)
+        for found, variant in sorted(timed, key=lambda item: item[0][0]):
+            if best is not None and found[0] >= best[0]:
+                break
+            checked = self._verified(start, *variant, *found[1:],
+                                     math.inf if best is None else best[0])
+            if checked is not None and (best is None or checked[0] < best[0]):
+                best = (*checked, variant[0])
+        if best is None and not start.at_rest:
+            # A moving start's stretches may not settle: the search over the duration.
+            for variant in variants:
+                if best is not None:  # as good as any: searching the others costs more
+                    break
+                found = self._searched(start, *variant, self._shapes(start),
+                                       math.inf if best is None else best[0])
+                if found is not None and (best is None or found[0] < best[0]):
+                    best = (*found, variant[0])
         if best is None:
             raise GoalRefused('no plan keeps within the limits and the camera view '
                               f'(limit_fraction {self.config.limit_fraction}, view_margin '
@@ -368,21 +386,12 @@ class GoalPlanner:
 
     # The search -------------------------------------------------------------------------
 
-    def _fastest(self, start: FloorState, targets: tuple[PoseTarget, ...], within: float):
-        """
-        (T, usage, points, durations, law) of the fastest feasible plan, or None.
-
-        None too if none is faster than ``within`` s (another variant's plan). Stretching
-        (:meth:`_stretched`) finds it; the slower search over ``T`` is left for a moving
-        start whose stretches do not settle on a plan while no other variant has one.
-        """
+    @staticmethod
+    def _chords(start: FloorState,
+                targets: tuple[PoseTarget, ...]) -> tuple[np.ndarray, np.ndarray]:
+        """Return the start and target positions ``(legs + 1, 2)`` and the legs' chords."""
         positions = np.vstack([start.position] + [t.position for t in targets])
-        chords = np.linalg.norm(np.diff(positions, axis=0), axis=1)
-        found = self._stretched(start, targets, positions, chords, within)
-        # From rest the stretch is exact: a plan it cannot time, no duration makes feasible.
-        if found is not None or start.at_rest or math.isfinite(within):
-            return found
-        return self._searched(start, targets, positions, chords, self._shapes(start), within)
+        return positions, np.linalg.norm(np.diff(positions, axis=0), axis=1)
 
     @staticmethod
     def _shapes(start: FloorState) -> np.ndarray:
@@ -390,19 +399,20 @@ class GoalPlanner:
         return np.asarray(_REST_SHAPES if start.at_rest else _REST_FRACTIONS)
 
     def _stretched(self, start: FloorState, targets: tuple[PoseTarget, ...],
-                   positions: np.ndarray, chords: np.ndarray, within: float):
+                   positions: np.ndarray, chords: np.ndarray):
         """
-        :meth:`_fastest` by stretching each shape's plan until it just keeps the limits.
+        Return ``(time to drive, G, shape)`` of the fastest shape by stretching, or None.
+
+        Each shape's plan is stretched until it just keeps the limits.
 
         From rest every end velocity of the geometry scales as ``1 / T`` and its time law's
         pieces as ``T``, so the plan in ``t / T`` does not depend on ``T``: stretching it by ``s``
         divides speed and turn rates by ``s`` and accelerations by ``s^2``. One evaluation
         (at any ``T``) gives the shortest feasible ``T`` in closed form. A moving start's
         fixed velocity and acceleration do not scale: the same stretch, repeated, converges
-        to the shortest ``T`` in a few steps. The plan chosen is checked again on a grid
-        :data:`_VERIFY` times as dense, and stretched by what that finds.
+        to the shortest ``T`` in a few steps.
         """
-        fraction, longest = self.config.limit_fraction, min(within, self.config.longest_plan)
+        fraction = self.config.limit_fraction
         shapes = self._shapes(start)
         shares = chords / chords.sum()
         totals = np.full(len(shapes), straight_line_time(
@@ -424,13 +434,28 @@ class GoalPlanner:
                 feasible = np.where(finite, totals, np.inf)
                 break
         best = int(np.argmin(feasible * pace))
-        total, shape = float(feasible[best]), shapes[best:best + 1]
+        if not feasible[best] * pace[best] <= self.config.longest_plan:
+            return None
+        return float(feasible[best] * pace[best]), float(feasible[best]), shapes[best:best + 1]
+
+    def _verified(self, start: FloorState, targets: tuple[PoseTarget, ...],
+                  positions: np.ndarray, chords: np.ndarray, total: float, shape: np.ndarray,
+                  within: float):
+        """
+        Return (T, usage, points, durations, law) of a plan checked on a dense grid, or None.
+
+        The grid is :data:`_VERIFY` times as dense as the search's; a plan it finds over
+        the limits is stretched by what it finds. None if longer than ``within`` s (another
+        variant's plan) or ``longest_plan``.
+        """
+        fraction, longest = self.config.limit_fraction, min(within, self.config.longest_plan)
+        shares = chords / chords.sum()
         samples = _VERIFY * self.config.check_samples
         for _ in range(2):
-            if not total * pace[best] <= longest:
-                return None
             rates, accelerations, points, durations, law = self._demands(
                 start, targets, positions, chords, total * shares[None, :], shape, samples)
+            if not law.driven()[0] <= longest:
+                return None
             used = float(max(rates[0], accelerations[0]))
             if used <= fraction:
                 return float(law.driven()[0]), used, points[0], durations[0], law
@@ -752,21 +777,29 @@ class _TimeLaw:
 
         A piece's ``lambda(u)`` is a polynomial of order 4 (1 at a steady pace), so leg
         order ``b`` composed with it is a BB curve of order ``4 b`` (``b``), exactly
-        (:func:`~visual_tracking.core.bezier.composed_control_points`).
+        (:func:`~visual_tracking.core.bezier.composed_control_points`); a leg at one steady
+        pace throughout (every leg from a moving start) stays one curve.
         """
         times = self.spans[0]
         before, after = self.pace[0, :, :-1], self.pace[0, :, 1:]
         step = times * (after - before) / durations[:, None]
-        linear = np.stack([self.knots[0, :, :-1], times * before / durations[:, None]],
-                          axis=-1)
-        curves = np.broadcast_to(points[:, None], times.shape + points.shape[1:])
-        quartic = composed_control_points(curves, power_to_bernstein(np.concatenate(
-            [linear, np.stack([np.zeros_like(step), step, -0.5 * step], axis=-1)], axis=-1)))
-        linear = composed_control_points(curves, power_to_bernstein(linear))
+        power = np.stack([self.knots[0, :, :-1], times * before / durations[:, None],
+                          np.zeros_like(step), step, -0.5 * step], axis=-1)
         steady = step == 0.0
-        pieces = [BezierCurve(linear[leg, index] if steady[leg, index] else quartic[leg, index],
-                              float(times[leg, index]))
-                  for leg in range(len(times)) for index in range(times.shape[1])]
+        # Only the pieces that need it are composed: quartic laws where the pace changes.
+        composed = {}
+        curves = np.broadcast_to(points[:, None], times.shape + points.shape[1:])
+        for pieces, order in ((~steady, 5), (steady, 2)):
+            if np.any(pieces):
+                composed.update(zip(map(tuple, np.argwhere(pieces)), composed_control_points(
+                    curves[pieces], power_to_bernstein(power[pieces][:, :order]))))
+        pieces = []
+        for leg, curve in enumerate(points):
+            if np.all(steady[leg]):  # one steady pace: the leg's own curve, retimed
+                pieces.append(BezierCurve(curve, float(times[leg].sum())))
+                continue
+            pieces += [BezierCurve(composed[(leg, index)], float(time))
+                       for index, time in enumerate(times[leg])]
         return BezierSpline(pieces)
 
 
