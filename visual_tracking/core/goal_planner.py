@@ -301,14 +301,13 @@ class GoalPlanner:
             if checked is not None and (best is None or checked[0] < best[0]):
                 best = (*checked, variant[0])
         if best is None and not start.at_rest:
-            # A moving start's stretches may not settle: the search over the duration.
+            # A moving start's stretches may not settle: the search over the duration, up
+            # to the first variant it times (searching the others costs more).
             for variant in variants:
-                if best is not None:  # as good as any: searching the others costs more
-                    break
-                found = self._searched(start, *variant, self._shapes(start),
-                                       math.inf if best is None else best[0])
-                if found is not None and (best is None or found[0] < best[0]):
+                found = self._searched(start, *variant, self._shapes(start), math.inf)
+                if found is not None:
                     best = (*found, variant[0])
+                    break
         if best is None:
             raise GoalRefused('no plan keeps within the limits and the camera view '
                               f'(limit_fraction {self.config.limit_fraction}, view_margin '
@@ -475,7 +474,7 @@ class GoalPlanner:
 
     def _searched(self, start: FloorState, targets: tuple[PoseTarget, ...],
                   positions: np.ndarray, chords: np.ndarray, shapes: np.ndarray, within: float):
-        """:meth:`_fastest` by a search over ``T``, for a plan stretching does not settle."""
+        """Return what :meth:`_verified` does, by a search over ``G`` (stretches unsettled)."""
         limits, fraction = self.limits, self.config.limit_fraction
         shortest = 0.5 * straight_line_time(float(np.linalg.norm(positions[-1] - positions[0])),
                                             fraction * limits.max_linear_velocity,
