@@ -240,7 +240,7 @@ class GoalPlanner:
         self.image_size = (int(image_size[0]), int(image_size[1]))
         self.limits = limits
         self.config = config
-        self._grids: dict[int, tuple[np.ndarray, list[np.ndarray]]] = {}
+        self._grids: dict[tuple[int, bool], tuple[np.ndarray, list[np.ndarray]]] = {}
         order = config.leg_order
         # Bernstein to power coefficients, and j! / (j - k)! of d^k/dlambda^k of lambda^j.
         self._to_power = np.array([[(-1) ** (j - i) * math.comb(order, i)
@@ -252,19 +252,24 @@ class GoalPlanner:
         self._end_operators = [derivative_control_points(np.eye(order + 1), k)[[0, -1]]
                                for k in (2, 3)]
 
-    def _grid(self, samples: int) -> tuple[np.ndarray, list[np.ndarray]]:
+    def _grid(self, samples: int, steady: bool = False) -> tuple[np.ndarray, list[np.ndarray]]:
         """
-        Midpoints of ``samples`` intervals per leg and ``d^k p / dlambda^k`` there (k < 3).
+        A grid in each leg's ``lambda`` and ``d^k p / dlambda^k`` there (k < 4).
 
-        Each derivative is one matrix acting on the control points, made once per density.
+        The midpoints of ``samples`` intervals per leg, or (``steady``) those of ``samples``
+        intervals per piece of the time law at its knots, where a steady pace (``tau = t``)
+        samples. Each derivative is one matrix acting on the control points, made once per
+        grid.
         """
-        if samples not in self._grids:
+        if (samples, steady) not in self._grids:
             order = self.config.leg_order
-            lam = (np.arange(samples) + 0.5) / samples
-            self._grids[samples] = (lam, [bernstein_basis(order - k, lam)
-                                          @ derivative_control_points(np.eye(order + 1), k)
-                                          for k in range(3)])
-        return self._grids[samples]
+            midpoints = (np.arange(samples) + 0.5) / samples
+            lam = (_KNOTS[:-1, None] + np.diff(_KNOTS)[:, None] * midpoints).ravel() if steady \
+                else midpoints
+            self._grids[samples, steady] = (
+                lam, [bernstein_basis(order - k, lam) @ derivative_control_points(
+                    np.eye(order + 1), k) for k in range(4)])
+        return self._grids[samples, steady]
 
     def in_view(self, floor_points: np.ndarray) -> np.ndarray:
         """Whether floor points (m, ``(..., 2)``) are seen ``view_margin`` px inside the image."""
@@ -286,16 +291,24 @@ class GoalPlanner:
         target out of view, a goal where the robot already is, or no feasible plan.
         """
         targets = self._checked(start, targets)
+        fraction = self.config.limit_fraction
         variants = [(variant, *self._chords(start, variant))
                     for variant in self._variants(start, targets)]
-        timed = [(found, variant) for variant in variants
-                 if (found := self._stretched(start, *variant)) is not None]
-        # The dense check only lengthens a plan: once a checked plan is no longer than the
-        # next estimate, no other variant can beat it.
+        # No plan through a variant's points beats the straight drive along its polygon:
+        # taken from the shortest polygon up, a variant whose bound is no shorter than a
+        # checked plan cannot win, and is not searched. The dense check only lengthens a
+        # plan, so neither can a variant whose estimate is no shorter.
+        limits = self.limits
+        bounds = [straight_line_time(float(chords.sum()), fraction * limits.max_linear_velocity,
+                                     fraction * limits.max_linear_acceleration)
+                  for _, _, chords in variants]
         best = None
-        for found, variant in sorted(timed, key=lambda item: item[0][0]):
-            if best is not None and found[0] >= best[0]:
+        for bound, variant in sorted(zip(bounds, variants), key=lambda item: item[0]):
+            if best is not None and bound >= best[0]:
                 break
+            found = self._stretched(start, *variant)
+            if found is None or (best is not None and found[0] >= best[0]):
+                continue
             checked = self._verified(start, *variant, *found[1:],
                                      math.inf if best is None else best[0])
             if checked is not None and (best is None or checked[0] < best[0]):
@@ -548,26 +561,36 @@ class GoalPlanner:
         points = curve_points(
             (positions[:-1], velocities[:, :-1], accelerations[:, :-1]),
             (positions[1:], velocities[:, 1:], accelerations[:, 1:]), durations, order)
-        count = samples or self.config.check_samples
-        law = _TimeLaw.design(start.at_rest, durations, *self._allowed_pace(points, durations)
-                              if start.at_rest else (None, None))
-        times, tau_rates, leg = law.samples(max(count // _PACE_PIECES, 2))
-        lam = np.clip(leg, 0.0, 1.0)
-        # At instants the law sets, not on a fixed grid: the power basis (products, as a
-        # float power costs several times more).
-        powers = np.cumprod(np.concatenate([np.ones(lam.shape + (1,)), np.broadcast_to(
-            lam[..., None], lam.shape + (order,))], axis=-1), axis=-1)
-        coefficients = self._to_power @ points
-        geometric = []
-        for k in range(4):
-            derivative = coefficients[..., k:, :] * self._falling[k][:, None]
-            geometric.append(powers[..., :order + 1 - k] @ derivative
-                             / durations[..., None, None] ** k)
-        rate, change, jerk = (value[..., None] for value in tau_rates)
-        first = geometric[1] * rate
-        second = geometric[2] * rate ** 2 + geometric[1] * change
-        third = (geometric[3] * rate ** 3 + 3.0 * geometric[2] * rate * change
-                 + geometric[1] * jerk)
+        per_piece = max((samples or self.config.check_samples) // _PACE_PIECES, 2)
+        if start.at_rest:
+            law = _TimeLaw.design(True, durations, *self._allowed_pace(points, durations))
+            times, tau_rates, leg = law.samples(per_piece)
+            lam = np.clip(leg, 0.0, 1.0)
+            # At instants the law sets, not on a fixed grid: the power basis (products, as a
+            # float power costs several times more).
+            powers = np.cumprod(np.concatenate([np.ones(lam.shape + (1,)), np.broadcast_to(
+                lam[..., None], lam.shape + (order,))], axis=-1), axis=-1)
+            coefficients = self._to_power @ points
+            geometric = []
+            for k in range(4):
+                derivative = coefficients[..., k:, :] * self._falling[k][:, None]
+                geometric.append(powers[..., :order + 1 - k] @ derivative
+                                 / durations[..., None, None] ** k)
+            rate, change, jerk = (value[..., None] for value in tau_rates)
+            position, first = geometric[0], geometric[1] * rate
+            second = geometric[2] * rate ** 2 + geometric[1] * change
+            third = (geometric[3] * rate ** 3 + 3.0 * geometric[2] * rate * change
+                     + geometric[1] * jerk)
+        else:
+            # A moving start keeps the pace 1 (tau = t): its instants are fixed in each
+            # leg's lambda, where the derivatives are matrices made once.
+            law = _TimeLaw.design(False, durations, None, None)
+            lam, operators = self._grid(per_piece, steady=True)
+            position, first, second, third = (operators[k] @ points
+                                              / durations[..., None, None] ** k
+                                              for k in range(4))
+            times = (np.cumsum(durations, axis=1) - durations)[..., None] + (
+                durations[..., None] * lam)
         speed_squared = np.sum(first ** 2, axis=-1)
         speed = np.sqrt(speed_squared)
         cross = first[..., 0] * second[..., 1] - first[..., 1] * second[..., 0]
@@ -608,7 +631,7 @@ class GoalPlanner:
             np.abs(tangential) / limits.max_linear_acceleration,
             np.abs(turn_acceleration) / limits.max_angular_acceleration).max(axis=(1, 2)),
             rest_acceleration.max(axis=1) / limits.max_linear_acceleration)
-        visible = self.in_view(geometric[0]).all(axis=(1, 2))
+        visible = self.in_view(position).all(axis=(1, 2))
         valid = visible & np.isfinite(rates) & np.isfinite(accelerations)
         return (np.where(valid, rates, np.inf), np.where(valid, accelerations, np.inf),
                 points, durations, law)
@@ -659,22 +682,19 @@ class GoalPlanner:
             accelerations[:, 0] = (start_gain * chords[0] / durations[:, 0] ** 2)[:, None] * ahead
         else:
             accelerations[:, 0] = start.acceleration
-        for index in range(1, count - 1):
-            target = targets[index - 1]
-            if target.heading is not None:
-                direction = np.array([math.cos(target.heading), math.sin(target.heading)])
-            else:
-                direction = _unit(_unit(positions[index + 1] - positions[index])
-                                  + _unit(positions[index] - positions[index - 1]))
-            velocities[:, index] = mean_speed[:, None] * direction
+        # Each waypoint's direction: its heading, else the bisector across it.
+        bisectors = _unit(_unit(positions[2:] - positions[1:-1])
+                          + _unit(positions[1:-1] - positions[:-2]))
+        directions = np.array([bisector if target.heading is None else
+                               (math.cos(target.heading), math.sin(target.heading))
+                               for target, bisector in zip(targets[:-1], bisectors)])
+        velocities[:, 1:-1] = mean_speed[:, None, None] * directions.reshape(-1, 2)
         goal = targets[-1]
         arrival = (np.array([math.cos(goal.heading), math.sin(goal.heading)])
                    if goal.heading is not None else _unit(positions[-1] - positions[-2]))
         accelerations[:, -1] = -(end_gain * chords[-1] / durations[:, -1] ** 2)[:, None] * arrival
-        for index in range(1, count - 1):
-            around = durations[:, index - 1] + durations[:, index]
-            accelerations[:, index] = (velocities[:, index + 1] - velocities[:, index - 1]) / (
-                around[:, None])
+        accelerations[:, 1:-1] = (velocities[:, 2:] - velocities[:, :-2]) / (
+            durations[:, :-1] + durations[:, 1:])[..., None]
         return velocities, accelerations
 
 
@@ -803,7 +823,7 @@ class _TimeLaw:
 
 
 def _unit(vector: np.ndarray) -> np.ndarray:
-    return vector / np.linalg.norm(vector)
+    return vector / np.linalg.norm(vector, axis=-1, keepdims=True)
 
 
 def _angle_between(first: np.ndarray, second: np.ndarray) -> float:
