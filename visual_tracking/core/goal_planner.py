@@ -69,6 +69,7 @@ waypoint outside it is refused before any search.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 import math
 from typing import Optional, Sequence
 
@@ -561,9 +562,77 @@ class GoalPlanner:
         points = curve_points(
             (positions[:-1], velocities[:, :-1], accelerations[:, :-1]),
             (positions[1:], velocities[:, 1:], accelerations[:, 1:]), durations, order)
-        per_piece = max((samples or self.config.check_samples) // _PACE_PIECES, 2)
+        candidates, legs = durations.shape
+        # Legs designed alike in several candidates (from rest, every leg but the first and
+        # the last, whatever the end shapes) are sampled once: each distinct leg is a row.
+        flat_points, flat_durations = points.reshape(candidates * legs, -1), durations.ravel()
         if start.at_rest:
-            law = _TimeLaw.design(True, durations, *self._allowed_pace(points, durations))
+            rows, inverse = _distinct(np.column_stack([flat_points, flat_durations]))
+            lam, allowed = self._allowed_pace(flat_points[rows].reshape(
+                (len(rows), 1) + points.shape[2:]), flat_durations[rows][:, None])
+            unscaled, scale = _TimeLaw.design(True, durations, lam,
+                                              allowed[inverse].reshape(candidates, legs, -1))
+        else:
+            unscaled, scale = _TimeLaw.design(False, durations, None, None)
+        # Each leg is sampled at its unscaled pace: scaling a pace by c multiplies the
+        # rates by c and the accelerations by c^2 at the same points of the geometry.
+        law = unscaled.scaled(scale)
+        rows, inverse = _distinct(np.column_stack([
+            flat_points, flat_durations, unscaled.pace.reshape(candidates * legs, -1)]))
+        leg_rates, leg_accelerations, visible, ends = (
+            value[inverse].reshape((candidates, legs) + value.shape[1:])
+            for value in self._leg_demands(start.at_rest, flat_points[rows].reshape(
+                (len(rows), 1) + points.shape[2:]), flat_durations[rows][:, None],
+                unscaled.rows(rows), samples))
+        # Across a waypoint, the turn between the last instant of one leg and the first of
+        # the next, as within a leg.
+        (first_direction, first_time), (last_direction, last_time) = (
+            (ends[..., side, :2], ends[..., side, 2]) for side in (0, 1))
+        earlier, later = last_direction[:, :-1], first_direction[:, 1:]
+        junction_turn = np.abs(np.arctan2(
+            earlier[..., 0] * later[..., 1] - earlier[..., 1] * later[..., 0],
+            np.sum(earlier * later, axis=-1))) / (
+            unscaled.spans.sum(axis=-1)[:, :-1] - last_time[:, :-1] + first_time[:, 1:])
+        with np.errstate(all='ignore'):
+            # At a rest end (p' = 0, no sample there; tau'' = 0 at a knot) r'' = p'' tau'^2
+            # is all tangential; the turn rate tends to tau' (p'' x p3) / (2 |p''|^2), p3 the
+            # third derivative.
+            rest_ends = [(0, 0), (-1, 1)] if start.at_rest else [(-1, 1)]
+            end_legs, sides = (list(index) for index in zip(*rest_ends))
+            end_pace = law.pace[:, end_legs, [-side for side in sides]]
+            end_acceleration, end_jerk = (
+                (self._end_operators[index] @ points
+                 / durations[..., None, None] ** k)[:, end_legs, sides]
+                for index, k in ((0, 2), (1, 3)))
+            rest_turn_rate = end_pace * np.abs(
+                end_acceleration[..., 0] * end_jerk[..., 1]
+                - end_acceleration[..., 1] * end_jerk[..., 0]) / (
+                2.0 * np.sum(end_acceleration ** 2, axis=-1))
+            rest_acceleration = np.linalg.norm(end_acceleration, axis=-1) * end_pace ** 2
+        rates = np.maximum(
+            scale * np.maximum(leg_rates.max(axis=1), junction_turn.max(axis=1, initial=0.0)
+                               / limits.max_angular_velocity),
+            rest_turn_rate.max(axis=1) / limits.max_angular_velocity)
+        accelerations = np.maximum(scale ** 2 * leg_accelerations.max(axis=1),
+                                   rest_acceleration.max(axis=1)
+                                   / limits.max_linear_acceleration)
+        valid = visible.all(axis=1) & np.isfinite(rates) & np.isfinite(accelerations)
+        return (np.where(valid, rates, np.inf), np.where(valid, accelerations, np.inf),
+                points, durations, law)
+
+    def _leg_demands(self, at_rest: bool, points: np.ndarray, durations: np.ndarray,
+                     law: '_TimeLaw', samples: Optional[int]):
+        """
+        Return what :meth:`_demands` finds along each of ``n`` legs alone.
+
+        ``points`` is ``(n, 1, b + 1, 2)``, ``durations`` ``(n, 1)``: the largest fraction of
+        the rate limits and of the acceleration limits, whether the leg is in view, and its
+        direction and time at its first and last instant, ``(n, 2, 3)``.
+        """
+        order = self.config.leg_order
+        limits = self.limits
+        per_piece = max((samples or self.config.check_samples) // _PACE_PIECES, 2)
+        if at_rest:
             times, tau_rates, leg = law.samples(per_piece)
             lam = np.clip(leg, 0.0, 1.0)
             # At instants the law sets, not on a fixed grid: the power basis (products, as a
@@ -584,13 +653,11 @@ class GoalPlanner:
         else:
             # A moving start keeps the pace 1 (tau = t): its instants are fixed in each
             # leg's lambda, where the derivatives are matrices made once.
-            law = _TimeLaw.design(False, durations, None, None)
             lam, operators = self._grid(per_piece, steady=True)
             position, first, second, third = (operators[k] @ points
                                               / durations[..., None, None] ** k
                                               for k in range(4))
-            times = (np.cumsum(durations, axis=1) - durations)[..., None] + (
-                durations[..., None] * lam)
+            times = durations[..., None] * lam
         speed_squared = np.sum(first ** 2, axis=-1)
         speed = np.sqrt(speed_squared)
         cross = first[..., 0] * second[..., 1] - first[..., 1] * second[..., 0]
@@ -600,41 +667,22 @@ class GoalPlanner:
             turn_acceleration = ((first[..., 0] * third[..., 1] - first[..., 1] * third[..., 0])
                                  / speed_squared - 2.0 * cross * dot / speed_squared ** 2)
             tangential = dot / speed
-            # At a rest end (p' = 0, no sample there; tau'' = 0 at a knot) r'' = p'' tau'^2
-            # is all tangential; the turn rate tends to tau' (p'' x p3) / (2 |p''|^2), p3 the
-            # third derivative.
-            ends = [(0, 0), (-1, 1)] if start.at_rest else [(-1, 1)]
-            legs, sides = (list(index) for index in zip(*ends))
-            end_pace = law.pace[:, legs, [-side for side in sides]]
-            end_acceleration, end_jerk = (
-                (self._end_operators[index] @ points
-                 / durations[..., None, None] ** k)[:, legs, sides]
-                for index, k in ((0, 2), (1, 3)))
-            rest_turn_rate = end_pace * np.abs(
-                end_acceleration[..., 0] * end_jerk[..., 1]
-                - end_acceleration[..., 1] * end_jerk[..., 0]) / (
-                2.0 * np.sum(end_acceleration ** 2, axis=-1))
-            rest_acceleration = np.linalg.norm(end_acceleration, axis=-1) * end_pace ** 2
         # Between two samples the heading turns by at most what the turn rate allows: a cusp
         # (the curve stopping and reversing) passes between samples unseen by omega itself.
-        direction = first.reshape(len(durations), -1, 2)
+        direction, times = first[:, 0], times[:, 0]
         later, earlier = direction[:, 1:], direction[:, :-1]
         turn = np.abs(np.arctan2(earlier[..., 0] * later[..., 1] - earlier[..., 1] * later[..., 0],
                                  np.sum(earlier * later, axis=-1)))
-        turned = turn / np.diff(times.reshape(len(durations), -1), axis=1)
+        turned = turn / np.diff(times, axis=1)
         rates = np.maximum(np.maximum(
             speed / limits.max_linear_velocity,
             np.abs(turn_rate) / limits.max_angular_velocity).max(axis=(1, 2)),
-            np.maximum(turned.max(axis=1), rest_turn_rate.max(axis=1))
-            / limits.max_angular_velocity)
-        accelerations = np.maximum(np.maximum(
+            turned.max(axis=1) / limits.max_angular_velocity)
+        accelerations = np.maximum(
             np.abs(tangential) / limits.max_linear_acceleration,
-            np.abs(turn_acceleration) / limits.max_angular_acceleration).max(axis=(1, 2)),
-            rest_acceleration.max(axis=1) / limits.max_linear_acceleration)
-        visible = self.in_view(position).all(axis=(1, 2))
-        valid = visible & np.isfinite(rates) & np.isfinite(accelerations)
-        return (np.where(valid, rates, np.inf), np.where(valid, accelerations, np.inf),
-                points, durations, law)
+            np.abs(turn_acceleration) / limits.max_angular_acceleration).max(axis=(1, 2))
+        ends = np.concatenate([direction[:, [0, -1]], times[:, [0, -1], None]], axis=-1)
+        return rates, accelerations, self.in_view(position).all(axis=(1, 2)), ends
 
     def _allowed_pace(self, points: np.ndarray,
                       durations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -723,14 +771,16 @@ class _TimeLaw:
 
     @classmethod
     def design(cls, at_rest: bool, durations: np.ndarray, lam: Optional[np.ndarray],
-               allowed: Optional[np.ndarray]) -> '_TimeLaw':
+               allowed: Optional[np.ndarray]) -> tuple['_TimeLaw', np.ndarray]:
         """
-        Return time laws for geometries of leg ``durations`` (s, ``(n, legs)``).
+        Return time laws for geometries of leg ``durations`` (s, ``(n, legs)``), and scales.
 
         ``allowed`` (``(n, legs, samples)`` at ``lam``) is the pace each point allows alone
         (:meth:`GoalPlanner._allowed_pace`, from rest only);
-        from rest each knot takes the least around it, scaled so the fastest is 1 (the
-        stretch sets the scale). From a moving start the pace stays 1: its velocity and
+        from rest each knot takes the least around it, and :meth:`scaled` by the scale
+        returned the fastest is 1 (the stretch sets the scale). Unscaled, a leg's law
+        depends on that leg and its neighbours alone, so legs alike in several candidates
+        are alike here too. From a moving start the pace stays 1: its velocity and
         acceleration are the geometry's at ``tau' = 1``.
         """
         candidates, legs = durations.shape
@@ -749,13 +799,26 @@ class _TimeLaw:
             for leg, near in ((0, [0, 1]), (-1, [-1, -2])):
                 pace[:, leg, near] = pace[:, leg, near].min(axis=-1, keepdims=True)
             fastest = np.max(np.where(np.isfinite(pace), pace, 0.0), axis=(1, 2))
-            with np.errstate(all='ignore'):
-                pace = np.where(np.isfinite(pace) & (fastest[:, None, None] > 0.0),
-                                pace / fastest[:, None, None], 1.0)
+            usable = fastest > 0.0
+            # A knot nothing bounds is driven at the fastest pace.
+            pace = np.where(np.isfinite(pace) & usable[:, None, None], pace,
+                            np.where(usable, fastest, 1.0)[:, None, None])
+            scale = 1.0 / np.where(usable, fastest, 1.0)
         else:
-            pace = np.ones_like(knots)
+            pace, scale = np.ones_like(knots), np.ones(candidates)
         spans = np.diff(knots, axis=-1) * durations[..., None]
-        return cls(knots, pace, 2.0 * spans / (pace[..., :-1] + pace[..., 1:]), durations)
+        return cls(knots, pace, 2.0 * spans / (pace[..., :-1] + pace[..., 1:]),
+                   durations), scale
+
+    def scaled(self, scale: np.ndarray) -> '_TimeLaw':
+        """Return the laws with each candidate's pace times ``scale``: its drive, that faster."""
+        return _TimeLaw(self.knots, self.pace * scale[:, None, None],
+                        self.spans / scale[:, None, None], self.durations)
+
+    def rows(self, indices: np.ndarray) -> '_TimeLaw':
+        """Return the laws of single legs: ``indices`` into the ``(n legs)`` flattened legs."""
+        return _TimeLaw(*(value.reshape((-1, 1) + value.shape[2:])[indices]
+                          for value in (self.knots, self.pace, self.spans, self.durations)))
 
     def take(self, index: int) -> '_TimeLaw':
         """Return the law of candidate ``index`` alone."""
@@ -820,6 +883,22 @@ class _TimeLaw:
             pieces += [BezierCurve(composed[(leg, index)], float(time))
                        for index, time in enumerate(times[leg])]
         return BezierSpline(pieces)
+
+
+def _distinct(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Return the index of each distinct row of ``rows`` (2-D), and each row's among them."""
+    # Rows told apart by one number each (sorting rows whole costs several times more), and
+    # then compared whole, in case two rows met on the same number.
+    _, first, inverse = np.unique(rows @ _weights(rows.shape[1]), return_index=True,
+                                  return_inverse=True)
+    if not np.array_equal(rows[first][inverse], rows, equal_nan=True):
+        _, first, inverse = np.unique(rows, axis=0, return_index=True, return_inverse=True)
+    return first, inverse.ravel()
+
+
+@lru_cache(maxsize=None)
+def _weights(count: int) -> np.ndarray:
+    return np.random.default_rng(0).uniform(1.0, 2.0, count)
 
 
 def _unit(vector: np.ndarray) -> np.ndarray:
