@@ -88,10 +88,12 @@ def composed_control_points(control_points: np.ndarray, law: np.ndarray) -> np.n
     polynomials: ``q_i <- (1 - lambda) q_i + lambda q_{i+1}``, each product exact).
     """
     law = np.asarray(law, dtype=float)[..., None, :]
+    # Both products of a step in one call: (1 - lambda) q_i and lambda q_{i+1}, side by side.
+    sides = np.stack([1.0 - law, law])
     level = np.asarray(control_points, dtype=float)[..., None, :]
     while level.shape[-3] > 1:
-        level = (bernstein_product(level[..., :-1, :, :], 1.0 - law)
-                 + bernstein_product(level[..., 1:, :, :], law))
+        level = bernstein_product(np.stack([level[..., :-1, :, :], level[..., 1:, :, :]]),
+                                  sides).sum(axis=0)
     return level[..., 0, :, :]
 
 

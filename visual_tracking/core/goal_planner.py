@@ -472,8 +472,18 @@ class GoalPlanner:
             used = float(max(rates[0], accelerations[0]))
             if used <= fraction:
                 return float(law.driven()[0]), used, points[0], durations[0], law
-            total *= max(rates[0] / fraction, math.sqrt(accelerations[0] / fraction)) * (
+            stretch = max(rates[0] / fraction, math.sqrt(accelerations[0] / fraction)) * (
                 1.0 + 1e-9)
+            total *= stretch
+            if start.at_rest:
+                # From rest the plan stretched is the same in t / T (see _stretched): its
+                # rates divided by the stretch, its accelerations by its square, exactly.
+                points, _, _, law = self._designed(start, targets, positions, chords,
+                                                   total * shares[None, :], shape)
+                if not law.driven()[0] <= longest:
+                    return None
+                used = float(max(rates[0] / stretch, accelerations[0] / stretch ** 2))
+                return float(law.driven()[0]), used, points[0], total * shares, law
         return None
 
     def _stretch(self, start: FloorState, targets: tuple[PoseTarget, ...],
@@ -554,29 +564,14 @@ class GoalPlanner:
         candidate out of view or with a non-finite figure. Returns them with the control
         points ``(n, legs, b + 1, 2)``, leg durations ``(n, legs)`` and the time laws.
         """
-        order = self.config.leg_order
         limits = self.limits
         durations = np.asarray(durations, dtype=float)
-        velocities, accelerations = self._motion_at_points(start, targets, positions, chords,
-                                                           durations, shapes)
-        points = curve_points(
-            (positions[:-1], velocities[:, :-1], accelerations[:, :-1]),
-            (positions[1:], velocities[:, 1:], accelerations[:, 1:]), durations, order)
+        points, unscaled, scale, law = self._designed(start, targets, positions, chords,
+                                                      durations, shapes)
         candidates, legs = durations.shape
-        # Legs designed alike in several candidates (from rest, every leg but the first and
-        # the last, whatever the end shapes) are sampled once: each distinct leg is a row.
         flat_points, flat_durations = points.reshape(candidates * legs, -1), durations.ravel()
-        if start.at_rest:
-            rows, inverse = _distinct(np.column_stack([flat_points, flat_durations]))
-            lam, allowed = self._allowed_pace(flat_points[rows].reshape(
-                (len(rows), 1) + points.shape[2:]), flat_durations[rows][:, None])
-            unscaled, scale = _TimeLaw.design(True, durations, lam,
-                                              allowed[inverse].reshape(candidates, legs, -1))
-        else:
-            unscaled, scale = _TimeLaw.design(False, durations, None, None)
-        # Each leg is sampled at its unscaled pace: scaling a pace by c multiplies the
-        # rates by c and the accelerations by c^2 at the same points of the geometry.
-        law = unscaled.scaled(scale)
+        # Each distinct leg is sampled once, at its unscaled pace: scaling a pace by c
+        # multiplies the rates by c and the accelerations by c^2 at the same points.
         rows, inverse = _distinct(np.column_stack([
             flat_points, flat_durations, unscaled.pace.reshape(candidates * legs, -1)]))
         leg_rates, leg_accelerations, visible, ends = (
@@ -619,6 +614,34 @@ class GoalPlanner:
         valid = visible.all(axis=1) & np.isfinite(rates) & np.isfinite(accelerations)
         return (np.where(valid, rates, np.inf), np.where(valid, accelerations, np.inf),
                 points, durations, law)
+
+    def _designed(self, start: FloorState, targets: tuple[PoseTarget, ...],
+                  positions: np.ndarray, chords: np.ndarray, durations: np.ndarray,
+                  shapes: np.ndarray):
+        """
+        Return the candidates' control points ``(n, legs, b + 1, 2)`` and time laws.
+
+        The laws unscaled, their scales (:meth:`_TimeLaw.design`) and scaled.
+        """
+        order = self.config.leg_order
+        velocities, accelerations = self._motion_at_points(start, targets, positions, chords,
+                                                           durations, shapes)
+        points = curve_points(
+            (positions[:-1], velocities[:, :-1], accelerations[:, :-1]),
+            (positions[1:], velocities[:, 1:], accelerations[:, 1:]), durations, order)
+        candidates, legs = durations.shape
+        # Legs designed alike in several candidates (from rest, every leg but the first and
+        # the last, whatever the end shapes) are worked on once: each distinct leg is a row.
+        flat_points, flat_durations = points.reshape(candidates * legs, -1), durations.ravel()
+        if start.at_rest:
+            rows, inverse = _distinct(np.column_stack([flat_points, flat_durations]))
+            lam, allowed = self._allowed_pace(flat_points[rows].reshape(
+                (len(rows), 1) + points.shape[2:]), flat_durations[rows][:, None])
+            unscaled, scale = _TimeLaw.design(True, durations, lam,
+                                              allowed[inverse].reshape(candidates, legs, -1))
+        else:
+            unscaled, scale = _TimeLaw.design(False, durations, None, None)
+        return points, unscaled, scale, unscaled.scaled(scale)
 
     def _leg_demands(self, at_rest: bool, points: np.ndarray, durations: np.ndarray,
                      law: '_TimeLaw', samples: Optional[int]):
