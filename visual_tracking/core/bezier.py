@@ -46,36 +46,21 @@ def derivative_control_points(control_points: np.ndarray, derivative: int) -> np
 
 
 @lru_cache(maxsize=None)
-def _binomials(order: int) -> np.ndarray:
-    return np.array([comb(order, i) for i in range(order + 1)], dtype=float)
+def _power_to_bernstein_matrix(order: int) -> np.ndarray:
+    return np.array([[comb(i, j) / comb(order, j) if j <= i else 0.0
+                      for j in range(order + 1)] for i in range(order + 1)])
 
 
-def bernstein_product(first: np.ndarray, second: np.ndarray) -> np.ndarray:
-    """
-    Bernstein coefficients of products of polynomials given by theirs.
-
-    ``first`` is ``(..., m + 1, D)`` (D values per coefficient), ``second`` ``(..., n + 1)``;
-    ``B_{i,m} B_{j,n} = C(m, i) C(n, j) / C(m + n, i + j) B_{i+j,m+n}``: exact, and the
-    coefficients stay as well scaled as the factors'.
-    """
-    first, second = np.asarray(first, dtype=float), np.asarray(second, dtype=float)
-    m, n = first.shape[-2] - 1, second.shape[-1] - 1
-    scaled = first * _binomials(m)[:, None]
-    weights = second * _binomials(n)
-    product = np.zeros(np.broadcast_shapes(first.shape[:-2], second.shape[:-1])
-                       + (m + n + 1, first.shape[-1]))
-    for j in range(n + 1):
-        product[..., j:j + m + 1, :] += weights[..., j, None, None] * scaled
-    return product / _binomials(m + n)[:, None]
+@lru_cache(maxsize=None)
+def _bernstein_to_power_matrix(order: int) -> np.ndarray:
+    return np.array([[(-1) ** (j - i) * comb(order, i) * comb(order - i, j - i) if i <= j
+                      else 0.0 for i in range(order + 1)] for j in range(order + 1)])
 
 
 def power_to_bernstein(coefficients: Sequence[float]) -> np.ndarray:
     """Bernstein coefficients of ``sum_j a_j u^j`` (``u^j = sum_{i>=j} C(i,j)/C(m,j) B_{i,m}``)."""
     a = np.asarray(coefficients, dtype=float)
-    m = a.shape[-1] - 1
-    conversion = np.array([[comb(i, j) / comb(m, j) if j <= i else 0.0 for j in range(m + 1)]
-                           for i in range(m + 1)])
-    return a @ conversion.T
+    return a @ _power_to_bernstein_matrix(a.shape[-1] - 1).T
 
 
 def composed_control_points(control_points: np.ndarray, law: np.ndarray) -> np.ndarray:
@@ -84,17 +69,24 @@ def composed_control_points(control_points: np.ndarray, law: np.ndarray) -> np.n
 
     ``law`` holds the Bernstein coefficients of ``lambda(u)`` (order ``m``, ``(..., m + 1)``)
     and ``control_points`` is ``(..., b + 1, D)``; the result, ``(..., b m + 1, D)``, is the
-    BB curve of order ``b m`` in ``u``, exactly (de Casteljau's recursion run on
-    polynomials: ``q_i <- (1 - lambda) q_i + lambda q_{i+1}``, each product exact).
+    BB curve of order ``b m`` in ``u``, exactly: ``r`` and ``lambda`` in powers, ``r``'s
+    Horner scheme run on polynomials in ``u`` (each product exact), and the powers of ``u``
+    back to Bernstein form (conversions made once per order).
     """
-    law = np.asarray(law, dtype=float)[..., None, :]
-    # Both products of a step in one call: (1 - lambda) q_i and lambda q_{i+1}, side by side.
-    sides = np.stack([1.0 - law, law])
-    level = np.asarray(control_points, dtype=float)[..., None, :]
-    while level.shape[-3] > 1:
-        level = bernstein_product(np.stack([level[..., :-1, :, :], level[..., 1:, :, :]]),
-                                  sides).sum(axis=0)
-    return level[..., 0, :, :]
+    law = np.asarray(law, dtype=float)
+    points = np.asarray(control_points, dtype=float)
+    order, law_order = points.shape[-2] - 1, law.shape[-1] - 1
+    steps = law @ _bernstein_to_power_matrix(law_order).T
+    coefficients = np.einsum('ji,...id->...jd', _bernstein_to_power_matrix(order), points)
+    shape = np.broadcast_shapes(steps.shape[:-1], coefficients.shape[:-2])
+    value = np.broadcast_to(coefficients[..., order:, :], shape + (1, points.shape[-1]))
+    for power in range(order - 1, -1, -1):
+        product = np.zeros(shape + (value.shape[-2] + law_order, points.shape[-1]))
+        for j in range(law_order + 1):
+            product[..., j:j + value.shape[-2], :] += steps[..., j, None, None] * value
+        product[..., 0, :] += coefficients[..., power, :]
+        value = product
+    return np.einsum('ij,...jd->...id', _power_to_bernstein_matrix(order * law_order), value)
 
 
 def end_point_derivative(control_points: np.ndarray, derivative: int, at_end: bool) -> np.ndarray:
