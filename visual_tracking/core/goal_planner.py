@@ -570,10 +570,13 @@ class GoalPlanner:
                                                       durations, shapes)
         candidates, legs = durations.shape
         flat_points, flat_durations = points.reshape(candidates * legs, -1), durations.ravel()
-        # Each distinct leg is sampled once, at its unscaled pace: scaling a pace by c
-        # multiplies the rates by c and the accelerations by c^2 at the same points.
-        rows, inverse = _distinct(np.column_stack([
-            flat_points, flat_durations, unscaled.pace.reshape(candidates * legs, -1)]))
+        # From rest each distinct leg is sampled once, at its unscaled pace: scaling a pace
+        # by c multiplies the rates by c and the accelerations by c^2 at the same points. A
+        # moving start's legs are sampled on fixed grids, at less than finding them costs.
+        rows = inverse = np.arange(candidates * legs)
+        if start.at_rest:
+            rows, inverse = _distinct(np.column_stack([
+                flat_points, flat_durations, unscaled.pace.reshape(candidates * legs, -1)]))
         leg_rates, leg_accelerations, visible, ends = (
             value[inverse].reshape((candidates, legs) + value.shape[1:])
             for value in self._leg_demands(start.at_rest, flat_points[rows].reshape(
