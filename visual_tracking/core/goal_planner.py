@@ -60,7 +60,17 @@ do the paces, so a plan stretched in time by ``s`` has its speed and turn rates 
 ``s`` and its accelerations by ``s^2``: one evaluation gives each shape's shortest duration
 in closed form. A moving start's velocity and acceleration are fixed, and the same
 stretch, repeated, converges in a few steps (a search over ``G`` is the fallback). The plan
-chosen is checked again on a grid 16 times as dense and stretched by what that finds.
+chosen is checked again on a grid 16 times as dense and stretched by what that finds (from
+rest exactly, by the same scaling, so it is not sampled again).
+
+**Cost.** None of the following changes a plan. The variants (loops, approaches) are taken
+from the shortest polygon through their points up: no plan beats the straight drive along
+its polygon, so a variant whose bound is no shorter than a checked plan is not searched.
+From rest the shapes change only the first and the last leg, and a leg's pace before its
+scaling depends on that leg and its neighbours alone: each distinct leg is sampled once
+for all the candidates it appears in, and its figures scaled (rates by the pace's scale,
+accelerations by its square). A moving start's pace is 1, so it samples on fixed grids in
+``lambda`` whose derivatives are matrices made once.
 
 **View.** Every sampled point must be inside the image by ``view_margin`` px; a goal or a
 waypoint outside it is refused before any search.
