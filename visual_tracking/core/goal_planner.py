@@ -265,7 +265,7 @@ class GoalPlanner:
 
     def _grid(self, samples: int, steady: bool = False) -> tuple[np.ndarray, list[np.ndarray]]:
         """
-        A grid in each leg's ``lambda`` and ``d^k p / dlambda^k`` there (k < 4).
+        Return a grid in each leg's ``lambda`` and ``d^k p / dlambda^k`` there (k < 4).
 
         The midpoints of ``samples`` intervals per leg, or (``steady``) those of ``samples``
         intervals per piece of the time law at its knots, where a steady pace (``tau = t``)
