@@ -11,6 +11,7 @@ The :class:`Reference` interface of every reference trajectory is here too, with
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from math import comb, factorial
 from typing import Protocol, Sequence
 
@@ -42,6 +43,50 @@ def derivative_control_points(control_points: np.ndarray, derivative: int) -> np
         return np.zeros((1, points.shape[1]))
     differences = np.diff(points, n=derivative, axis=0)
     return factorial(order) / factorial(order - derivative) * differences
+
+
+@lru_cache(maxsize=None)
+def _power_to_bernstein_matrix(order: int) -> np.ndarray:
+    return np.array([[comb(i, j) / comb(order, j) if j <= i else 0.0
+                      for j in range(order + 1)] for i in range(order + 1)])
+
+
+@lru_cache(maxsize=None)
+def _bernstein_to_power_matrix(order: int) -> np.ndarray:
+    return np.array([[(-1) ** (j - i) * comb(order, i) * comb(order - i, j - i) if i <= j
+                      else 0.0 for i in range(order + 1)] for j in range(order + 1)])
+
+
+def power_to_bernstein(coefficients: Sequence[float]) -> np.ndarray:
+    """Bernstein coefficients of ``sum_j a_j u^j`` (``u^j = sum_{i>=j} C(i,j)/C(m,j) B_{i,m}``)."""
+    a = np.asarray(coefficients, dtype=float)
+    return a @ _power_to_bernstein_matrix(a.shape[-1] - 1).T
+
+
+def composed_control_points(control_points: np.ndarray, law: np.ndarray) -> np.ndarray:
+    """
+    Control points of ``r(lambda(u))``: a BB curve of order ``b`` driven by a time law.
+
+    ``law`` holds the Bernstein coefficients of ``lambda(u)`` (order ``m``, ``(..., m + 1)``)
+    and ``control_points`` is ``(..., b + 1, D)``; the result, ``(..., b m + 1, D)``, is the
+    BB curve of order ``b m`` in ``u``, exactly: ``r`` and ``lambda`` in powers, ``r``'s
+    Horner scheme run on polynomials in ``u`` (each product exact), and the powers of ``u``
+    back to Bernstein form (conversions made once per order).
+    """
+    law = np.asarray(law, dtype=float)
+    points = np.asarray(control_points, dtype=float)
+    order, law_order = points.shape[-2] - 1, law.shape[-1] - 1
+    steps = law @ _bernstein_to_power_matrix(law_order).T
+    coefficients = np.einsum('ji,...id->...jd', _bernstein_to_power_matrix(order), points)
+    shape = np.broadcast_shapes(steps.shape[:-1], coefficients.shape[:-2])
+    value = np.broadcast_to(coefficients[..., order:, :], shape + (1, points.shape[-1]))
+    for power in range(order - 1, -1, -1):
+        product = np.zeros(shape + (value.shape[-2] + law_order, points.shape[-1]))
+        for j in range(law_order + 1):
+            product[..., j:j + value.shape[-2], :] += steps[..., j, None, None] * value
+        product[..., 0, :] += coefficients[..., power, :]
+        value = product
+    return np.einsum('ij,...jd->...id', _power_to_bernstein_matrix(order * law_order), value)
 
 
 def end_point_derivative(control_points: np.ndarray, derivative: int, at_end: bool) -> np.ndarray:

@@ -1,5 +1,5 @@
 """
-Planning a drive to a goal at runtime: a time-scaled C2 Bernstein-Bezier spline on the floor.
+Planning a drive to a goal at runtime: a C2 Bernstein-Bezier spline on the floor, and its pace.
 
 A goal (and the waypoints before it) arrives while the robot is at rest or already following
 a reference. The plan starts from the state at the switch time ``t_s``: the running
@@ -26,22 +26,51 @@ starts in) is reached by a forward loop: one extra waypoint ahead and to one sid
 whose heading points back against the way it is approached gets an approach waypoint behind
 it. Both sides, and no extra waypoint at all, are tried; the fastest feasible wins.
 
-**Timing.** The legs last in proportion to their chords, ``Lambda_j = T d_j / sum d``. The
-total ``T`` is the shortest for which every point keeps within ``limit_fraction`` of the
-command limits (0.5 by default: on a camera 0.2 s late the feedback needs the rest): speed
-``|r'|``, turn rate ``omega = r' x r'' / |r'|^2`` (eq 47), tangential acceleration
+**Timing: the geometry and its time law.** The spline above, ``p(tau)``, is the geometry:
+its legs last ``Lambda_j = G d_j / sum d`` of geometric time ``tau``. A time law ``tau(t)``
+drives along it: ``r(t) = p(tau(t))``, so ``r' = p' tau'`` and
+``r'' = p'' tau'^2 + p' tau''``. Driven at a uniform pace (``tau = t``) a leg's speed is
+bell-shaped, and its fastest point decides the whole duration. Instead each leg is cut at
+knots (close together at the ends, :data:`_KNOTS`), and from rest the pace ``tau'`` at a
+knot is the least that the points around it allow alone (speed ``|p'| tau'``, turn rate
+``|p' x p''| / |p'|^2 tau'`` and, roughly, acceleration ``|p''| tau'^2`` within the
+limits), scaled so the fastest knot has pace 1: the plan cruises at the speed limit and
+slows only through its bends. Between two knots the pace blends along ``3 u^2 - 2 u^3``
+with ``tau'' = 0`` at both, so ``tau`` is C2 and quartic in ``t`` on each piece; next to a
+rest end the pace is steady (the geometry itself starts and ends at rest, ``p' = 0``, and
+speeds up there at ``|p''| tau'^2``). A BB curve of order ``b`` composed with a polynomial
+of order 4 is exactly a BB curve of order ``4 b``
+(:func:`~visual_tracking.core.bezier.composed_control_points`): the plan is a C2 BB spline
+of such pieces (eqs 55-60: C2 where the geometry and the law both are), mapped by eq 61 as
+before. A moving start keeps the pace 1 (its velocity and acceleration are the geometry's
+at ``t_s``, so the hand-over stays C2) and is driven as designed.
+
+The total ``G`` is the shortest for which every point keeps within ``limit_fraction`` of
+the command limits (0.5 by default: on a camera 0.2 s late the feedback needs the rest):
+speed ``|r'|``, turn rate ``omega = r' x r'' / |r'|^2`` (eq 47), tangential acceleration
 ``r' . r'' / |r'|`` and angular acceleration ``domega/dt``, evaluated analytically on the
 floor at ``check_samples`` instants per leg, and the turn between neighbouring instants
 (a cusp, where the curve stops and reverses, hides between samples from omega itself),
-and at a rest end, where ``r' = 0``, the acceleration ``|r''|`` and the limit of the turn
-rate, ``r'' x r''' / (2 |r''|^2)``. :mod:`visual_tracking.core.rejoin` checks its
-transitions on the floor the same way, by differences. From rest the control points do not
-depend on ``T`` (every end velocity is a multiple of ``1 / T``, every end acceleration of
-``1 / T^2``), so a plan stretched in time by ``s`` has its speed and turn rates divided by
-``s`` and its accelerations by ``s^2``: one evaluation gives each shape's shortest ``T`` in
-closed form. A moving start's velocity and acceleration are fixed, and the same stretch,
-repeated, converges in a few steps (a search over ``T`` is the fallback). The plan chosen is
-checked again on a grid 16 times as dense and stretched by what that finds.
+and at a rest end, where ``r' = 0``, the acceleration ``|p''| tau'^2`` and the limit of the
+turn rate, ``tau'`` times ``p'' x p_3 / (2 |p''|^2)`` (``p_3`` the third derivative).
+:mod:`visual_tracking.core.rejoin` checks its transitions on the floor the same way, by
+differences. From rest the control points of the geometry do not depend on ``G`` (every
+end velocity is a multiple of ``1 / G``, every end acceleration of ``1 / G^2``) and neither
+do the paces, so a plan stretched in time by ``s`` has its speed and turn rates divided by
+``s`` and its accelerations by ``s^2``: one evaluation gives each shape's shortest duration
+in closed form. A moving start's velocity and acceleration are fixed, and the same
+stretch, repeated, converges in a few steps (a search over ``G`` is the fallback). The plan
+chosen is checked again on a grid 16 times as dense and stretched by what that finds (from
+rest exactly, by the same scaling, so it is not sampled again).
+
+**Cost.** None of the following changes a plan. The variants (loops, approaches) are taken
+from the shortest polygon through their points up: no plan beats the straight drive along
+its polygon, so a variant whose bound is no shorter than a checked plan is not searched.
+From rest the shapes change only the first and the last leg, and a leg's pace before its
+scaling depends on that leg and its neighbours alone: each distinct leg is sampled once
+for all the candidates it appears in, and its figures scaled (rates by the pace's scale,
+accelerations by its square). A moving start's pace is 1, so it samples on fixed grids in
+``lambda`` whose derivatives are matrices made once.
 
 **View.** Every sampled point must be inside the image by ``view_margin`` px; a goal or a
 waypoint outside it is refused before any search.
@@ -50,14 +79,16 @@ waypoint outside it is refused before any search.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 import math
 from typing import Optional, Sequence
 
 import numpy as np
 
 from visual_tracking.core.bezier import (bernstein_basis, BezierCurve, BezierSpline,
+                                         composed_control_points,
                                          derivative_control_points, map_derivatives,
-                                         ProjectedReference, Reference)
+                                         power_to_bernstein, ProjectedReference, Reference)
 from visual_tracking.core.camera import GroundPlaneCamera
 from visual_tracking.core.limits import CommandLimits
 from visual_tracking.core.rejoin import curve_points
@@ -73,6 +104,9 @@ _COARSE_CHUNK = 4
 _BISECTIONS = 5
 #: The chosen plan is checked on a grid this many times denser than the search's.
 _VERIFY = 16
+#: The pace a geometry allows is found on a grid this many times denser than the check's
+#: (the end knots are 0.03 apart).
+_PACE_GRID = 2
 #: Stretches in time tried at most per plan from a moving start (from rest one is exact).
 _STRETCHES = 6
 #: Waypoints closer than this (m) to the point before them are dropped (a leg needs length).
@@ -140,6 +174,8 @@ class GoalPlan:
     """The poses passed, with any loop or approach waypoint the planner added."""
     limit_usage: float
     """Largest fraction of any command limit the plan needs (at most ``limit_fraction``)."""
+    leg_times: tuple[float, ...]
+    """Times (s) at which the plan leaves the start and each target: one leg between two."""
 
     @property
     def duration(self) -> float:
@@ -215,26 +251,36 @@ class GoalPlanner:
         self.image_size = (int(image_size[0]), int(image_size[1]))
         self.limits = limits
         self.config = config
-        self._grids: dict[int, tuple[np.ndarray, list[np.ndarray]]] = {}
-        # d^2 r / dlambda^2 and d^3 r / dlambda^3 at lambda = 0 and 1: at a rest end.
+        self._grids: dict[tuple[int, bool], tuple[np.ndarray, list[np.ndarray]]] = {}
         order = config.leg_order
+        # Bernstein to power coefficients, and j! / (j - k)! of d^k/dlambda^k of lambda^j.
+        self._to_power = np.array([[(-1) ** (j - i) * math.comb(order, i)
+                                    * math.comb(order - i, j - i) if i <= j else 0.0
+                                    for i in range(order + 1)] for j in range(order + 1)])
+        self._falling = [np.array([math.perm(j, k) for j in range(k, order + 1)], dtype=float)
+                         for k in range(4)]
+        # d^2 p / dlambda^2 and d^3 p / dlambda^3 at lambda = 0 and 1: at a rest end.
         self._end_operators = [derivative_control_points(np.eye(order + 1), k)[[0, -1]]
                                for k in (2, 3)]
 
-    def _grid(self, samples: int) -> tuple[np.ndarray, list[np.ndarray]]:
+    def _grid(self, samples: int, steady: bool = False) -> tuple[np.ndarray, list[np.ndarray]]:
         """
-        Midpoints of ``samples`` intervals per leg and ``d^k r / dlambda^k`` there (k < 4).
+        Return a grid in each leg's ``lambda`` and ``d^k p / dlambda^k`` there (k < 4).
 
-        Each derivative is one matrix acting on the control points, made once per density:
-        never exactly at a rest end, where ``r' = 0``.
+        The midpoints of ``samples`` intervals per leg, or (``steady``) those of ``samples``
+        intervals per piece of the time law at its knots, where a steady pace (``tau = t``)
+        samples. Each derivative is one matrix acting on the control points, made once per
+        grid.
         """
-        if samples not in self._grids:
+        if (samples, steady) not in self._grids:
             order = self.config.leg_order
-            lam = (np.arange(samples) + 0.5) / samples
-            self._grids[samples] = (lam, [bernstein_basis(order - k, lam)
-                                          @ derivative_control_points(np.eye(order + 1), k)
-                                          for k in range(4)])
-        return self._grids[samples]
+            midpoints = (np.arange(samples) + 0.5) / samples
+            lam = (_KNOTS[:-1, None] + np.diff(_KNOTS)[:, None] * midpoints).ravel() if steady \
+                else midpoints
+            self._grids[samples, steady] = (
+                lam, [bernstein_basis(order - k, lam) @ derivative_control_points(
+                    np.eye(order + 1), k) for k in range(4)])
+        return self._grids[samples, steady]
 
     def in_view(self, floor_points: np.ndarray) -> np.ndarray:
         """Whether floor points (m, ``(..., 2)``) are seen ``view_margin`` px inside the image."""
@@ -256,20 +302,44 @@ class GoalPlanner:
         target out of view, a goal where the robot already is, or no feasible plan.
         """
         targets = self._checked(start, targets)
+        fraction = self.config.limit_fraction
+        variants = [(variant, *self._chords(start, variant))
+                    for variant in self._variants(start, targets)]
+        # No plan through a variant's points beats the straight drive along its polygon:
+        # taken from the shortest polygon up, a variant whose bound is no shorter than a
+        # checked plan cannot win, and is not searched. The dense check only lengthens a
+        # plan, so neither can a variant whose estimate is no shorter.
+        limits = self.limits
+        bounds = [straight_line_time(float(chords.sum()), fraction * limits.max_linear_velocity,
+                                     fraction * limits.max_linear_acceleration)
+                  for _, _, chords in variants]
         best = None
-        for variant in self._variants(start, targets):
-            found = self._fastest(start, variant, math.inf if best is None else best[0])
-            if found is not None and (best is None or found[0] < best[0]):
-                best = (*found, variant)
+        for bound, variant in sorted(zip(bounds, variants), key=lambda item: item[0]):
+            if best is not None and bound >= best[0]:
+                break
+            found = self._stretched(start, *variant)
+            if found is None or (best is not None and found[0] >= best[0]):
+                continue
+            checked = self._verified(start, *variant, *found[1:],
+                                     math.inf if best is None else best[0])
+            if checked is not None and (best is None or checked[0] < best[0]):
+                best = (*checked, variant[0])
+        if best is None and not start.at_rest:
+            # A moving start's stretches may not settle: the search over the duration, up
+            # to the first variant it times (searching the others costs more).
+            for variant in variants:
+                found = self._searched(start, *variant, self._shapes(start), math.inf)
+                if found is not None:
+                    best = (*found, variant[0])
+                    break
         if best is None:
             raise GoalRefused('no plan keeps within the limits and the camera view '
                               f'(limit_fraction {self.config.limit_fraction}, view_margin '
                               f'{self.config.view_margin} px, up to {self.config.longest_plan} s)')
-        _, usage, points, durations, variant = best
-        spline = BezierSpline([BezierCurve(leg, float(span))
-                               for leg, span in zip(points, durations)])
+        _, usage, points, durations, law, variant = best
+        spline = law.spline(points, durations)
         return GoalPlan(spline, ProjectedReference(spline, self.camera.homography), variant,
-                        float(usage))
+                        float(usage), tuple(float(t) for t in law.leg_times()))
 
     # Checks and extra waypoints ---------------------------------------------------------
 
@@ -339,46 +409,44 @@ class GoalPlanner:
 
     # The search -------------------------------------------------------------------------
 
-    def _fastest(self, start: FloorState, targets: tuple[PoseTarget, ...], within: float):
-        """
-        (T, usage, points, durations) of the fastest feasible plan for ``targets``, or None.
-
-        None too if none is faster than ``within`` s (another variant's plan). Stretching
-        (:meth:`_stretched`) finds it; the slower search over ``T`` is left for a moving
-        start whose stretches do not settle on a plan while no other variant has one.
-        """
+    @staticmethod
+    def _chords(start: FloorState,
+                targets: tuple[PoseTarget, ...]) -> tuple[np.ndarray, np.ndarray]:
+        """Return the start and target positions ``(legs + 1, 2)`` and the legs' chords."""
         positions = np.vstack([start.position] + [t.position for t in targets])
-        chords = np.linalg.norm(np.diff(positions, axis=0), axis=1)
-        found = self._stretched(start, targets, positions, chords, within)
-        # From rest the stretch is exact: a plan it cannot time, no duration makes feasible.
-        if found is not None or start.at_rest or math.isfinite(within):
-            return found
-        return self._searched(start, targets, positions, chords, np.asarray(_REST_FRACTIONS),
-                              within)
+        return positions, np.linalg.norm(np.diff(positions, axis=0), axis=1)
+
+    @staticmethod
+    def _shapes(start: FloorState) -> np.ndarray:
+        """Candidate rest-end shapes: both ends from rest, the goal's only when moving."""
+        return np.asarray(_REST_SHAPES if start.at_rest else _REST_FRACTIONS)
 
     def _stretched(self, start: FloorState, targets: tuple[PoseTarget, ...],
-                   positions: np.ndarray, chords: np.ndarray, within: float):
+                   positions: np.ndarray, chords: np.ndarray):
         """
-        :meth:`_fastest` by stretching each shape's plan until it just keeps the limits.
+        Return ``(time to drive, G, shape)`` of the fastest shape by stretching, or None.
 
-        From rest every end velocity scales as ``1 / T`` and every end acceleration as
-        ``1 / T^2``, so the control points do not depend on ``T``: stretching the plan by
-        ``s`` divides speed and turn rates by ``s`` and accelerations by ``s^2``. One
-        evaluation (at any ``T``) gives the shortest feasible ``T`` in closed form. A moving
-        start's fixed velocity and acceleration do not scale: the same stretch, repeated,
-        converges to the shortest ``T`` in a few steps. The plan chosen is checked again on
-        a grid :data:`_VERIFY` times as dense, and stretched by what that finds.
+        Each shape's plan is stretched until it just keeps the limits.
+
+        From rest every end velocity of the geometry scales as ``1 / T`` and its time law's
+        pieces as ``T``, so the plan in ``t / T`` does not depend on ``T``: stretching it by ``s``
+        divides speed and turn rates by ``s`` and accelerations by ``s^2``. One evaluation
+        (at any ``T``) gives the shortest feasible ``T`` in closed form. A moving start's
+        fixed velocity and acceleration do not scale: the same stretch, repeated, converges
+        to the shortest ``T`` in a few steps.
         """
-        fraction, longest = self.config.limit_fraction, min(within, self.config.longest_plan)
-        shapes = np.asarray(_REST_SHAPES if start.at_rest else _REST_FRACTIONS)
+        fraction = self.config.limit_fraction
+        shapes = self._shapes(start)
         shares = chords / chords.sum()
         totals = np.full(len(shapes), straight_line_time(
             float(chords.sum()), fraction * self.limits.max_linear_velocity,
             fraction * self.limits.max_linear_acceleration))
         feasible = np.full(len(shapes), np.inf)
         for _ in range(_STRETCHES):
-            stretch = self._stretch(start, targets, positions, chords,
-                                    totals[:, None] * shares, shapes)
+            stretch, law = self._stretch(start, targets, positions, chords,
+                                         totals[:, None] * shares, shapes)
+            # Time driven per second of geometry, fixed per shape from rest.
+            pace = law.driven() / totals
             feasible = np.where(stretch <= 1.0, np.minimum(feasible, totals), feasible)
             finite = np.isfinite(stretch)
             if np.all(~finite | ((stretch <= 1.0) & (stretch > 1.0 - 1e-6))):
@@ -388,34 +456,59 @@ class GoalPlanner:
             if start.at_rest:  # exact: the check on the dense grid below confirms it
                 feasible = np.where(finite, totals, np.inf)
                 break
-        best = int(np.argmin(feasible))
-        total, shape = float(feasible[best]), shapes[best:best + 1]
+        best = int(np.argmin(feasible * pace))
+        if not feasible[best] * pace[best] <= self.config.longest_plan:
+            return None
+        return float(feasible[best] * pace[best]), float(feasible[best]), shapes[best:best + 1]
+
+    def _verified(self, start: FloorState, targets: tuple[PoseTarget, ...],
+                  positions: np.ndarray, chords: np.ndarray, total: float, shape: np.ndarray,
+                  within: float):
+        """
+        Return (T, usage, points, durations, law) of a plan checked on a dense grid, or None.
+
+        The grid is :data:`_VERIFY` times as dense as the search's; a plan it finds over
+        the limits is stretched by what it finds. None if longer than ``within`` s (another
+        variant's plan) or ``longest_plan``.
+        """
+        fraction, longest = self.config.limit_fraction, min(within, self.config.longest_plan)
+        shares = chords / chords.sum()
         samples = _VERIFY * self.config.check_samples
         for _ in range(2):
-            if not total <= longest:
-                return None
-            rates, accelerations, points, durations = self._demands(
+            rates, accelerations, points, durations, law = self._demands(
                 start, targets, positions, chords, total * shares[None, :], shape, samples)
+            if not law.driven()[0] <= longest:
+                return None
             used = float(max(rates[0], accelerations[0]))
             if used <= fraction:
-                return total, used, points[0], durations[0]
-            total *= max(rates[0] / fraction, math.sqrt(accelerations[0] / fraction)) * (
+                return float(law.driven()[0]), used, points[0], durations[0], law
+            stretch = max(rates[0] / fraction, math.sqrt(accelerations[0] / fraction)) * (
                 1.0 + 1e-9)
+            total *= stretch
+            if start.at_rest:
+                # From rest the plan stretched is the same in t / T (see _stretched): its
+                # rates divided by the stretch, its accelerations by its square, exactly.
+                points, _, _, law = self._designed(start, targets, positions, chords,
+                                                   total * shares[None, :], shape)
+                if not law.driven()[0] <= longest:
+                    return None
+                used = float(max(rates[0] / stretch, accelerations[0] / stretch ** 2))
+                return float(law.driven()[0]), used, points[0], total * shares, law
         return None
 
     def _stretch(self, start: FloorState, targets: tuple[PoseTarget, ...],
                  positions: np.ndarray, chords: np.ndarray, durations: np.ndarray,
-                 shapes: np.ndarray, samples: Optional[int] = None) -> np.ndarray:
-        """By how much each candidate must be stretched in time to keep within the limits."""
+                 shapes: np.ndarray, samples: Optional[int] = None):
+        """By how much each candidate must be stretched to keep the limits, and its time law."""
         fraction = self.config.limit_fraction
-        rates, accelerations = self._demands(start, targets, positions, chords, durations,
-                                             shapes, samples)[:2]
+        rates, accelerations, _, _, law = self._demands(start, targets, positions, chords,
+                                                        durations, shapes, samples)
         with np.errstate(invalid='ignore'):
-            return np.maximum(rates / fraction, np.sqrt(accelerations / fraction))
+            return np.maximum(rates / fraction, np.sqrt(accelerations / fraction)), law
 
     def _searched(self, start: FloorState, targets: tuple[PoseTarget, ...],
                   positions: np.ndarray, chords: np.ndarray, shapes: np.ndarray, within: float):
-        """:meth:`_fastest` by a search over ``T``, for a plan stretching does not settle."""
+        """Return what :meth:`_verified` does, by a search over ``G`` (stretches unsettled)."""
         limits, fraction = self.limits, self.config.limit_fraction
         shortest = 0.5 * straight_line_time(float(np.linalg.norm(positions[-1] - positions[0])),
                                             fraction * limits.max_linear_velocity,
@@ -447,24 +540,24 @@ class GoalPlanner:
             ok = self._usage(start, targets, positions, chords, middle,
                              shapes[shape_index])[0] <= fraction
             high, low = np.where(ok, middle, high), np.where(ok, low, middle)
-        best = int(np.argmin(high))
-        used, points, durations = self._usage(start, targets, positions, chords,
-                                              high[best:best + 1],
-                                              shapes[shape_index[best]:shape_index[best] + 1])
-        return float(high[best]), float(used[0]), points[0], durations[0]
+        used, points, durations, law = self._usage(start, targets, positions, chords, high,
+                                                   shapes[shape_index])
+        best = int(np.argmin(law.driven()))
+        law = law.take(best)
+        return float(law.driven()[0]), float(used[best]), points[best], durations[best], law
 
     def _usage(self, start: FloorState, targets: tuple[PoseTarget, ...], positions: np.ndarray,
                chords: np.ndarray, totals: np.ndarray, shapes: np.ndarray):
         """
         Fraction of the limits needed by each candidate ``(total, shape)`` (inf: not in view).
 
-        Returns it with the candidates' control points ``(n, legs, b + 1, 2)`` and leg
-        durations ``(n, legs)``.
+        Returns it with the candidates' control points ``(n, legs, b + 1, 2)``, leg
+        durations ``(n, legs)`` and time laws.
         """
         durations = np.asarray(totals, dtype=float)[:, None] * (chords / chords.sum())[None, :]
-        rates, accelerations, points, durations = self._demands(start, targets, positions,
-                                                                chords, durations, shapes)
-        return np.maximum(rates, accelerations), points, durations
+        rates, accelerations, points, durations, law = self._demands(
+            start, targets, positions, chords, durations, shapes)
+        return np.maximum(rates, accelerations), points, durations, law
 
     def _demands(self, start: FloorState, targets: tuple[PoseTarget, ...],
                  positions: np.ndarray, chords: np.ndarray, durations: np.ndarray,
@@ -472,33 +565,135 @@ class GoalPlanner:
         """
         Largest fractions of the rate limits and of the acceleration limits per candidate.
 
+        The geometry ``p`` (legs of ``durations``, s of geometric time ``tau``) is driven by
+        its :class:`_TimeLaw` ``tau(t)``; the chain rule gives ``r' = p' tau'``,
+        ``r'' = p'' tau'^2 + p' tau''``, ``r''' = p''' tau'^3 + 3 p'' tau' tau'' + p' tau'''``
+        at ``samples`` instants per leg (midpoints in ``t``, never exactly at a rest end).
         The rates (speed, turn rate, turn between samples) scale as ``1 / T`` under a time
-        scaling of a fixed geometry, the accelerations (tangential, angular) as ``1 / T^2``.
-        Both are inf for a candidate out of view or with a non-finite figure. Returns them
-        with the control points ``(n, legs, b + 1, 2)`` and leg durations ``(n, legs)``.
+        scaling, the accelerations (tangential, angular) as ``1 / T^2``. Both are inf for a
+        candidate out of view or with a non-finite figure. Returns them with the control
+        points ``(n, legs, b + 1, 2)``, leg durations ``(n, legs)`` and the time laws.
+        """
+        limits = self.limits
+        durations = np.asarray(durations, dtype=float)
+        points, unscaled, scale, law = self._designed(start, targets, positions, chords,
+                                                      durations, shapes)
+        candidates, legs = durations.shape
+        flat_points, flat_durations = points.reshape(candidates * legs, -1), durations.ravel()
+        # From rest each distinct leg is sampled once, at its unscaled pace: scaling a pace
+        # by c multiplies the rates by c and the accelerations by c^2 at the same points. A
+        # moving start's legs are sampled on fixed grids, at less than finding them costs.
+        rows = inverse = np.arange(candidates * legs)
+        if start.at_rest:
+            rows, inverse = _distinct(np.column_stack([
+                flat_points, flat_durations, unscaled.pace.reshape(candidates * legs, -1)]))
+        leg_rates, leg_accelerations, visible, ends = (
+            value[inverse].reshape((candidates, legs) + value.shape[1:])
+            for value in self._leg_demands(start.at_rest, flat_points[rows].reshape(
+                (len(rows), 1) + points.shape[2:]), flat_durations[rows][:, None],
+                unscaled.rows(rows), samples))
+        # Across a waypoint, the turn between the last instant of one leg and the first of
+        # the next, as within a leg.
+        (first_direction, first_time), (last_direction, last_time) = (
+            (ends[..., side, :2], ends[..., side, 2]) for side in (0, 1))
+        earlier, later = last_direction[:, :-1], first_direction[:, 1:]
+        junction_turn = np.abs(np.arctan2(
+            earlier[..., 0] * later[..., 1] - earlier[..., 1] * later[..., 0],
+            np.sum(earlier * later, axis=-1))) / (
+            unscaled.spans.sum(axis=-1)[:, :-1] - last_time[:, :-1] + first_time[:, 1:])
+        with np.errstate(all='ignore'):
+            # At a rest end (p' = 0, no sample there; tau'' = 0 at a knot) r'' = p'' tau'^2
+            # is all tangential; the turn rate tends to tau' (p'' x p3) / (2 |p''|^2), p3 the
+            # third derivative.
+            rest_ends = [(0, 0), (-1, 1)] if start.at_rest else [(-1, 1)]
+            end_legs, sides = (list(index) for index in zip(*rest_ends))
+            end_pace = law.pace[:, end_legs, [-side for side in sides]]
+            end_acceleration, end_jerk = (
+                (self._end_operators[index] @ points
+                 / durations[..., None, None] ** k)[:, end_legs, sides]
+                for index, k in ((0, 2), (1, 3)))
+            rest_turn_rate = end_pace * np.abs(
+                end_acceleration[..., 0] * end_jerk[..., 1]
+                - end_acceleration[..., 1] * end_jerk[..., 0]) / (
+                2.0 * np.sum(end_acceleration ** 2, axis=-1))
+            rest_acceleration = np.linalg.norm(end_acceleration, axis=-1) * end_pace ** 2
+        rates = np.maximum(
+            scale * np.maximum(leg_rates.max(axis=1), junction_turn.max(axis=1, initial=0.0)
+                               / limits.max_angular_velocity),
+            rest_turn_rate.max(axis=1) / limits.max_angular_velocity)
+        accelerations = np.maximum(scale ** 2 * leg_accelerations.max(axis=1),
+                                   rest_acceleration.max(axis=1)
+                                   / limits.max_linear_acceleration)
+        valid = visible.all(axis=1) & np.isfinite(rates) & np.isfinite(accelerations)
+        return (np.where(valid, rates, np.inf), np.where(valid, accelerations, np.inf),
+                points, durations, law)
+
+    def _designed(self, start: FloorState, targets: tuple[PoseTarget, ...],
+                  positions: np.ndarray, chords: np.ndarray, durations: np.ndarray,
+                  shapes: np.ndarray):
+        """
+        Return the candidates' control points ``(n, legs, b + 1, 2)`` and time laws.
+
+        The laws unscaled, their scales (:meth:`_TimeLaw.design`) and scaled.
         """
         order = self.config.leg_order
-        durations = np.asarray(durations, dtype=float)
         velocities, accelerations = self._motion_at_points(start, targets, positions, chords,
                                                            durations, shapes)
         points = curve_points(
             (positions[:-1], velocities[:, :-1], accelerations[:, :-1]),
             (positions[1:], velocities[:, 1:], accelerations[:, 1:]), durations, order)
-        span = durations[..., None, None]
-        # At a rest end (r' = 0, no sample there) the acceleration is all tangential and the
-        # turn rate tends to (r'' x r''') / (2 |r''|^2): both can peak there.
-        ends = [(0, 0), (-1, 1)] if start.at_rest else [(-1, 1)]
-        legs, sides = (list(index) for index in zip(*ends))
-        end_acceleration, end_jerk = (
-            (self._end_operators[index] @ points / span ** k)[:, legs, sides]
-            for index, k in ((0, 2), (1, 3)))
-        with np.errstate(all='ignore'):
-            rest_turn_rate = np.abs(end_acceleration[..., 0] * end_jerk[..., 1]
-                                    - end_acceleration[..., 1] * end_jerk[..., 0]) / (
-                2.0 * np.sum(end_acceleration ** 2, axis=-1))
-        rest_acceleration = np.linalg.norm(end_acceleration, axis=-1)
-        lam, operators = self._grid(samples or self.config.check_samples)
-        first, second, third = (operators[k] @ points / span ** k for k in (1, 2, 3))
+        candidates, legs = durations.shape
+        # Legs designed alike in several candidates (from rest, every leg but the first and
+        # the last, whatever the end shapes) are worked on once: each distinct leg is a row.
+        flat_points, flat_durations = points.reshape(candidates * legs, -1), durations.ravel()
+        if start.at_rest:
+            rows, inverse = _distinct(np.column_stack([flat_points, flat_durations]))
+            lam, allowed = self._allowed_pace(flat_points[rows].reshape(
+                (len(rows), 1) + points.shape[2:]), flat_durations[rows][:, None])
+            unscaled, scale = _TimeLaw.design(True, durations, lam,
+                                              allowed[inverse].reshape(candidates, legs, -1))
+        else:
+            unscaled, scale = _TimeLaw.design(False, durations, None, None)
+        return points, unscaled, scale, unscaled.scaled(scale)
+
+    def _leg_demands(self, at_rest: bool, points: np.ndarray, durations: np.ndarray,
+                     law: '_TimeLaw', samples: Optional[int]):
+        """
+        Return what :meth:`_demands` finds along each of ``n`` legs alone.
+
+        ``points`` is ``(n, 1, b + 1, 2)``, ``durations`` ``(n, 1)``: the largest fraction of
+        the rate limits and of the acceleration limits, whether the leg is in view, and its
+        direction and time at its first and last instant, ``(n, 2, 3)``.
+        """
+        order = self.config.leg_order
+        limits = self.limits
+        per_piece = max((samples or self.config.check_samples) // _PACE_PIECES, 2)
+        if at_rest:
+            times, tau_rates, leg = law.samples(per_piece)
+            lam = np.clip(leg, 0.0, 1.0)
+            # At instants the law sets, not on a fixed grid: the power basis (products, as a
+            # float power costs several times more).
+            powers = np.cumprod(np.concatenate([np.ones(lam.shape + (1,)), np.broadcast_to(
+                lam[..., None], lam.shape + (order,))], axis=-1), axis=-1)
+            coefficients = self._to_power @ points
+            geometric = []
+            for k in range(4):
+                derivative = coefficients[..., k:, :] * self._falling[k][:, None]
+                geometric.append(powers[..., :order + 1 - k] @ derivative
+                                 / durations[..., None, None] ** k)
+            rate, change, jerk = (value[..., None] for value in tau_rates)
+            position, first = geometric[0], geometric[1] * rate
+            second = geometric[2] * rate ** 2 + geometric[1] * change
+            third = (geometric[3] * rate ** 3 + 3.0 * geometric[2] * rate * change
+                     + geometric[1] * jerk)
+        else:
+            # A moving start keeps the pace 1 (tau = t): its instants are fixed in each
+            # leg's lambda, where the derivatives are matrices made once.
+            lam, operators = self._grid(per_piece, steady=True)
+            position, first, second, third = (operators[k] @ points
+                                              / durations[..., None, None] ** k
+                                              for k in range(4))
+            times = durations[..., None] * lam
         speed_squared = np.sum(first ** 2, axis=-1)
         speed = np.sqrt(speed_squared)
         cross = first[..., 0] * second[..., 1] - first[..., 1] * second[..., 0]
@@ -510,28 +705,42 @@ class GoalPlanner:
             tangential = dot / speed
         # Between two samples the heading turns by at most what the turn rate allows: a cusp
         # (the curve stopping and reversing) passes between samples unseen by omega itself.
-        direction = first.reshape(len(durations), -1, 2)
+        direction, times = first[:, 0], times[:, 0]
         later, earlier = direction[:, 1:], direction[:, :-1]
         turn = np.abs(np.arctan2(earlier[..., 0] * later[..., 1] - earlier[..., 1] * later[..., 0],
                                  np.sum(earlier * later, axis=-1)))
-        times = (durations[..., None] * lam[None, None, :]
-                 + np.cumsum(durations, axis=1)[..., None] - durations[..., None])
-        turned = turn / np.diff(times.reshape(len(durations), -1), axis=1)
-        limits = self.limits
+        turned = turn / np.diff(times, axis=1)
         rates = np.maximum(np.maximum(
             speed / limits.max_linear_velocity,
             np.abs(turn_rate) / limits.max_angular_velocity).max(axis=(1, 2)),
-            np.maximum(turned.max(axis=1), rest_turn_rate.max(axis=1))
-            / limits.max_angular_velocity)
-        accelerations = np.maximum(np.maximum(
+            turned.max(axis=1) / limits.max_angular_velocity)
+        accelerations = np.maximum(
             np.abs(tangential) / limits.max_linear_acceleration,
-            np.abs(turn_acceleration) / limits.max_angular_acceleration).max(axis=(1, 2)),
-            rest_acceleration.max(axis=1) / limits.max_linear_acceleration)
-        floor = operators[0] @ points
-        visible = self.in_view(floor).all(axis=(1, 2))
-        valid = visible & np.isfinite(rates) & np.isfinite(accelerations)
-        return (np.where(valid, rates, np.inf), np.where(valid, accelerations, np.inf),
-                points, durations)
+            np.abs(turn_acceleration) / limits.max_angular_acceleration).max(axis=(1, 2))
+        ends = np.concatenate([direction[:, [0, -1]], times[:, [0, -1], None]], axis=-1)
+        return rates, accelerations, self.in_view(position).all(axis=(1, 2)), ends
+
+    def _allowed_pace(self, points: np.ndarray,
+                      durations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """
+        Return the grid, and the pace ``tau'`` each point allows alone, ``(n, legs, grid)``.
+
+        Its speed and turn rate, and (roughly, the pace's own change left out) its
+        acceleration bound it, in geometric time.
+        """
+        limits = self.limits
+        lam, operators = self._grid(_PACE_GRID * self.config.check_samples)
+        # One product for all candidates and legs: (grid, b + 1) @ (b + 1, n legs 2).
+        flat = np.moveaxis(points, -2, 0).reshape(points.shape[-2], -1)
+        first, second = (np.moveaxis((operators[k] @ flat).reshape(
+            (len(lam),) + points.shape[:-2] + (2,)), 0, -2) / durations[..., None, None] ** k
+            for k in (1, 2))
+        with np.errstate(all='ignore'):
+            return lam, 1.0 / np.maximum(np.maximum(
+                np.linalg.norm(first, axis=-1) / limits.max_linear_velocity,
+                np.abs(first[..., 0] * second[..., 1] - first[..., 1] * second[..., 0])
+                / np.sum(first ** 2, axis=-1) / limits.max_angular_velocity),
+                np.sqrt(np.linalg.norm(second, axis=-1) / limits.max_linear_acceleration))
 
     def _motion_at_points(self, start: FloorState, targets: tuple[PoseTarget, ...],
                           positions: np.ndarray, chords: np.ndarray, durations: np.ndarray,
@@ -557,27 +766,179 @@ class GoalPlanner:
             accelerations[:, 0] = (start_gain * chords[0] / durations[:, 0] ** 2)[:, None] * ahead
         else:
             accelerations[:, 0] = start.acceleration
-        for index in range(1, count - 1):
-            target = targets[index - 1]
-            if target.heading is not None:
-                direction = np.array([math.cos(target.heading), math.sin(target.heading)])
-            else:
-                direction = _unit(_unit(positions[index + 1] - positions[index])
-                                  + _unit(positions[index] - positions[index - 1]))
-            velocities[:, index] = mean_speed[:, None] * direction
+        # Each waypoint's direction: its heading, else the bisector across it.
+        bisectors = _unit(_unit(positions[2:] - positions[1:-1])
+                          + _unit(positions[1:-1] - positions[:-2]))
+        directions = np.array([bisector if target.heading is None else
+                               (math.cos(target.heading), math.sin(target.heading))
+                               for target, bisector in zip(targets[:-1], bisectors)])
+        velocities[:, 1:-1] = mean_speed[:, None, None] * directions.reshape(-1, 2)
         goal = targets[-1]
         arrival = (np.array([math.cos(goal.heading), math.sin(goal.heading)])
                    if goal.heading is not None else _unit(positions[-1] - positions[-2]))
         accelerations[:, -1] = -(end_gain * chords[-1] / durations[:, -1] ** 2)[:, None] * arrival
-        for index in range(1, count - 1):
-            around = durations[:, index - 1] + durations[:, index]
-            accelerations[:, index] = (velocities[:, index + 1] - velocities[:, index - 1]) / (
-                around[:, None])
+        accelerations[:, 1:-1] = (velocities[:, 2:] - velocities[:, :-2]) / (
+            durations[:, :-1] + durations[:, 1:])[..., None]
         return velocities, accelerations
 
 
+#: Knots of the time law in each leg's lambda: close at the ends, where a rest end
+#: accelerates (the pace there is set by the acceleration, further in by the speed).
+_KNOTS = np.array([0.0, 0.03, 0.08, 0.15, 0.25, 0.4, 0.6, 0.75, 0.85, 0.92, 0.97, 1.0])
+_PACE_PIECES = len(_KNOTS) - 1
+
+
+@dataclass(frozen=True)
+class _TimeLaw:
+    """
+    The time laws ``tau(t)`` of ``n`` candidates: the pace along each leg's geometry.
+
+    Each leg is cut into :data:`_PACE_PIECES` equal pieces of its ``lambda`` at ``knots``.
+    At every knot the pace is ``tau' = pace`` and ``tau'' = 0``; between two knots it
+    changes along ``3 u^2 - 2 u^3`` (``tau`` is quartic in ``t``), so ``tau`` is C2, and so
+    is the plan wherever its geometry is. A rest end needs no ramp: the geometry itself
+    starts (and ends) at rest, ``p' = 0``.
+    """
+
+    knots: np.ndarray
+    pace: np.ndarray
+    spans: np.ndarray
+    durations: np.ndarray
+
+    @classmethod
+    def design(cls, at_rest: bool, durations: np.ndarray, lam: Optional[np.ndarray],
+               allowed: Optional[np.ndarray]) -> tuple['_TimeLaw', np.ndarray]:
+        """
+        Return time laws for geometries of leg ``durations`` (s, ``(n, legs)``), and scales.
+
+        ``allowed`` (``(n, legs, samples)`` at ``lam``) is the pace each point allows alone
+        (:meth:`GoalPlanner._allowed_pace`, from rest only);
+        from rest each knot takes the least around it, and :meth:`scaled` by the scale
+        returned the fastest is 1 (the stretch sets the scale). Unscaled, a leg's law
+        depends on that leg and its neighbours alone, so legs alike in several candidates
+        are alike here too. From a moving start the pace stays 1: its velocity and
+        acceleration are the geometry's at ``tau' = 1``.
+        """
+        candidates, legs = durations.shape
+        knots = np.broadcast_to(_KNOTS, (candidates, legs, len(_KNOTS)))
+        if at_rest:
+            # Each knot takes the least from half-way to the one before to half-way to the
+            # next (between them the pace is a blend of the two): these spans cut the leg.
+            starts = np.searchsorted(lam, np.concatenate([[0.0], 0.5 * (_KNOTS[1:]
+                                                                        + _KNOTS[:-1])]))
+            pace = np.minimum.reduceat(np.where(np.isfinite(allowed), allowed, np.inf),
+                                       np.minimum(starts, len(lam) - 1), axis=-1)
+            joint = np.minimum(pace[:, :-1, -1], pace[:, 1:, 0])
+            pace[:, :-1, -1], pace[:, 1:, 0] = joint, joint
+            # A steady pace next to rest: there the acceleration |p''| tau'^2 sets it, and
+            # the piece stays the leg's own curve (order b, as well evaluated as the leg).
+            for leg, near in ((0, [0, 1]), (-1, [-1, -2])):
+                pace[:, leg, near] = pace[:, leg, near].min(axis=-1, keepdims=True)
+            fastest = np.max(np.where(np.isfinite(pace), pace, 0.0), axis=(1, 2))
+            usable = fastest > 0.0
+            # A knot nothing bounds is driven at the fastest pace.
+            pace = np.where(np.isfinite(pace) & usable[:, None, None], pace,
+                            np.where(usable, fastest, 1.0)[:, None, None])
+            scale = 1.0 / np.where(usable, fastest, 1.0)
+        else:
+            pace, scale = np.ones_like(knots), np.ones(candidates)
+        spans = np.diff(knots, axis=-1) * durations[..., None]
+        return cls(knots, pace, 2.0 * spans / (pace[..., :-1] + pace[..., 1:]),
+                   durations), scale
+
+    def scaled(self, scale: np.ndarray) -> '_TimeLaw':
+        """Return the laws with each candidate's pace times ``scale``: its drive, that faster."""
+        return _TimeLaw(self.knots, self.pace * scale[:, None, None],
+                        self.spans / scale[:, None, None], self.durations)
+
+    def rows(self, indices: np.ndarray) -> '_TimeLaw':
+        """Return the laws of single legs: ``indices`` into the ``(n legs)`` flattened legs."""
+        return _TimeLaw(*(value.reshape((-1, 1) + value.shape[2:])[indices]
+                          for value in (self.knots, self.pace, self.spans, self.durations)))
+
+    def take(self, index: int) -> '_TimeLaw':
+        """Return the law of candidate ``index`` alone."""
+        part = slice(index, index + 1)
+        return _TimeLaw(self.knots[part], self.pace[part], self.spans[part],
+                        self.durations[part])
+
+    def driven(self) -> np.ndarray:
+        """Return the time (s) each candidate takes to drive its plan."""
+        return self.spans.sum(axis=(1, 2))
+
+    def leg_times(self) -> np.ndarray:
+        """Return the times (s) at which the (first) candidate starts each leg, and its end."""
+        return np.concatenate([[0.0], np.cumsum(self.spans[0].sum(axis=-1))])
+
+    def samples(self, count: int) -> tuple[np.ndarray, tuple[np.ndarray, ...], np.ndarray]:
+        """
+        Return ``count`` midpoints per piece: ``t``, ``(tau', tau'', tau''')``, ``lambda``.
+
+        Each of shape ``(n, legs, pieces * count)``.
+        """
+        u = (np.arange(count) + 0.5) / count
+        span = self.spans[..., None]
+        starts = (np.cumsum(self.spans.reshape(len(self.spans), -1), axis=1).reshape(
+            self.spans.shape) - self.spans)[..., None]
+        before, after = self.pace[..., :-1, None], self.pace[..., 1:, None]
+        change = after - before
+        local = span * (before * u + change * (u ** 3 - 0.5 * u ** 4))
+        values = (starts + u * span, before + change * (3.0 * u ** 2 - 2.0 * u ** 3),
+                  change * (6.0 * u - 6.0 * u ** 2) / span, change * (6.0 - 12.0 * u) / span ** 2,
+                  self.knots[..., :-1, None] + local / self.durations[..., None, None])
+        flat = [np.reshape(value, self.spans.shape[:2] + (-1,)) for value in values]
+        return flat[0], tuple(flat[1:4]), flat[4]
+
+    def spline(self, points: np.ndarray, durations: np.ndarray) -> BezierSpline:
+        """
+        Return the (first) candidate driven: each piece a leg's curve composed with its law.
+
+        A piece's ``lambda(u)`` is a polynomial of order 4 (1 at a steady pace), so leg
+        order ``b`` composed with it is a BB curve of order ``4 b`` (``b``), exactly
+        (:func:`~visual_tracking.core.bezier.composed_control_points`); a leg at one steady
+        pace throughout (every leg from a moving start) stays one curve.
+        """
+        times = self.spans[0]
+        before, after = self.pace[0, :, :-1], self.pace[0, :, 1:]
+        step = times * (after - before) / durations[:, None]
+        power = np.stack([self.knots[0, :, :-1], times * before / durations[:, None],
+                          np.zeros_like(step), step, -0.5 * step], axis=-1)
+        steady = step == 0.0
+        # Only the pieces that need it are composed: quartic laws where the pace changes.
+        composed = {}
+        curves = np.broadcast_to(points[:, None], times.shape + points.shape[1:])
+        for pieces, order in ((~steady, 5), (steady, 2)):
+            if np.any(pieces):
+                composed.update(zip(map(tuple, np.argwhere(pieces)), composed_control_points(
+                    curves[pieces], power_to_bernstein(power[pieces][:, :order]))))
+        pieces = []
+        for leg, curve in enumerate(points):
+            if np.all(steady[leg]):  # one steady pace: the leg's own curve, retimed
+                pieces.append(BezierCurve(curve, float(times[leg].sum())))
+                continue
+            pieces += [BezierCurve(composed[(leg, index)], float(time))
+                       for index, time in enumerate(times[leg])]
+        return BezierSpline(pieces)
+
+
+def _distinct(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Return the index of each distinct row of ``rows`` (2-D), and each row's among them."""
+    # Rows told apart by one number each (sorting rows whole costs several times more), and
+    # then compared whole, in case two rows met on the same number.
+    _, first, inverse = np.unique(rows @ _weights(rows.shape[1]), return_index=True,
+                                  return_inverse=True)
+    if not np.array_equal(rows[first][inverse], rows, equal_nan=True):
+        _, first, inverse = np.unique(rows, axis=0, return_index=True, return_inverse=True)
+    return first, inverse.ravel()
+
+
+@lru_cache(maxsize=None)
+def _weights(count: int) -> np.ndarray:
+    return np.random.default_rng(0).uniform(1.0, 2.0, count)
+
+
 def _unit(vector: np.ndarray) -> np.ndarray:
-    return vector / np.linalg.norm(vector)
+    return vector / np.linalg.norm(vector, axis=-1, keepdims=True)
 
 
 def _angle_between(first: np.ndarray, second: np.ndarray) -> float:
