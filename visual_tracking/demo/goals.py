@@ -304,8 +304,13 @@ class ProcessTeam(Strategy):
     def ready(self) -> None:
         """Wait until every robot takes goals, answers them and has an estimate."""
         def connected(name: str) -> bool:
+            # The robot's trajectory_node refuses a goal from rest until it has the
+            # controller's estimate: it must be among the odometry's subscribers.
+            readers = self.strategy.get_subscriptions_info_by_topic(f'/{name}/odometry')
             return (self.strategy.count_subscribers(f'/{name}/goal_pose') >= 1
                     and self.strategy.count_publishers(f'/{name}/goal_status') >= 1
+                    and any((reader.node_namespace, reader.node_name)
+                            == (f'/{name}', 'trajectory_node') for reader in readers)
                     and name in self.estimated and bool(self.truth[name]))
         while not all(connected(name) for name in self.robots):
             self._spin()
