@@ -98,12 +98,18 @@ def test_the_report_aligns_measured_poses_by_their_capture_stamps(tmp_path, refe
     assert runs['r1/'][GROUND_TRUTH].metrics()['SAE'] < 0.01 * samples
 
 
-def test_reading_a_recording_overrides_the_sample_time(tmp_path, reference):
-    path = tmp_path / 'run.mcap'
+def recording_of(reference, path):
+    """Start an MCAP at ``path`` with ``reference`` (px) published, started at START."""
     recorder = McapRecorder(path)
     recorder.record('/reference', reference_message(
         reference, np.linspace(0.0, reference.duration, 251), seconds_to_stamp(START),
         'image'), 0)
+    return recorder
+
+
+def test_reading_a_recording_overrides_the_sample_time(tmp_path, reference):
+    path = tmp_path / 'run.mcap'
+    recorder = recording_of(reference, path)
     for seconds in START + np.arange(0.0, 10.0, 0.05):
         point, _, _ = reference.evaluate(np.array([seconds - START]))
         stamp = seconds_to_stamp(seconds)
@@ -266,10 +272,7 @@ def test_vt_report_of_a_vt_record_recording_agrees_with_vt_demo(tmp_path):
 
 def test_a_stamped_command_is_placed_at_its_stamp(tmp_path, reference):
     path = tmp_path / 'run.mcap'
-    recorder = McapRecorder(path)
-    recorder.record('/reference', reference_message(
-        reference, np.linspace(0.0, reference.duration, 251), seconds_to_stamp(START),
-        'image'), 0)
+    recorder = recording_of(reference, path)
     for k in range(101):
         seconds = START + 0.1 * k
         point, _, _ = reference.evaluate(np.array([0.1 * k]))
