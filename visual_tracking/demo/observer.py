@@ -29,6 +29,10 @@ from visual_tracking.nodes.messages import reference_from_message, reference_sta
 _ROBOT_CONNECTED = (('cmd_vel', 1, 2), ('marker_pose', 1, 2), ('ground_truth_image', 1, 1),
                     ('reference', 1, 2))
 _SHARED_CONNECTED = (('image_raw', 1, 1),)
+#: Topics whose first message must have reached the recorder before the references start:
+#: a matched endpoint in the graph is not yet a delivered sample, and under load the first
+#: half second of ground truth was once lost, so the run's samples did not cover its start.
+_FLOWING = ('marker_pose', 'ground_truth_image')
 
 
 def _connected(node, prefixes) -> bool:
@@ -67,7 +71,8 @@ def observe(mcap_path: Path, processes: dict[str, subprocess.Popen], timeout: fl
     began = time.monotonic()
     completed = False
     try:
-        if not _start_when_connected(node, executor, processes, prefixes, began + timeout):
+        if not _start_when_connected(node, executor, processes, prefixes, recorder,
+                                     began + timeout):
             return None
         while time.monotonic() - began < timeout:
             executor.spin_once(timeout_sec=0.05)
@@ -88,15 +93,23 @@ def observe(mcap_path: Path, processes: dict[str, subprocess.Popen], timeout: fl
     return time.monotonic() - began
 
 
-def _start_when_connected(node, executor, processes, prefixes, deadline: float) -> bool:
-    """Wait until every node is connected, then start every reference (their ~/start)."""
+def _start_when_connected(node, executor, processes, prefixes, recorder: TopicRecorder,
+                          deadline: float) -> bool:
+    """
+    Wait until every node is connected, then start every reference (their ~/start).
+
+    Connected: the graph shows every endpoint, and the recorder has received the first message
+    of each robot's measured and true positions.
+    """
+    flowing = [f'/{prefix}{topic}' for prefix in prefixes for topic in _FLOWING]
     clients = [node.create_client(Trigger, f'/{prefix}trajectory_node/start')
                for prefix in prefixes]
     while time.monotonic() < deadline:
         executor.spin_once(timeout_sec=0.05)
         if any(process.poll() is not None for process in processes.values()):
             return False
-        if _connected(node, prefixes) and all(client.service_is_ready() for client in clients):
+        if (_connected(node, prefixes) and all(client.service_is_ready() for client in clients)
+                and all(recorder.counts[topic] for topic in flowing)):
             break
     else:
         return False
