@@ -8,7 +8,7 @@ from visual_tracking.core.limits import CommandLimits
 from visual_tracking.core.rejoin import RejoinConfig
 from visual_tracking.file_schema import ScenarioError
 from visual_tracking.paths import config_file
-from visual_tracking.sim.scenario import parse_scenario
+from visual_tracking.sim.scenario import load_scenario, parse_scenario
 import yaml
 
 
@@ -88,3 +88,20 @@ def test_a_parameter_is_refused_with_the_scenario_keys_words(section, key, value
         parse_scenario(document)
     in_scenario = str(refused.value).split(f'{section}.{key}: ', 1)[1]
     assert spec.reason_to_refuse(value) == f'{name} {in_scenario}'
+
+
+
+@pytest.mark.parametrize('text, value', [('1e-12', 1e-12), ('2E-3', 0.002), ('.5e-1', 0.05),
+                                         ('+1e+0', 1.0), ('0.01', 0.01)])
+def test_a_number_in_exponent_form_is_a_number_in_a_file_and_in_an_override(tmp_path, text,
+                                                                            value):
+    # PyYAML alone reads 1e-12 as the string '1e-12' (YAML 1.1), which was refused as not a
+    # number; a ROS params file and YAML 1.2 read it as the number.
+    document = paper_document()
+    document.setdefault('camera', {})['heading_noise_variance'] = 'PLACEHOLDER'
+    path = tmp_path / 'scenario.yaml'
+    path.write_text(yaml.safe_dump(document).replace('PLACEHOLDER', text))
+    from_file = load_scenario(path).experiment.heading_noise_variance
+    overridden = load_scenario(config_file('paper_scenario.yaml'),
+                               [f'camera.heading_noise_variance={text}'])
+    assert from_file == overridden.experiment.heading_noise_variance == pytest.approx(value)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+import re
 from typing import Any, Iterable, Mapping, TypeVar
 
 import numpy as np
@@ -246,11 +247,31 @@ def parse_homography(section: Section) -> np.ndarray:
         raise ScenarioError(f'{section.path}: {error}') from None
 
 
+class _ScenarioLoader(yaml.SafeLoader):
+    """
+    PyYAML's safe loader, with ``1e-12`` a number.
+
+    PyYAML follows YAML 1.1, where a float needs a dot, so ``1e-12`` would be the string
+    ``'1e-12'`` and then refused as not a number. YAML 1.2 and a ROS params file read it
+    as 1e-12; so do these files.
+    """
+
+
+_ScenarioLoader.add_implicit_resolver(
+    'tag:yaml.org,2002:float', re.compile(r'^[-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)[eE][-+]?[0-9]+$'),
+    list('-+0123456789.'))
+
+
+def parse_yaml(text: str | Any) -> Any:
+    """Parse YAML text (or a stream) as the project's files are read: ``1e-12`` is a number."""
+    return yaml.load(text, Loader=_ScenarioLoader)
+
+
 def load_yaml(path: str | Path) -> Any:
     """Parse a YAML file, turning I/O and syntax errors into :class:`ScenarioError`."""
     try:
         with open(path, encoding='utf-8') as stream:
-            return yaml.safe_load(stream)
+            return parse_yaml(stream)
     except OSError as error:
         raise ScenarioError(f'{path}: cannot read ({error.strerror})') from None
     except yaml.YAMLError as error:

@@ -18,7 +18,8 @@ from visual_tracking.core.controller import ControllerConfig
 from visual_tracking.core.limits import CommandLimits, UNLIMITED
 from visual_tracking.core.rejoin import RejoinConfig
 from visual_tracking.file_schema import (load_yaml, parse_homography, parse_trajectory,
-                                         ScenarioError, Section, setting_keys, TRAJECTORY_KEYS)
+                                         parse_yaml, ScenarioError, Section, setting_keys,
+                                         TRAJECTORY_KEYS)
 from visual_tracking.sim.simulator import Experiment
 import yaml
 
@@ -126,7 +127,7 @@ def load_scenario(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
         if not separator or not key:
             raise ScenarioError(f'override {override!r}: expected KEY=VALUE')
         try:
-            value = yaml.safe_load(text)
+            value = parse_yaml(text)
         except yaml.YAMLError as error:
             raise ScenarioError(f'override {override!r}: not valid YAML ({error})') from None
         section = document
