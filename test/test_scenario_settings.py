@@ -90,7 +90,6 @@ def test_a_parameter_is_refused_with_the_scenario_keys_words(section, key, value
     assert spec.reason_to_refuse(value) == f'{name} {in_scenario}'
 
 
-
 @pytest.mark.parametrize('text, value', [('1e-12', 1e-12), ('2E-3', 0.002), ('.5e-1', 0.05),
                                          ('+1e+0', 1.0), ('0.01', 0.01)])
 def test_a_number_in_exponent_form_is_a_number_in_a_file_and_in_an_override(tmp_path, text,
