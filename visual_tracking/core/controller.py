@@ -24,7 +24,7 @@ from typing import Optional
 
 import numpy as np
 
-from visual_tracking.core.bezier import BezierCurve, Reference
+from visual_tracking.core.bezier import BezierCurve, map_derivatives, Reference
 from visual_tracking.core.camera import GroundPlaneCamera
 from visual_tracking.core.estimator import DelayedKalmanFilter
 from visual_tracking.core.limits import CommandLimits, UNLIMITED
@@ -33,6 +33,10 @@ from visual_tracking.core.mpc import ErrorMPC
 from visual_tracking.core.rejoin import (ImageState, plan_transition, RejoinConfig,
                                          TransitionReference)
 from visual_tracking.core.settings import setting
+
+
+#: A floor speed (m/s) or acceleration (m/s^2) of the reference below this has no direction.
+AT_REST = 1e-6
 
 
 @dataclass(frozen=True)
@@ -181,7 +185,8 @@ class VisualServoController:
                                                     np.array(self._samples.at(sample)[2:4]))
         speed = float(np.hypot(*floor_velocity))
         if heading is None:
-            heading = float(np.arctan2(floor_velocity[1], floor_velocity[0]))
+            heading = (float(np.arctan2(floor_velocity[1], floor_velocity[0]))
+                       if speed > AT_REST else self._departure_heading(sample))
         if at_rest or self.command[0] != 0.0:
             speed = self.command[0]
         velocity = self.camera.jacobian(np.asarray(measured_position, dtype=float)) @ (
@@ -192,6 +197,35 @@ class VisualServoController:
                                               heading_speed=self.config.heading_speed,
                                               turn_time=2.0 * self.config.sample_time)
         self._last_input = (0.0, 0.0)
+
+    def _departure_heading(self, sample: int) -> float:
+        """
+        Return the floor heading (rad) in which the reference, at rest at ``sample``, leaves.
+
+        A reference at rest has no velocity to give a heading (``atan2(0, 0)`` says 0 rad):
+        one planned from rest, or one read before its start, as the aligned grid reads it
+        when tracking begins on a tick up to half a sample before the reference starts. A
+        robot believed to face 0 rad turns on the spot the wrong way, its estimate is told
+        the motion of the believed heading, and once the gate is warm it rejects the camera.
+        From rest a curve accelerates along the way it leaves (a goal plan along the heading
+        it was planned from), and once moving it moves along it: the first of the two seen,
+        every quarter sample from ``sample`` on, as ``reference_end`` (final approach) finds
+        the end heading; 0 rad if it never moves.
+        """
+        sample_time = self.config.sample_time
+        start = sample * sample_time
+        count = max(math.ceil(4.0 * (self.reference.duration - start) / sample_time), 0) + 1
+        times = start + 0.25 * sample_time * np.arange(count)
+        _, velocity, acceleration = map_derivatives(self.camera.inverse,
+                                                    *self.reference.evaluate(times))
+        moving = np.hypot(velocity[:, 0], velocity[:, 1]) > AT_REST
+        accelerating = np.hypot(acceleration[:, 0], acceleration[:, 1]) > AT_REST
+        leaving = np.flatnonzero(moving | accelerating)
+        if not leaving.size:
+            return 0.0
+        first = leaving[0]
+        direction = velocity[first] if moving[first] else acceleration[first]
+        return math.atan2(direction[1], direction[0])
 
     def correct(self, sample: int, measured_position: np.ndarray) -> bool:
         """Feed the image position (px) measured at ``sample``; False if it was too old."""
