@@ -4,12 +4,6 @@ A team of three as separate processes, started as ``ros2 run`` would, through vt
 The rig is config/soccer_rig_3.yaml with each robot's reference cut to its first half lap
 (10 s), given to ``vt-demo --rig``: one sim_robot_node and one camera_node, and per robot
 ``rN`` a controller_node and a trajectory_node in namespace ``/rN``, eight processes.
-
-About one run in four, on two loaded cores, a robot that starts from rest (r2, r3) is
-judged off its estimate when the innovation gate's warm-up ends, 0.5 s in: the estimate
-re-anchors and a 5-8 s rejoin follows (a defect of the start, left open; last release's
-code does it too). Such a robot must still be back on its reference at the end; every
-other robot tracks through the whole second half.
 """
 
 import json
@@ -50,11 +44,7 @@ def test_demo_runs_the_team_loop_in_separate_processes(tmp_path):
         # fails a robot that lags, follows another's reference or is lost by the camera.
         assert len(samples) == 5 * SEGMENTS * 10
         assert np.all(np.isfinite(samples))
-        log = (output / robot / 'controller_node.log').read_text()
-        if 'rejoining the reference' not in log:
-            assert second_half.mean() < 3.0
-        assert log.count('rejoining the reference') <= 2
-        assert error[-10:].mean() < 3.0  # on its reference at the end, rejoined or not
+        assert second_half.mean() < 3.0
         for node in ('controller_node', 'trajectory_node'):
             assert 'Traceback' not in (output / robot / f'{node}.log').read_text()
     for node in ('sim_robot_node', 'camera_node'):
