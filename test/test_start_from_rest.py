@@ -18,7 +18,6 @@ import math
 
 import numpy as np
 import pytest
-import yaml
 
 from visual_tracking.core.bezier import ShiftedReference
 from visual_tracking.core.camera import GroundPlaneCamera
@@ -28,18 +27,21 @@ from visual_tracking.core.hermite import HermiteReference, knot_times
 from visual_tracking.core.limits import CommandLimits
 from visual_tracking.core.supervisor import supervisor_settings, TrackingSupervisor
 from visual_tracking.file_schema import load_trajectory
+from visual_tracking.parameter_files import PARAMETERS_KEY
 from visual_tracking.paths import config_file
 from visual_tracking.sim.simulated_rig import (CameraSettings, FrameFaults, RobotSetup,
                                                SimulatedRig, UNLIMITED_DRIVE)
+import yaml
 
-RIG = yaml.safe_load(config_file('soccer_rig_3.yaml').read_text())
-SIMULATOR = RIG['sim_robot_node']['ros__parameters']
+RIG = {section: content[PARAMETERS_KEY] for section, content in yaml.safe_load(
+    config_file('soccer_rig_3.yaml').read_text(encoding='utf-8')).items()}
+SIMULATOR = RIG['sim_robot_node']
 ROBOTS = SIMULATOR['robots']
-CAMERA = GroundPlaneCamera(np.reshape(RIG['/**']['ros__parameters']['homography'], (3, 3)))
+CAMERA = GroundPlaneCamera(np.reshape(RIG['/**']['homography'], (3, 3)))
 TS = 0.1
 #: The colour detector's noise on the rendered discs (px^2): marker_pose against
-#: ground_truth_image in vt-demo's recording.
-MARKER_NOISE = 0.003
+#: ground_truth_image in vt-demo's recording of the team in processes (0.0045-0.006 per axis).
+MARKER_NOISE = 0.005
 #: Frames arrive up to twice this (s) later than the rig's latency: in vt-demo's recording
 #: of the team in processes, marker_pose was 0.22-0.25 s old (median) on arrival, from 0.2 s.
 LATENCY_JITTER = 0.05
@@ -67,9 +69,9 @@ def start_team(start_time, seed):
     """
     supervisors, references = [], []
     for robot in ROBOTS:
-        values = RIG[f'/{robot}/controller_node']['ros__parameters']
+        values = RIG[f'/{robot}/controller_node']
         supervisor = TrackingSupervisor(CAMERA, *supervisor_settings(values), aligned=True)
-        trajectory = RIG[f'/{robot}/trajectory_node']['ros__parameters']['trajectory_file']
+        trajectory = RIG[f'/{robot}/trajectory_node']['trajectory_file']
         references.append(received(load_trajectory(config_file(trajectory),
                                                    CAMERA.homography)))
         supervisor.set_reference(references[-1], start_time)
