@@ -71,9 +71,11 @@ class RecordingSupervisor(TrackingSupervisor):
         super().__init__(*args, **kwargs)
         self.received = []
 
-    def add_measurement(self, stamp, position, now, heading=None, heading_variance=None):
+    def add_measurement(self, stamp, position, now, heading=None, heading_variance=None,
+                        position_variance=None):
         """Record, then queue as usual."""
-        accepted = super().add_measurement(stamp, position, now, heading, heading_variance)
+        accepted = super().add_measurement(stamp, position, now, heading, heading_variance,
+                                           position_variance)
         self.received.append((stamp, tuple(position), now, accepted))
         return accepted
 
@@ -86,11 +88,13 @@ class StaleSupervisor(RecordingSupervisor):
         self.history = []
         self.replayed = 0
 
-    def add_measurement(self, stamp, position, now, heading=None, heading_variance=None):
+    def add_measurement(self, stamp, position, now, heading=None, heading_variance=None,
+                        position_variance=None):
         """Before ``STALE_FROM`` keep the last frames; after it replay them in a loop."""
         if now < STALE_FROM:
             self.history = (self.history + [(stamp, position)])[-6:]
-            return super().add_measurement(stamp, position, now, heading, heading_variance)
+            return super().add_measurement(stamp, position, now, heading, heading_variance,
+                                           position_variance)
         old_stamp, old_position = self.history[self.replayed % len(self.history)]
         self.replayed += 1
         return super().add_measurement(old_stamp, old_position, now)

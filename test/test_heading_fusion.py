@@ -3,17 +3,19 @@ A measured heading in the filter: the image velocity points along the heading se
 
 The estimator takes a marker heading as a measurement of the velocity across it (zero), at the
 heading's capture time. Checked against filterpy's KalmanFilter on the four-state model with
-that measurement written out, against the geometry of a perfect heading, and through the
-supervisor, which passes on the marker's variance.
+that measurement written out, against the geometry of a perfect heading, through the
+supervisor, which passes on the marker's variances, and against the scale invariance of a
+Kalman filter, which a heading weighed in the filter's units keeps.
 """
 
+import dataclasses
 import math
 
 import filterpy.kalman
 import numpy as np
 import pytest
 
-from visual_tracking.core.controller import ControllerConfig
+from visual_tracking.core.controller import ControllerConfig, VisualServoController
 from visual_tracking.core.estimator import DelayedKalmanFilter
 from visual_tracking.core.supervisor import TrackingSupervisor
 from visual_tracking.paths import config_file
@@ -101,8 +103,16 @@ def test_a_heading_older_than_the_estimate_is_refused_and_a_broken_one_raises():
             estimator.correct_heading_at(0.2, heading, variance)
 
 
-def test_the_supervisor_weighs_the_marker_heading_at_its_variance_times_the_scale():
-    """Every marker heading reaches the filter at its capture time, its variance scaled."""
+@pytest.mark.parametrize('position_variance, weighed', [
+    (None, 0.08), (0.75, 0.32), (6.0, 0.04), (0.0, 0.08), (-1.0, 0.08), (math.nan, 0.08)])
+def test_the_supervisor_weighs_the_marker_heading_in_the_filter_s_units_times_the_scale(
+        position_variance, weighed):
+    """
+    Every marker heading reaches the filter at its capture time, its variance scaled.
+
+    Times N (3 px^2) over the position variance the measurement reports, and times the scale;
+    a position variance that is not a positive number leaves N as the camera's own.
+    """
     paper = load_scenario(config_file('paper_scenario.yaml')).experiment
     supervisor = TrackingSupervisor(paper.true_camera,
                                     ControllerConfig(heading_variance_scale=4.0))
@@ -112,7 +122,8 @@ def test_the_supervisor_weighs_the_marker_heading_at_its_variance_times_the_scal
         now = k * SAMPLE_TIME
         position, velocity, _ = paper.reference.evaluate(np.array([now]))
         heading = math.atan2(velocity[0][1], velocity[0][0])
-        assert supervisor.add_measurement(now, tuple(position[0]), now, heading, 0.02)
+        assert supervisor.add_measurement(now, tuple(position[0]), now, heading, 0.02,
+                                          position_variance)
         supervisor.tick(now)
         if k == 0:
             original = supervisor.controller.estimator.correct_heading_at
@@ -121,4 +132,40 @@ def test_the_supervisor_weighs_the_marker_heading_at_its_variance_times_the_scal
                 taken.append((round(time, 9), round(variance, 12)))
                 return original(time, image_heading, variance)
             supervisor.controller.estimator.correct_heading_at = spy
-    assert taken == [(round(k * SAMPLE_TIME, 9), 0.08) for k in range(1, 6)]
+    assert taken == [(round(k * SAMPLE_TIME, 9), weighed) for k in range(1, 6)]
+
+
+@pytest.mark.parametrize('factor', [0.1, 40.0])
+def test_the_heading_s_weight_does_not_depend_on_the_units_of_the_filter_s_tuning(factor, rng):
+    """
+    A heading weighed in the filter's units keeps the gains of N, V, P0 scaled together.
+
+    N, V and P0 all scaled by one factor leave a Kalman filter's gains, so its estimate, as
+    they were. Weighed in the camera's units, a heading counted ``factor`` times more beside
+    positions taken at N ``factor`` times larger: the tuning, not the camera, set its weight
+    (issue 17: N = 3 px^2 against an ArUco tag's 0.06 px^2 made the tag's heading outweigh a
+    velocity that the positions already knew better).
+    """
+    paper = load_scenario(config_file('paper_scenario.yaml')).experiment
+    config = paper.controller
+    scaled = dataclasses.replace(
+        config, measurement_variance=factor * config.measurement_variance,
+        process_covariance=tuple(factor * value for value in config.process_covariance),
+        initial_covariance=tuple(factor * value for value in config.initial_covariance))
+    controllers = [VisualServoController(paper.true_camera, paper.reference, tuning)
+                   for tuning in (config, scaled)]
+    start, _, _ = paper.reference.evaluate(np.array([0.0]))
+    for controller in controllers:
+        controller.start(start[0], 0, 0.3)
+    for k in range(40):
+        position, velocity, _ = paper.reference.evaluate(np.array([k * SAMPLE_TIME]))
+        measured = position[0] + rng.normal(0.0, 0.3, 2)
+        heading = math.atan2(velocity[0][1], velocity[0][0]) + rng.normal(0.0, 0.02)
+        states = []
+        for controller in controllers:
+            controller.correct(k, measured)
+            controller.observe_heading(measured, heading, k * SAMPLE_TIME, 0.02 ** 2, 0.06)
+            step = controller.step(k)
+            states.append((*controller.estimator.present_state(k + 1),
+                           step.linear_velocity, step.angular_velocity))
+        np.testing.assert_allclose(states[1], states[0], rtol=1e-7, atol=1e-7)

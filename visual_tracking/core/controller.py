@@ -44,12 +44,16 @@ class ControllerConfig:
     image velocity (eq 12 is ill-conditioned there) but carried by the unicycle model or set
     from a measured marker heading. ``forward_only``: ``zeta`` is kept >= 0, so a robot far
     from its reference turns towards it instead of backing up along it (the references and
-    transitions here all run forwards). ``heading_variance_scale``: with the paper's ``V``
-    the filter believes its velocity about ten times less certain than it is (paper
-    scenario, position only: the velocity across the heading varies by 0.5 px^2/s^2 about
-    the truth, the filter says 4.9), so a heading taken at its own variance would outweigh
-    it; of 1, 2, 3, 5, 10, 30, 5 is the best on three of the four scenarios of the README's
-    measured-heading table (3 on the steep camera).
+    transitions here all run forwards). ``heading_variance_scale``: the filter's covariance
+    is in the units of its tuning ``N``, ``V``, not of the camera's noise (see
+    :meth:`VisualServoController.observe_heading`, which converts a heading's variance into
+    them); with the paper's ``V`` it still believes its velocity several times less certain
+    than it is (paper scenario, position only: the velocity across the heading varies by
+    0.5 px^2/s^2 about the truth, the filter says 4.9, with ``N`` 1.5 times the camera's
+    2 px^2), so a heading weighed without this margin would outweigh it. The default 10/3
+    is the best of last session's scales 1, 2, 3, 5, 10, 30 (5, on three of the four
+    scenarios of the README's measured-heading table) with those scenarios' ``N`` / noise
+    of 1.5 now taken out of it.
     """
 
     sample_time: float = setting(0.1, 'control sample time Ts', 's', 1e-3, 10.0,
@@ -73,9 +77,10 @@ class ControllerConfig:
         'marker heading, not eq 12', 'm/s', 1e-3, 10.0)
     forward_only: bool = setting(True, 'keep zeta >= 0: the robot drives forwards only')
     heading_variance_scale: float = setting(
-        5.0, 'the filter takes a measured heading with its variance times this: V (eq 63) '
-        'overstates how far the velocity strays from the model, so the heading needs the same '
-        'margin', '', 0.0, 1e6)
+        10.0 / 3.0, 'the filter takes a measured heading with its variance, in the units of N '
+        '(times N over the position variance the same measurement reports), times this: V '
+        '(eq 63) overstates how far the velocity strays from the model, so the heading needs '
+        'the same margin', '', 0.0, 1e6)
 
 
 @dataclass(frozen=True)
@@ -218,20 +223,39 @@ class VisualServoController:
         return self._require_started().heading
 
     def observe_heading(self, measured_position: np.ndarray, image_heading: float,
-                        time: float, variance: Optional[float]) -> None:
+                        time: float, variance: Optional[float],
+                        position_variance: Optional[float] = None) -> None:
         """
         Use a marker heading (rad, image angle ``atan2(dv, du)``) measured at ``time`` (s).
 
         ``measured_position`` (px) is where the marker was seen. With its noise ``variance``
         (rad^2) the estimator takes it at every speed as the direction of the image velocity
-        at ``time`` (:meth:`DelayedKalmanFilter.correct_heading_at`, the variance times
-        ``heading_variance_scale``); a heading of unknown variance (None) is not weighed
-        there. The compensator also takes it at low speed, where eq 12 cannot give it.
+        at ``time`` (:meth:`DelayedKalmanFilter.correct_heading_at`); a heading of unknown
+        variance (None) is not weighed there. The compensator also takes it at low speed,
+        where eq 12 cannot give it.
+
+        The filter's covariance is not the camera's: it grows from ``N`` and ``V``, the
+        tuning (eq 63), and multiplying all of ``N``, ``V``, ``P0`` by one factor leaves
+        every gain unchanged and only scales it. So a heading's variance, in the camera's
+        units, is first put in the filter's: times ``N`` over ``position_variance`` (px^2),
+        the variance the same camera reports for this measurement's position (the filter
+        weighs that position at ``N``). Without it (None, or not a positive number) ``N``
+        is taken as the camera's own. Then ``heading_variance_scale`` adds the margin for
+        ``V``. An ArUco tag on the simulated rig is good to 0.06 px^2 against ``N`` = 3
+        px^2, and the filter's velocity, which the positions of 20 frames a second on an
+        exact drive make good to 0.1 px/s across the heading, believed itself uncertain by
+        1.8 px/s: weighed in the camera's units, the tag's heading (0.02 rad, about 0.8
+        px/s across the motion) pulled it off by 0.4 px/s.
         """
         compensator = self._require_started()
         if variance is not None:
-            self.estimator.correct_heading_at(
-                time, image_heading, variance * self.config.heading_variance_scale)
+            known = (position_variance is not None and math.isfinite(position_variance)
+                     and position_variance > 0.0)
+            units = self.config.measurement_variance / position_variance if known else 1.0
+            weighed = variance * units * self.config.heading_variance_scale
+            # A position reported as all but exact makes any heading worthless beside it.
+            if math.isfinite(weighed):
+                self.estimator.correct_heading_at(time, image_heading, weighed)
         compensator.set_heading(self.camera.floor_heading(measured_position, image_heading))
 
     def tracking_error(self, sample: int) -> float:

@@ -159,6 +159,7 @@ class _Measurement:
     position: tuple[float, float]
     heading: Optional[float] = None
     heading_variance: Optional[float] = None
+    position_variance: Optional[float] = None
 
 
 @dataclass(frozen=True)
@@ -386,14 +387,18 @@ class TrackingSupervisor:
 
     def add_measurement(self, stamp: float, position: tuple[float, float], now: float,
                         heading: Optional[float] = None,
-                        heading_variance: Optional[float] = None) -> bool:
+                        heading_variance: Optional[float] = None,
+                        position_variance: Optional[float] = None) -> bool:
         """
         Queue an image position (px) captured at clock time ``stamp``; False if dropped.
 
         ``heading`` is the marker's image heading (rad, ``atan2(dv, du)``) where the marker
         measures it with a usable variance, else None; ``heading_variance`` (rad^2) is that
         variance, which lets the estimator weigh the heading at every speed (None: unknown,
-        the heading is used at a start and at low speed only).
+        the heading is used at a start and at low speed only). ``position_variance`` (px^2)
+        is the position's variance as the camera reports it, the scale of the camera's
+        variances against the filter's ``N`` (None: the camera's noise is ``N``; see
+        :meth:`VisualServoController.observe_heading`).
         """
         if not (math.isfinite(stamp) and all(math.isfinite(float(p)) for p in position)):
             self.counters.count('non_finite')
@@ -413,7 +418,7 @@ class TrackingSupervisor:
                                    and math.isfinite(heading_variance)):
             heading_variance = None
         measurement = _Measurement(float(stamp), (float(position[0]), float(position[1])),
-                                   heading, heading_variance)
+                                   heading, heading_variance, position_variance)
         if self._implies_excess_speed(measurement):
             self.counters.count('too_fast')
             return False
@@ -660,7 +665,8 @@ class TrackingSupervisor:
         self._used_since_start += 1
         if measurement.heading is not None:
             self.controller.observe_heading(measurement.position, measurement.heading, time,
-                                            measurement.heading_variance)
+                                            measurement.heading_variance,
+                                            measurement.position_variance)
             try:
                 self._recent_headings.measured(measurement.stamp, self.camera.floor_heading(
                     measurement.position, measurement.heading))

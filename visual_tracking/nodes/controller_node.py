@@ -35,7 +35,8 @@ latched) gives the supervisor's state by name on every change (``tracking``,
 before it judges a goal.
 A ``marker_pose`` whose yaw variance is at most ``max_heading_variance`` carries a measured
 heading, which the controller starts from and uses at low speed, and whose filter weighs it
-at every speed by that variance (times ``heading_variance_scale``).
+at every speed by that variance, put in the filter's units by the message's position variance
+(times ``measurement_variance`` over it), times ``heading_variance_scale``.
 """
 
 from __future__ import annotations
@@ -66,6 +67,7 @@ from visual_tracking.core.timing import FrameTiming
 from visual_tracking.nodes.health import DIAGNOSTICS_PERIOD, HealthyNode
 from visual_tracking.nodes.messages import (BASE_FRAME, heading_from_pose, namespaced_frame,
                                             odometry_message, path_message,
+                                            position_variance_from_pose,
                                             reference_from_message, seconds_to_stamp,
                                             stamp_to_seconds)
 from visual_tracking.nodes.parameters import (check_homography, declare, homography_spec,
@@ -184,7 +186,8 @@ class ControllerNode(HealthyNode):
                                                       self.parameters['max_heading_variance'])
         stamp = stamp_to_seconds(message.header.stamp)
         if not self.supervisor.add_measurement(stamp, position, self._now(), heading,
-                                               heading_variance):
+                                               heading_variance,
+                                               position_variance_from_pose(message)):
             self.get_logger().debug(f'marker pose dropped: {position}')
             return
         self.timing.frame(stamp)

@@ -63,6 +63,17 @@ def heading_from_pose(message: PoseWithCovarianceStamped,
     return quaternion_yaw(message.pose.pose.orientation), float(variance)
 
 
+def position_variance_from_pose(message: PoseWithCovarianceStamped) -> Optional[float]:
+    """
+    Return the position variance (px^2) a ``marker_pose`` reports: the mean of u's and v's.
+
+    None unless it is a positive finite number (the filter then takes its ``N`` as the
+    camera's noise).
+    """
+    variance = 0.5 * (message.pose.covariance[0] + message.pose.covariance[7])
+    return float(variance) if math.isfinite(variance) and variance > 0.0 else None
+
+
 def stamp_to_seconds(stamp: Time) -> float:
     """Convert a ``builtin_interfaces/Time`` to float seconds."""
     return stamp.sec + stamp.nanosec * 1e-9

@@ -109,7 +109,8 @@ class _Loop:
             self.run.arrivals.append(now)
             if self.supervisor.add_measurement(frame.stamp, measurement.position, now,
                                                measurement.heading,
-                                               measurement.heading_variance):
+                                               measurement.heading_variance,
+                                               measurement.position_variance):
                 accepted = True
                 if on_accepted is not None:
                     on_accepted(now)

@@ -140,7 +140,8 @@ def simulate(experiment: Experiment, rng: np.random.Generator) -> SimulationResu
                 controller.correct(k - delay, measurement)
             if headings:
                 controller.observe_heading(measured[k - delay], headings[k - delay],
-                                           (k - delay) * ts, heading_variance)
+                                           (k - delay) * ts, heading_variance,
+                                           experiment.noise_variance)
             if trigger.due(k * ts, controller.tracking_error(k)):
                 controller.rejoin(k, experiment.rejoin)
         decision = controller.step(k)
