@@ -269,3 +269,20 @@ def test_the_estimate_is_the_tracked_robot_on_the_floor_and_at_rest_its_measurem
     measured = camera.back_project(np.array(on_reference(paper, START + 2.9)))
     np.testing.assert_allclose(resting.floor.position, measured, atol=1e-12)
     assert resting.image_velocity == (0.0, 0.0)
+
+
+def test_the_estimate_s_floor_covariance_is_that_of_its_image_position(paper):
+    """
+    At the start the filter's position covariance is P0's, 0.05 px^2 on u and v, uncoupled.
+
+    Mapped to the floor through the image Jacobian (floor_pose's first-order map), not the
+    covariance of u and its velocity (0.05 px^2 and 0.5 px^2/s^2) taken for u and v.
+    """
+    supervisor = supervisor_for(paper)
+    position = on_reference(paper, START)
+    supervisor.add_measurement(START, position, START)
+    supervisor.tick(START)
+    inverse = np.linalg.inv(paper.true_camera.jacobian(np.array(position)))
+    position_variance = ControllerConfig().initial_covariance[0]
+    np.testing.assert_allclose(supervisor.estimate(START).floor.covariance,
+                               position_variance * inverse @ inverse.T, rtol=1e-12)

@@ -266,6 +266,12 @@ class DelayedKalmanFilter:
         return np.array([[covariance[0][0], covariance[0][2]],
                          [covariance[2][0], covariance[2][2]]])
 
+    def position_covariance_at(self, time: float) -> np.ndarray:
+        """Predicted covariance (2x2, px^2) of the image position ``[u, v]`` at ``time`` (s)."""
+        self._require_not_before_delayed(time)
+        _, covariance = self._propagate(self._state, self._covariance, self._time, time)
+        return np.array([covariance[0][0:2], covariance[1][0:2]])
+
     def _require_not_before_delayed(self, time: float) -> None:
         if time < self._time - _TIME_TOLERANCE:
             raise ValueError(f't = {time:.6f} s is before the newest measurement used '

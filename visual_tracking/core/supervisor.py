@@ -354,7 +354,7 @@ class TrackingSupervisor:
         time = now - self.grid_origin
         try:
             pu, pv, vu, vv = controller.estimator.state_at(time)
-            covariance = controller.estimator.covariance_at(time)
+            covariance = controller.estimator.position_covariance_at(time)
             pose = floor_pose(self.camera, np.array([pu, pv]), covariance)
             floor_velocity = self.camera.floor_velocity(np.array([pu, pv]), np.array([vu, vv]))
         except (HomographyError, ValueError):
