@@ -61,7 +61,8 @@ controller:                 # error MPC (eq 62) and Kalman filter (eq 63); the s
   # max_delay_steps: 20               # oldest measurement used (samples)
   # heading_speed: 0.03               # m/s: below it the heading is not taken from eq 12
   # forward_only: true                # zeta >= 0
-  # heading_variance_scale: 5.0       # a measured heading is weighed at its variance times this
+  # heading_variance_scale: 3.333     # a measured heading is weighed at its variance, in N's
+  #   units (times N over noise_variance), times this
 
 # rejoin:                   # transitions back to the reference (core/rejoin.py); only for a
 #                           # robot with limits (robot.max_*). Defaults:
