@@ -70,7 +70,7 @@ def position_variance_from_pose(message: PoseWithCovarianceStamped) -> Optional[
     None unless it is a positive finite number (the filter then takes its ``N`` as the
     camera's noise).
     """
-    variance = 0.5 * (message.pose.covariance[0] + message.pose.covariance[7])
+    variance = 0.5 * message.pose.covariance[0] + 0.5 * message.pose.covariance[7]
     return float(variance) if math.isfinite(variance) and variance > 0.0 else None
 
 
