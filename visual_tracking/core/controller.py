@@ -51,9 +51,9 @@ class ControllerConfig:
     than it is (paper scenario, position only: the velocity across the heading varies by
     0.5 px^2/s^2 about the truth, the filter says 4.9, with ``N`` 1.5 times the camera's
     2 px^2), so a heading weighed without this margin would outweigh it. The default 10/3
-    is the best of last session's scales 1, 2, 3, 5, 10, 30 (5, on three of the four
-    scenarios of the README's measured-heading table) with those scenarios' ``N`` / noise
-    of 1.5 now taken out of it.
+    keeps the best of the scales 1, 2, 3, 5, 10, 30 tried before that conversion (5, on
+    three of the four scenarios of the README's measured-heading table), whose ``N`` /
+    noise is 1.5.
     """
 
     sample_time: float = setting(0.1, 'control sample time Ts', 's', 1e-3, 10.0,
