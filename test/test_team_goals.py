@@ -9,6 +9,7 @@ sent to r1's a moment later, must give way. The judge is both robots' ground tru
 
 import dataclasses
 import math
+from types import SimpleNamespace
 
 from action_msgs.msg import GoalStatus
 from geometry_msgs.msg import PoseStamped
@@ -18,9 +19,11 @@ import rclpy
 from rclpy.parameter import Parameter
 from ros_harness import rig_arguments, step_team
 
-from visual_tracking.demo.goals import FIELD, scripted_goals
+from visual_tracking.core.hermite import HermiteReference
+from visual_tracking.demo.goals import FIELD, Goal, goal_phases, scripted_goals
 from visual_tracking.nodes.controller_node import ControllerNode
-from visual_tracking.nodes.messages import quaternion_yaw, stamp_to_seconds, yaw_quaternion
+from visual_tracking.nodes.messages import (quaternion_yaw, reference_message, seconds_to_stamp,
+                                            stamp_to_seconds, yaw_quaternion)
 from visual_tracking.nodes.sim_robot_node import SimRobotNode
 from visual_tracking.nodes.trajectory_node import TrajectoryNode
 
@@ -115,3 +118,36 @@ def test_the_demo_strategy_crosses_paths_twice_towards_free_places():
     for goal, place in zip(rounds[1], places):
         middle = 0.5 * (np.array(goal.position) + place)
         np.testing.assert_allclose(middle, centre, atol=1e-12)
+
+
+def test_the_demo_says_where_a_goal_reached_spent_its_time():
+    # A goal accepted at 2.0 s that runs at 2.2 s, whose 3 s plan (t = 0 at 2.2 s) ends at
+    # 5.2 s; the controller approaches from 5.1 s to 6.6 s and the goal is heard SUCCEEDED
+    # at 6.65 s: 0.2 s waiting, 3 s driving, 1.5 s approaching (0.1 s of it before the end).
+    goal_id = bytes(range(16))
+
+    def status(code):
+        message = GoalStatus(status=code)
+        message.goal_info.goal_id.uuid = list(goal_id)
+        return message
+    knots = np.array([0.0, 3.0])
+    plan = HermiteReference(knots, np.array([[300.0, 300.0], [400.0, 300.0]]), np.zeros((2, 2)),
+                            np.zeros((2, 2)))
+    team = SimpleNamespace(
+        status={'r1': [(2.0, status(GoalStatus.STATUS_ACCEPTED)),
+                       (2.2, status(GoalStatus.STATUS_EXECUTING)),
+                       (6.65, status(GoalStatus.STATUS_SUCCEEDED))]},
+        references={'r1': [(2.0, reference_message(plan, knots, seconds_to_stamp(2.2),
+                                                   'camera'))]},
+        tracking={'r1': [(0.5, 'finished'), (2.2, 'tracking'), (5.1, 'final_approach'),
+                         (6.6, 'finished')]})
+    goal = Goal('r1', 0, (0.0, 0.0), 0.0, sent=1.97, accepted=2.0, ended=6.65,
+                status=GoalStatus.STATUS_SUCCEEDED, goal_id=goal_id)
+    phases = goal_phases(team, goal)
+    assert phases.wait == pytest.approx(0.2)
+    assert phases.drive == pytest.approx(3.0)
+    assert phases.approach_lead == pytest.approx(-0.1)
+    assert phases.approach == pytest.approx(1.5)
+    assert phases.judged == pytest.approx(0.05)
+    # All that is not the plan: the wait, the approach beyond its end, the judging.
+    assert phases.overhead == pytest.approx(6.65 - 2.0 - 3.0)

@@ -45,8 +45,10 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.logging import LoggingSeverity
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
+from visual_tracking.core.bezier import Reference
 from visual_tracking.core.goal_planner import straight_line_time
 from visual_tracking.demo.params_file import node_parameter
 from visual_tracking.demo.processes import robot_prefixes, start_nodes, stop_nodes
@@ -54,8 +56,8 @@ from visual_tracking.demo.record import TopicRecorder
 from visual_tracking.demo.stepping import run_ready_callbacks
 from visual_tracking.nodes.controller_node import ControllerNode
 from visual_tracking.nodes.messages import (quaternion_yaw, reference_from_message,
-                                            reference_start, seconds_to_stamp, stamp_to_seconds,
-                                            yaw_quaternion)
+                                            reference_start, seconds_to_stamp, SETTLING_STATE,
+                                            stamp_to_seconds, yaw_quaternion)
 from visual_tracking.nodes.sim_robot_node import SimRobotNode
 from visual_tracking.nodes.trajectory_node import LATCHED, TRAJECTORY_PARAMETERS, TrajectoryNode
 
@@ -119,6 +121,8 @@ class Strategy(abc.ABC):
             name: [] for name in robots}
         self.truth_image: dict[str, list[tuple[float, float, float]]] = {
             name: [] for name in robots}
+        # Per robot, each controller state (tracking_state) with the time it was heard at.
+        self.tracking: dict[str, list[tuple[float, str]]] = {name: [] for name in robots}
         self.publishers = {}
         for name in robots:
             node.create_subscription(
@@ -135,6 +139,9 @@ class Strategy(abc.ABC):
                 PointStamped, f'/{name}/ground_truth_image',
                 lambda m, name=name: self.truth_image[name].append(
                     (stamp_to_seconds(m.header.stamp), m.point.x, m.point.y)), 50)
+            node.create_subscription(
+                String, f'/{name}/tracking_state',
+                lambda m, name=name: self.tracking[name].append((self.now, m.data)), LATCHED)
             self.publishers[name] = node.create_publisher(PoseStamped, f'/{name}/goal_pose', 10)
 
     @property
@@ -413,6 +420,57 @@ def _at(path: np.ndarray, time: float) -> np.ndarray:
     return path[max(int(np.searchsorted(path[:, 0], time, side='right')) - 1, 0)]
 
 
+def _goal_reference(team: Strategy, goal: Goal) -> Optional[tuple[float, Reference]]:
+    """Return the clock time of ``t = 0`` and the reference the goal's answer published."""
+    heard = [message for time, message in team.references[goal.robot]
+             if goal.sent <= time <= goal.accepted + 0.5]
+    start = None if not heard else reference_start(heard[0])
+    return None if start is None else (start, reference_from_message(heard[0]))
+
+
+@dataclasses.dataclass(frozen=True)
+class Phases:
+    """Where a goal's time went (s): from its acceptance to its plan and beyond it."""
+
+    wait: float
+    """From the acceptance to EXECUTING: replan_lead and any delay to keep clear."""
+    drive: float
+    """From EXECUTING to the end of the plan."""
+    approach_lead: float
+    """From the end of the plan to the final approach's start (negative: before the end)."""
+    approach: float
+    """The final approach (tracking_state ``final_approach``), 0 without one."""
+    judged: float
+    """From the end of the plan, or of the approach if later, to SUCCEEDED heard."""
+
+    @property
+    def overhead(self) -> float:
+        """Return the time not spent driving the plan."""
+        return self.wait + max(self.approach_lead + self.approach, 0.0) + self.judged
+
+
+def goal_phases(team: Strategy, goal: Goal) -> Optional[Phases]:
+    """Return where a SUCCEEDED goal's time went, from its statuses, plan and controller."""
+    planned = _goal_reference(team, goal)
+    executing = next((time for time, m in team.status[goal.robot]
+                      if bytes(m.goal_info.goal_id.uuid) == goal.goal_id
+                      and m.status == GoalStatus.STATUS_EXECUTING), None)
+    if goal.status != GoalStatus.STATUS_SUCCEEDED or planned is None or executing is None:
+        return None
+    plan_end = planned[0] + planned[1].duration
+    states = [(time, state) for time, state in team.tracking[goal.robot]
+              if executing <= time <= goal.ended]
+    begin = next((time for time, state in states if state == SETTLING_STATE), None)
+    end = None if begin is None else next(
+        (time for time, state in states if time > begin and state != SETTLING_STATE),
+        goal.ended)
+    approach = 0.0 if begin is None else end - begin
+    finished = plan_end if end is None else max(plan_end, end)
+    return Phases(executing - goal.accepted, plan_end - executing,
+                  0.0 if begin is None else begin - plan_end, approach,
+                  goal.ended - finished)
+
+
 def _replan_errors(team: Strategy, goal: Goal) -> Optional[tuple[float, float]]:
     """
     Return the true tracking errors (px, worst) around a replan while moving, else None.
@@ -421,12 +479,10 @@ def _replan_errors(team: Strategy, goal: Goal) -> Optional[tuple[float, float]]:
     sent; it equals the old one until the switch, so the error is taken against it in the
     second before the goal was sent and in the second after it was answered.
     """
-    heard = [message for time, message in team.references[goal.robot]
-             if goal.sent <= time <= goal.accepted + 0.5]
-    start = None if not heard else reference_start(heard[0])
-    if start is None or start >= goal.sent:
+    planned = _goal_reference(team, goal)
+    if planned is None or planned[0] >= goal.sent:
         return None
-    reference = reference_from_message(heard[0])
+    start, reference = planned
     truth = np.array(team.truth_image[goal.robot])
 
     def worst(begin: float, end: float) -> float:
@@ -475,6 +531,22 @@ def _report(team: Strategy, goals: list[Goal]) -> None:
               f'{goal.position[1]:6.3f} {goal.heading:6.3f}   {answer:4.2f} s  {outcome:<10} '
               f'{taken:5.2f} s {bound:5.2f} s {taken / bound:5.2f}'
               f'  {1e3 * error:8.1f} mm  {heading:10.3f} rad')
+    phases = [(goal, goal_phases(team, goal)) for goal in goals]
+    phases = [(goal, phase) for goal, phase in phases if phase is not None]
+    if phases:
+        print('where the time of each goal reached went (s): wait (acceptance to EXECUTING), '
+              'drive (the plan), approach lead (plan end to final approach), approach, judged '
+              '(to SUCCEEDED), overhead (all but the drive)')
+        for goal, phase in phases:
+            print(f'{goal.robot:>5} {goal.round_number:>5}  wait {phase.wait:5.2f}  drive '
+                  f'{phase.drive:5.2f}  approach lead {phase.approach_lead:5.2f}  approach '
+                  f'{phase.approach:5.2f}  judged {phase.judged:5.2f}  overhead '
+                  f'{phase.overhead:5.2f}')
+        medians = {name: float(np.median([getattr(phase, name) for _, phase in phases]))
+                   for name in ('wait', 'drive', 'approach_lead', 'approach', 'judged',
+                                'overhead')}
+        print('median ' + ', '.join(f'{name.replace("_", " ")} {value:.2f}'
+                                    for name, value in medians.items()))
     closest = math.inf
     names = list(paths)
     for index, first in enumerate(names):
