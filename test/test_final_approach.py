@@ -182,3 +182,63 @@ def test_a_correction_ends_the_approach_and_forgets_the_means_measured_before_it
     assert x == pytest.approx(0.0, abs=0.1 * FinalApproachConfig().position_tolerance)
     assert after == [None]  # not the mean of the frames before the creep
     assert tick - settled <= 0.5, 'a settle after the correction'
+
+
+def _settle_then_creep(noise, seed=0):
+    """
+    Settle a robot 10 mm short of the end point, seen at 20 fps with ``noise`` m a frame.
+
+    Returns the frames measured before the correction's creep began, and the true x at the
+    end of the approach.
+    """
+    rng = np.random.default_rng(seed)
+    approach = FinalApproach(ReferenceEnd((0.0, 0.0), 0.0, 0.0, 0.0), FinalApproachConfig(),
+                             CommandLimits(), ControllerConfig().heading_speed, 0.0)
+    x, command, frames = -0.010, (0.0, 0.0), None
+    approach.begin((0.0, 0.0), 0.0, TS)  # the estimate has it there: nothing to move
+    for tick in np.arange(0.0, 4.0, TS):
+        for stamp in tick + np.arange(2) * 0.05:
+            approach.observe(stamp, (x + noise * rng.standard_normal(),
+                                     noise * rng.standard_normal()), 0.0)
+        command = approach.decide(tick, (x, 0.0), 0.0, command, TS)
+        approach.sent(tick, command)
+        x += command[0] * TS
+        if approach.phase is Phase.CREEP and frames is None:
+            frames = len(approach._positions)
+        if approach.done:
+            break
+    return frames, x
+
+
+def test_a_quiet_camera_settles_on_fewer_frames_and_as_accurately():
+    config = FinalApproachConfig()
+    frames, x = _settle_then_creep(noise=0.0005)
+    assert frames < config.settle_measurements
+    assert frames <= config.settle_min_measurements + 1  # the frames of one more tick
+    assert abs(x) <= config.position_tolerance
+
+
+def test_a_noisy_camera_still_waits_for_every_settle_frame():
+    # 8 mm a frame, as far from the soccer rig's camera: the mean of 6 would be 3.3 mm off
+    # (one standard error), too coarse for the 1 cm target.
+    config = FinalApproachConfig()
+    for seed in range(4):
+        frames, x = _settle_then_creep(noise=0.008, seed=seed)
+        assert frames >= config.settle_measurements
+        assert abs(x) <= 0.01
+
+
+def test_the_approaches_are_quicker_and_stay_on_target():
+    # Over the 16 approaches of the budget test (4 goals, 4 seeds): 1.70 s median with
+    # every move spread over 3 samples at least (0.3 s however small), now 2.
+    durations = []
+    for start, goal in [*GOALS, ((0.0, 0.5, 0.0), (-0.2, 1.0, 2.97))]:
+        for seed in range(4):
+            states = []
+            _, final, _ = drive(start, goal, 1.05, seed=seed, states=states)
+            approaching = [tick for tick, state in states if state is State.FINAL_APPROACH]
+            durations.append(approaching[-1] - approaching[0] + TS)
+            distance, heading = errors(final, goal)
+            assert distance <= END_POSITION and heading <= END_HEADING
+    print(f'approach median {np.median(durations):.2f} s, worst {max(durations):.2f} s')
+    assert np.median(durations) <= 1.55

@@ -14,7 +14,9 @@ feedback stops and the posture is settled by moves of their own, each from rest 
   robot overshoots the end of a plan along its approach, by about the distance its
   estimate lagged it): both sized on the estimate, without a stop between them;
 * **settle**: hold still until ``settle_measurements`` frames captured at rest (from the
-  first zero command sent) are in (the camera's latency has passed), and take the position
+  first zero command sent) are in (the camera's latency has passed), or from
+  ``settle_min_measurements`` on as soon as their means are precise enough (the standard
+  errors within half the tolerances: a quiet camera), and take the position
   as the mean of the positions they measured and the heading as the circular mean of their
   headings (a point marker measures none: the heading is the one the turns carried). The
   estimator's position lags the robot to the end of a plan by millimetres and converges at
@@ -71,6 +73,10 @@ class FinalApproachConfig:
                                     'turns and creeps use', '', 0.01, 1.0)
     settle_measurements: int = setting(16, 'frames captured at rest that are waited for '
                                        'before the posture is judged', '', 1, 1000)
+    settle_min_measurements: int = setting(
+        6, 'a settle ends after this many frames (but settle_measurements at most) once the '
+        'standard errors of their means are within half of position_tolerance and of '
+        'heading_tolerance', '', 2, 1000)
     entry_distance: float = setting(0.02, 'while the reference brakes to its end, the '
                                     'approach begins once the robot is this close to the end '
                                     'point and slower than heading_speed', 'm', 0.0, 1.0)
@@ -200,8 +206,11 @@ MAX_CORRECTIONS = 1
 #: the correction faces it, creeps there and turns back (two more turns); less is left.
 SIDEWAYS = 2.0
 #: A move is spread over at least this many samples: a command held a little longer or
-#: shorter than a sample (the ticks jitter) then costs a small part of it.
-_MOVE_SAMPLES = 3
+#: shorter than a sample (the ticks jitter) then costs a part of it, which the next sample
+#: takes back (a move counts what was held). Three samples made every move, however small,
+#: last 0.3 s: over 32 approaches on the ROS-free rig 1.70 s median against 1.50 s for
+#: two, as accurate (one: 1.40 s, with a whole move riding on one tick's timing).
+_MOVE_SAMPLES = 2
 #: A move is over when less than this fraction of its tolerance is left.
 _MOVE_LEFT = 0.1
 
@@ -292,10 +301,35 @@ class FinalApproach:
         The means of the frames of a settle are a better estimate of a robot at rest than
         the filter's, which lags, or a single frame's heading.
         """
-        if self.phase not in (Phase.SETTLE, Phase.DONE) or (
-                len(self._positions) < self.config.settle_measurements):
+        if self.phase not in (Phase.SETTLE, Phase.DONE) or not self._settled():
             return None
         return self.measured_position(), self.measured_heading()
+
+    def _settled(self) -> bool:
+        """
+        Say whether the frames at rest are enough to judge the posture on their means.
+
+        A correction inherits the error of the means, and up to a tolerance is left
+        uncorrected: with the means' standard errors within half the tolerances, a posture
+        judged on target is within twice the tolerances (8 mm, 0.06 rad) with a margin of
+        three standard errors to the issue's 1 cm and 0.1 rad. A quiet camera gets there in
+        a few frames; a noisy one (7-11 mm a frame far from the soccer rig's camera) needs
+        all of ``settle_measurements``.
+        """
+        count = len(self._positions)
+        if count >= self.config.settle_measurements:
+            return True
+        if count < self.config.settle_min_measurements:
+            return False
+        spread = np.std(self._positions, axis=0, ddof=1)
+        if math.hypot(*spread) / math.sqrt(count) > 0.5 * self.config.position_tolerance:
+            return False
+        if len(self._headings) < 2:
+            return True
+        mean = self.measured_heading()
+        spread = np.std([math.remainder(heading - mean, 2.0 * math.pi)
+                         for heading in self._headings], ddof=1)
+        return spread / math.sqrt(len(self._headings)) <= 0.5 * self.config.heading_tolerance
 
     def measured_heading(self) -> Optional[float]:
         """Return the circular mean of the headings measured at rest, or None."""
@@ -325,8 +359,7 @@ class FinalApproach:
         if self.phase is Phase.DONE:
             return 0.0, 0.0
         if self.phase is Phase.SETTLE:
-            if command != (0.0, 0.0) or self._rest_since is None or (
-                    len(self._positions) < self.config.settle_measurements):
+            if command != (0.0, 0.0) or self._rest_since is None or not self._settled():
                 return 0.0, 0.0
             self._correct(position, heading, sample_time)
             if self.phase in (Phase.SETTLE, Phase.DONE):
