@@ -99,3 +99,20 @@ def test_a_robot_crossing_later_waits_for_the_first_to_pass(planner, camera):
     other = camera.back_project(track.reference.evaluate(
         np.clip(times - 10.0, 0.0, track.reference.duration))[0])
     assert np.hypot(*(own - other).T).min() >= MIN_SEPARATION
+
+
+def test_a_plan_keeps_clear_while_it_rests_at_its_goal(planner, camera):
+    # The other robot drives from A to B from 10 s on; the new plan, from 7 s, ends 5 cm
+    # beside the middle of that path long before the other gets there. Checked over its
+    # own span only, it was clear: the other robot would then drive into the resting one.
+    first = planner.plan(FloorState(A, heading=0.0), [PoseTarget(B, 0.0)])
+    track = Track(first.reference, 10.0)
+    start, goal = FloorState((0.0, 0.5), heading=np.pi / 2), PoseTarget((0.0, 0.75))
+    naive = planner.plan(start, [goal])
+    assert 7.0 + naive.duration < 10.0
+    assert separation(camera, naive, 7.0, track, 10.0 + first.duration) < MIN_SEPARATION
+    cleared = plan_clear_of(planner, start, [goal], 7.0, [track], MIN_SEPARATION,
+                            max_wait=3.0, can_wait=True)
+    print(f'{cleared.how}, closest {cleared.approach.distance:.3f} m')
+    assert separation(camera, cleared.plan, cleared.switch, track,
+                      10.0 + first.duration) >= MIN_SEPARATION

@@ -3,8 +3,9 @@ Keeping a team clear of itself: a new plan checked against the other robots' ref
 
 Each other robot publishes its reference (image px, with the clock time of its ``t = 0``);
 on the floor (through ``H^-1``) it says where that robot will be at every instant. A new
-plan is checked over its whole span, every ``step`` s, against all of them: the robot
-centres must stay ``min_separation`` m apart. A reference that has finished, or is stopped
+plan is checked over its whole span and, resting at its goal, until the last of them ends,
+every ``step`` s, against all of them: the robot centres must stay ``min_separation`` m
+apart. A reference that has finished, or is stopped
 (no start), counts as its end point, where its robot rests.
 
 The plan that came first has right of way: the others' references are fixed, and the new
@@ -83,12 +84,16 @@ def closest_approach(camera: GroundPlaneCamera, plan: GoalPlan, switch: float,
     Return the closest the plan, started at clock ``switch``, comes to any track (or None).
 
     From clock ``since`` (default ``switch``): a robot waiting for a delayed start rests at
-    its start meanwhile, and must be clear there too.
+    its start meanwhile, and must be clear there too. Until the last track ends: the robot
+    rests at the goal after its plan, where another robot may still pass (in ``vt-demo
+    --goals`` a 2.3 s plan ended 0.08 m from where another drove 3 s later).
     """
     if not tracks:
         return None
     begin = 0.0 if since is None else min(since - switch, 0.0)
-    local = np.append(np.arange(begin, plan.duration, step), plan.duration)
+    until = max([plan.duration] + [track.start + float(track.reference.duration) - switch
+                                   for track in tracks if track.start is not None])
+    local = np.append(np.arange(begin, until, step), until)
     own = plan.floor_spline.derivative(np.clip(local, 0.0, plan.duration))
     best: Optional[Approach] = None
     for track in tracks:
