@@ -36,8 +36,10 @@ def separation(camera, own_plan, own_switch, track, until):
     """Smallest distance (m) between the new plan's robot and the track's, every 10 ms."""
     times = np.arange(own_switch, until, 0.01)
     own = own_plan.floor_spline.derivative(np.clip(times - own_switch, 0.0, own_plan.duration))
-    other = camera.back_project(track.reference.evaluate(
-        np.clip(times - track.start, 0.0, track.reference.duration))[0])
+    # A stopped reference (no start) is its robot resting at its end.
+    local = np.full(times.shape, track.reference.duration) if track.start is None else (
+        np.clip(times - track.start, 0.0, track.reference.duration))
+    other = camera.back_project(track.reference.evaluate(local)[0])
     return float(np.hypot(*(own - other).T).min())
 
 
@@ -116,3 +118,22 @@ def test_a_plan_keeps_clear_while_it_rests_at_its_goal(planner, camera):
     print(f'{cleared.how}, closest {cleared.approach.distance:.3f} m')
     assert separation(camera, cleared.plan, cleared.switch, track,
                       10.0 + first.duration) >= MIN_SEPARATION
+
+
+def test_a_detour_is_found_round_a_resting_robot_clear_of_where_a_third_stops(planner,
+                                                                               camera):
+    # vt-demo --goals (seed 0), r2's second goal: r3 rests across its way out, r1 drives to
+    # a stop beside its way on. A detour round r3 away from it or 45 degrees either side
+    # passed within 0.18 m of r1's stop, and the goal was refused.
+    resting = Track(planner.plan(FloorState((-0.585, 0.5), heading=np.pi / 2),
+                                 [PoseTarget((-0.585, 0.781))]).reference, None)
+    driving = Track(planner.plan(FloorState((0.164, 0.547), heading=3.138),
+                                 [PoseTarget((-0.164, 1.053), -1.511)]).reference, 11.733)
+    start, goal = FloorState((-0.561, 0.268), heading=1.677), PoseTarget((0.551, 1.332), -2.185)
+    cleared = plan_clear_of(planner, start, [goal], 11.833, [resting, driving],
+                            MIN_SEPARATION, max_wait=3.0, can_wait=True)
+    print(f'{cleared.how}, closest {cleared.approach.distance:.3f} m')
+    assert cleared.how.startswith('detour')
+    until = max(11.733 + driving.reference.duration, cleared.switch + cleared.plan.duration)
+    for track in (resting, driving):
+        assert separation(camera, cleared.plan, cleared.switch, track, until) >= MIN_SEPARATION

@@ -14,8 +14,9 @@ plan gives way, in this order:
 1. **delayed** -- started later, in steps of ``step_wait`` s up to ``max_wait`` s (only from
    rest: a moving robot cannot wait);
 2. **slowed** -- planned with a smaller ``limit_fraction`` (each of :data:`SLOWER`);
-3. **one detour waypoint** -- at the closest approach, ``DETOUR_FACTOR * min_separation``
-   away from the other robot, on either side.
+3. **one detour waypoint** -- round the other robot at the closest approach, at
+   ``DETOUR_FACTORS`` times ``min_separation`` from it, in ``DETOUR_ANGLES`` from straight
+   away from it (the first that keeps clear).
 
 If none keeps clear, the goal is refused with the reason.
 """
@@ -35,8 +36,10 @@ from visual_tracking.core.goal_planner import (FloorState, GoalPlan, GoalPlanner
 
 #: Fractions of the planner's limit_fraction tried when slowing down.
 SLOWER = (0.7, 0.5, 0.35)
-#: A detour waypoint is this many min_separation from the other robot.
-DETOUR_FACTOR = 1.5
+#: A detour waypoint is this many min_separation from the other robot (nearest tried first).
+DETOUR_FACTORS = (1.5, 2.0, 2.5)
+#: Directions (rad) of a detour waypoint from the other robot, from straight away from it.
+DETOUR_ANGLES = np.array([0.0, 1.0, -1.0, 2.0, -2.0, 3.0, -3.0, 4.0]) * 0.25 * math.pi
 
 
 @dataclass(frozen=True)
@@ -164,16 +167,22 @@ def plan_clear_of(planner: GoalPlanner, start: FloorState, targets: Sequence[Pos
 
 
 def _detours(approach: Approach, min_separation: float) -> list[np.ndarray]:
-    """Detour waypoints away from the other robot at the closest approach, either side."""
+    """
+    Detour waypoints round the other robot at the closest approach, the likeliest first.
+
+    Nearest first (each of :data:`DETOUR_FACTORS` min_separation from it), and at each
+    distance from straight away from it round to its far side. Away and 45 degrees either
+    side of it at 1.5 min_separation only, a detour round a robot at rest passed within
+    0.18 m of where a third was to stop (``vt-demo --goals``, seed 0: refused).
+    """
     away = approach.own - approach.other
     norm = float(np.hypot(*away))
     if norm < 1e-6:
         away, norm = np.array([1.0, 0.0]), 1.0
-    away = away / norm
-    side = np.array([-away[1], away[0]])
-    distance = DETOUR_FACTOR * min_separation
-    return [approach.other + distance * direction for direction in (
-        away, _unit(away + side), _unit(away - side))]
+    base = math.atan2(away[1], away[0])
+    return [approach.other + factor * min_separation * np.array([math.cos(angle),
+                                                                  math.sin(angle)])
+            for factor in DETOUR_FACTORS for angle in base + DETOUR_ANGLES]
 
 
 def _with_detour(plan: GoalPlan, time: float, detour: np.ndarray) -> list[PoseTarget]:
@@ -184,6 +193,3 @@ def _with_detour(plan: GoalPlan, time: float, detour: np.ndarray) -> list[PoseTa
     targets.insert(leg, PoseTarget((float(detour[0]), float(detour[1]))))
     return targets
 
-
-def _unit(vector: np.ndarray) -> np.ndarray:
-    return vector / math.hypot(*vector)
