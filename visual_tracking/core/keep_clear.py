@@ -16,7 +16,8 @@ plan gives way, in this order:
 2. **slowed** -- planned with a smaller ``limit_fraction`` (each of :data:`SLOWER`);
 3. **one detour waypoint** -- round the other robot at the closest approach, at
    ``DETOUR_FACTORS`` times ``min_separation`` from it, in ``DETOUR_ANGLES`` from straight
-   away from it (the first that keeps clear).
+   away from it (the first that keeps clear; a moving robot only the first
+   :data:`MOVING_DETOURS`).
 
 If none keeps clear, the goal is refused with the reason.
 """
@@ -40,6 +41,11 @@ SLOWER = (0.7, 0.5, 0.35)
 DETOUR_FACTORS = (1.5, 2.0, 2.5)
 #: Directions (rad) of a detour waypoint from the other robot, from straight away from it.
 DETOUR_ANGLES = np.array([0.0, 1.0, -1.0, 2.0, -2.0, 3.0, -3.0, 4.0]) * 0.25 * math.pi
+#: A moving robot tries only the first few detours (1.5 min_separation, away and 45 degrees
+#: either side): its plans cost several times as much (a moving start, and braking first),
+#: and all 24 made a refusal 3.8-4.4 s late under a load of 14 (0.5-0.7 s with these), when
+#: its plan was to take over replan_lead (0.2 s) after the request.
+MOVING_DETOURS = 3
 
 
 @dataclass(frozen=True)
@@ -149,7 +155,8 @@ def plan_clear_of(planner: GoalPlanner, start: FloorState, targets: Sequence[Pos
         if ok:
             return ClearPlan(candidate, switch, f'slowed to limit_fraction {fraction:.2f}',
                              found)
-    for detour in _detours(first, min_separation):
+    detours = _detours(first, min_separation)
+    for detour in detours if can_wait else detours[:MOVING_DETOURS]:
         waypoints = _with_detour(plan, first.time - switch, detour)
         try:
             candidate = planner.plan(start, waypoints)
