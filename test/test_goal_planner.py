@@ -88,30 +88,6 @@ def wrapped(angle):
     return float(np.angle(np.exp(1j * angle)))
 
 
-def assert_analytically_within_limits(spline, camera, fraction):
-    """
-    The limits as assert_within_limits checks them, the rates from eq 47, 1 ms apart.
-
-    For plans of a few tenths of a second, whose rest ends creep at millimetres per second,
-    where differences of the heading on the fine grid are rounding (hundreds of rad/s^2);
-    2 % of the time at each end, with no tangent to difference yet, is left out.
-    """
-    times = np.arange(0.02 * spline.duration, 0.98 * spline.duration, 1e-3)
-    position, velocity, acceleration = spline.evaluate(times)
-    speed = np.hypot(*velocity.T)
-    bound = 1.01 * fraction
-    assert speed.max() <= bound * LIMITS.max_linear_velocity
-    assert np.abs(np.sum(velocity * acceleration, axis=1) / speed).max() <= (
-        bound * LIMITS.max_linear_acceleration)
-    turn_rate = np.cross(velocity, acceleration) / speed ** 2
-    assert np.abs(turn_rate).max() <= bound * LIMITS.max_angular_velocity
-    assert np.abs(np.diff(turn_rate) / 1e-3).max() <= bound * LIMITS.max_angular_acceleration
-    image = camera.project(position)
-    assert image.min() >= MARGIN - 1e-9
-    assert np.all(image[:, 0] <= IMAGE_SIZE[0] - 1 - MARGIN + 1e-9)
-    assert np.all(image[:, 1] <= IMAGE_SIZE[1] - 1 - MARGIN + 1e-9)
-
-
 def test_straight_line_time_is_the_bang_coast_bang_drive():
     # 1 m at 0.4 m/s and 2.4 m/s^2: 1/6 s up, 1/6 s down (1/30 m each), 0.9333 m at 0.4 m/s.
     assert straight_line_time(1.0, 0.4, 2.4) == pytest.approx(2 / 6 + (1 - 2 / 30) / 0.4)
@@ -234,41 +210,6 @@ def test_a_replan_from_a_running_reference_hands_over_c2_to_1e_9(planner, camera
         scale = max(1.0, float(np.max(np.abs(old))))
         np.testing.assert_allclose(new, old, atol=1e-9 * scale, err_msg=f'derivative {derivative}')
     assert_within_limits(plan.floor_spline, camera)
-
-
-def test_a_moving_robot_whose_goal_points_back_brakes_to_rest_first_and_arrives_sooner(
-        camera):
-    # vt-demo --goals (seed 0), r3's last goal: sent at 0.21 m/s westwards, 0.15 m ahead,
-    # its heading pointing back. Driving on from the moving start took 15.04 s (its velocity
-    # and acceleration are fixed, its pace 1) and was refused for keeping clear.
-    planner = GoalPlanner(camera, IMAGE_SIZE, LIMITS, PlannerConfig())
-    start = FloorState((0.4095, 0.7467), (-0.2143, -0.0060), (-0.0886, 0.0684))
-    goal = PoseTarget((0.2607, 0.7830), -1.156)
-    plan = planner.plan(start, [goal])
-    bound = straight_line_time(math.dist(start.position, goal.position),
-                               0.5 * LIMITS.max_linear_velocity,
-                               0.5 * LIMITS.max_linear_acceleration)
-    print(f'planned {plan.duration:.2f} s, {plan.duration / bound:.2f} x the bound')
-    assert plan.duration <= 3.0
-    # C2 at the switch, to rest at the goal facing its yaw.
-    for old, new in zip((start.position, start.velocity, start.acceleration),
-                        plan.floor_spline.evaluate(np.array([0.0]))):
-        np.testing.assert_allclose(new[0], old, atol=1e-9)
-    end = plan.floor_spline.evaluate(np.array([plan.duration - 1e-4, plan.duration]))
-    np.testing.assert_allclose(end[0][1], goal.position, atol=1e-9)
-    assert math.atan2(end[1][0][1], end[1][0][0]) == pytest.approx(goal.heading, abs=1e-2)
-    # Braking, then from rest: each within the limits (a rest end's first instants have no
-    # tangent to difference), and the robot leaves the stop along the way it came.
-    stop = plan.leg_times[1]
-    cut = int(np.searchsorted(plan.floor_spline.breaks, stop))
-    assert plan.floor_spline.breaks[cut] == pytest.approx(stop)
-    braking = BezierSpline(plan.floor_spline.segments[:cut])
-    onward = BezierSpline(plan.floor_spline.segments[cut:])
-    for part in (braking, onward):
-        assert_analytically_within_limits(part, camera, 0.5)
-    came = braking.evaluate(np.array([stop - 1e-3]))[1][0]
-    leaves = onward.evaluate(np.array([1e-3]))[1][0]
-    assert np.dot(came, leaves) / (np.linalg.norm(came) * np.linalg.norm(leaves)) > 0.99
 
 
 def test_a_goal_behind_the_robot_is_reached_by_a_forward_loop(planner, camera):

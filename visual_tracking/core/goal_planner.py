@@ -113,13 +113,6 @@ _STRETCHES = 6
 _SAME_POINT = 1e-3
 #: A target this far (rad) off the starting direction needs a loop.
 _BEHIND = 0.5 * math.pi
-#: A stop brakes to rest at least this far ahead (m): the plan needs a leg.
-SHORTEST_BRAKE = 0.02
-#: A moving start brakes to rest first only where driving on would take this many times as
-#: long: the brake, at the acceleration limit's fraction, costs tracking (test_goals' replan:
-#: 4.72 s braking first against 6.03 s driving on, but 3.35 px of true tracking error after
-#: the switch against 2.16 px before; driving on, 1.84 px).
-STOP_GAIN = 2.0
 
 
 class GoalRefused(ValueError):
@@ -305,85 +298,9 @@ class GoalPlanner:
         """
         Plan from ``start`` through ``targets`` (the last is the goal, reached at rest).
 
-        From a moving start, the plan that brakes to rest first (:meth:`brake`) and drives
-        from rest from there is taken where it arrives in less than 1 / :data:`STOP_GAIN`
-        of the time, or where nothing else is feasible: a moving start's velocity and
-        acceleration are fixed and its pace is 1, and through a turn that often leaves only
-        long, slow plans (15 s for a goal 0.15 m away whose heading points back, in
-        ``vt-demo --goals``, against 2.3 s braking first).
-
         Raises :class:`GoalRefused` with the reason: no target, a non-finite number, a
         target out of view, a goal where the robot already is, or no feasible plan.
         """
-        if start.at_rest:
-            return self._planned(start, targets, math.inf)
-        try:
-            moving, refusal = self._planned(start, targets, math.inf), None
-        except GoalRefused as error:
-            moving, refusal = None, error
-        # Braking first is not planned where it cannot win: it takes at least a straight
-        # stop and the polygon from there at the limits.
-        if moving is not None and moving.duration <= STOP_GAIN * self._stopping_bound(
-                start, targets):
-            return moving
-        stopping = self._stopping_first(start, targets)
-        if stopping is None or (moving is not None
-                                and moving.duration <= STOP_GAIN * stopping.duration):
-            if moving is None:
-                raise refusal
-            return moving
-        return stopping
-
-    def brake(self, start: FloorState) -> GoalPlan:
-        """
-        Plan a stop from a moving ``start``: to rest straight ahead, within the limits.
-
-        Ahead by the braking distance at ``limit_fraction`` of the acceleration limit (at
-        least :data:`SHORTEST_BRAKE`: the plan needs a leg). Raises :class:`GoalRefused`.
-        """
-        return self._planned(start, [PoseTarget(self._braked_at(start))], math.inf)
-
-    def _braked_at(self, start: FloorState) -> tuple[float, float]:
-        """Return where :meth:`brake` stops a moving ``start`` (floor m)."""
-        speed = math.hypot(*start.velocity)
-        distance = max(SHORTEST_BRAKE, speed ** 2 / (
-            self.config.limit_fraction * self.limits.max_linear_acceleration))
-        ahead = np.asarray(start.position) + distance * np.asarray(start.velocity) / speed
-        return float(ahead[0]), float(ahead[1])
-
-    def _stopping_bound(self, start: FloorState, targets: Sequence[PoseTarget]) -> float:
-        """Return a lower bound (s) of braking first: a straight stop, then the polygon."""
-        fraction = self.config.limit_fraction
-        acceleration = fraction * self.limits.max_linear_acceleration
-        points = np.array([self._braked_at(start)] + [target.position for target in targets],
-                          dtype=float)
-        polygon = float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
-        return math.hypot(*start.velocity) / acceleration + straight_line_time(
-            polygon, fraction * self.limits.max_linear_velocity, acceleration)
-
-    def _stopping_first(self, start: FloorState,
-                        targets: Sequence[PoseTarget]) -> Optional[GoalPlan]:
-        """Return the plan that brakes to rest, then drives from rest; None if there is none."""
-        try:
-            stop = self.brake(start)
-            end = stop.floor_spline.evaluate(np.array([stop.duration]))
-            # A BB leg ends at rest decelerating along its direction of approach.
-            braking = -end[2][0]
-            rest = FloorState(tuple(float(value) for value in end[0][0]),
-                              heading=math.atan2(braking[1], braking[0]))
-            onward = self._planned(rest, targets, math.inf)
-        except GoalRefused:
-            return None
-        spline = BezierSpline(stop.floor_spline.segments + onward.floor_spline.segments)
-        return GoalPlan(spline, ProjectedReference(spline, self.camera.homography),
-                        stop.targets + onward.targets,
-                        max(stop.limit_usage, onward.limit_usage),
-                        stop.leg_times + tuple(stop.duration + time
-                                               for time in onward.leg_times[1:]))
-
-    def _planned(self, start: FloorState, targets: Sequence[PoseTarget],
-                 within: float) -> GoalPlan:
-        """Plan from ``start`` GoalRefused if none is shorter than ``within`` s."""
         targets = self._checked(start, targets)
         fraction = self.config.limit_fraction
         variants = [(variant, *self._chords(start, variant))
@@ -398,20 +315,20 @@ class GoalPlanner:
                   for _, _, chords in variants]
         best = None
         for bound, variant in sorted(zip(bounds, variants), key=lambda item: item[0]):
-            shortest = within if best is None else best[0]
-            if bound >= shortest:
+            if best is not None and bound >= best[0]:
                 break
             found = self._stretched(start, *variant)
-            if found is None or found[0] >= shortest:
+            if found is None or (best is not None and found[0] >= best[0]):
                 continue
-            checked = self._verified(start, *variant, *found[1:], shortest)
-            if checked is not None and checked[0] < shortest:
+            checked = self._verified(start, *variant, *found[1:],
+                                     math.inf if best is None else best[0])
+            if checked is not None and (best is None or checked[0] < best[0]):
                 best = (*checked, variant[0])
         if best is None and not start.at_rest:
             # A moving start's stretches may not settle: the search over the duration, up
             # to the first variant it times (searching the others costs more).
             for variant in variants:
-                found = self._searched(start, *variant, self._shapes(start), within)
+                found = self._searched(start, *variant, self._shapes(start), math.inf)
                 if found is not None:
                     best = (*found, variant[0])
                     break

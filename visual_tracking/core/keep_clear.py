@@ -42,9 +42,9 @@ DETOUR_FACTORS = (1.5, 2.0, 2.5)
 #: Directions (rad) of a detour waypoint from the other robot, from straight away from it.
 DETOUR_ANGLES = np.array([0.0, 1.0, -1.0, 2.0, -2.0, 3.0, -3.0, 4.0]) * 0.25 * math.pi
 #: A moving robot tries only the first few detours (1.5 min_separation, away and 45 degrees
-#: either side): its plans cost several times as much (a moving start, and braking first),
-#: and all 24 made a refusal 3.8-4.4 s late under a load of 14 (0.5-0.7 s with these), when
-#: its plan was to take over replan_lead (0.2 s) after the request.
+#: either side): its plans cost several times as much (a moving start's search), and all 24
+#: made a refusal 1.0 s late under a load of 3.5 (0.1-0.3 s with these), when its plan was
+#: to take over replan_lead (0.2 s) after the request.
 MOVING_DETOURS = 3
 
 

@@ -148,6 +148,8 @@ IMAGE_FRAME = 'image'
 KEPT_PAST = 1.0
 #: How often (s) a goal's progress is checked.
 GOAL_CHECK_PERIOD = 0.05
+#: A stop during a goal brakes to rest at least this far ahead (m): the planner needs a leg.
+SHORTEST_BRAKE = 0.02
 
 
 @dataclass
@@ -490,8 +492,13 @@ class TrajectoryNode(HealthyNode):
         state = floor_state(self._camera(), self.reference, switch - self._start, 0.0)
         if state.at_rest:
             return False
+        speed = math.hypot(*state.velocity)
+        fraction = self.parameters['limit_fraction']
+        distance = max(SHORTEST_BRAKE, speed ** 2 / (
+            fraction * self.parameters['max_linear_acceleration']))
+        ahead = np.asarray(state.position) + distance * np.asarray(state.velocity) / speed
         try:
-            plan = self._planner().brake(state)
+            plan = self._planner().plan(state, [PoseTarget((float(ahead[0]), float(ahead[1])))])
         except GoalRefused as error:
             self.get_logger().warning(f'no feasible braking curve ({error}): stopping')
             return False
