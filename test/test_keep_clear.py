@@ -120,8 +120,7 @@ def test_a_plan_keeps_clear_while_it_rests_at_its_goal(planner, camera):
                       10.0 + first.duration) >= MIN_SEPARATION
 
 
-def test_a_detour_is_found_round_a_resting_robot_clear_of_where_a_third_stops(planner,
-                                                                               camera):
+def test_a_detour_round_a_resting_robot_keeps_clear_of_where_a_third_stops(planner, camera):
     # vt-demo --goals (seed 0), r2's second goal: r3 rests across its way out, r1 drives to
     # a stop beside its way on. A detour round r3 away from it or 45 degrees either side
     # passed within 0.18 m of r1's stop, and the goal was refused.

@@ -186,10 +186,10 @@ def _detours(approach: Approach, min_separation: float) -> list[np.ndarray]:
     norm = float(np.hypot(*away))
     if norm < 1e-6:
         away, norm = np.array([1.0, 0.0]), 1.0
-    base = math.atan2(away[1], away[0])
-    return [approach.other + factor * min_separation * np.array([math.cos(angle),
-                                                                  math.sin(angle)])
-            for factor in DETOUR_FACTORS for angle in base + DETOUR_ANGLES]
+    angles = math.atan2(away[1], away[0]) + DETOUR_ANGLES
+    directions = np.column_stack([np.cos(angles), np.sin(angles)])
+    return [approach.other + factor * min_separation * direction
+            for factor in DETOUR_FACTORS for direction in directions]
 
 
 def _with_detour(plan: GoalPlan, time: float, detour: np.ndarray) -> list[PoseTarget]:
@@ -199,4 +199,3 @@ def _with_detour(plan: GoalPlan, time: float, detour: np.ndarray) -> list[PoseTa
     targets = list(plan.targets)
     targets.insert(leg, PoseTarget((float(detour[0]), float(detour[1]))))
     return targets
-
