@@ -333,3 +333,30 @@ def test_a_plan_that_outlasts_replan_lead_is_planned_again_to_start_after_it(ros
     assert accepted.status == GoalStatus.STATUS_ACCEPTED
     assert len(finished) == 2  # the slow plan, and the one planned again
     assert trajectory.goal.switch > finished[0]
+
+
+@pytest.mark.ros(domain_id=216)
+def test_a_goal_where_the_robot_rests_is_reached_at_once(rig):
+    # vt-demo --goals --processes: a robot whose goal was refused still stood at its goal
+    # before, and was sent there again; nothing was left to plan, and it was ABORTED.
+    session, simulator, trajectory, _, probe = rig
+    (x, y), heading = trajectory.odometry.position, trajectory.odometry.heading
+    send(session, probe, pose_message(x, y, heading))
+    session.spin_until(lambda: len(probe.status) >= 2, timeout=2.0)
+    assert [m.status for m in probe.status] == [GoalStatus.STATUS_ACCEPTED,
+                                                GoalStatus.STATUS_SUCCEEDED]
+    assert trajectory.goal is None and trajectory.reference is None
+    _, true_x, true_y, yaw = probe.truth[-1]
+    assert math.hypot(true_x - x, true_y - y) <= END_POSITION
+    assert abs(wrapped(yaw - heading)) <= END_HEADING
+
+
+@pytest.mark.ros(domain_id=217)
+def test_a_goal_beside_the_resting_robot_is_still_driven_to(rig):
+    # Within the tolerances but a leg away: planned and approached, not declared reached.
+    session, simulator, trajectory, _, probe = rig
+    (x, y), heading = trajectory.odometry.position, trajectory.odometry.heading
+    answer = send(session, probe, pose_message(x + 0.01, y, heading))
+    assert answer.status == GoalStatus.STATUS_ACCEPTED
+    final = run_until_done(session, simulator, probe, trajectory.goal.end + GOAL_TIMEOUT + 0.5)
+    assert final.status == GoalStatus.STATUS_SUCCEEDED

@@ -20,7 +20,8 @@ whose references ``keep_clear_of`` names (the plan that came first has right of 
 ``t = 0`` of the loaded reference, or the start of the next goal. A goal is reached once
 its plan has ended, the controller's ``odometry`` is at rest within ``xy_goal_tolerance``
 and ``yaw_goal_tolerance``, and its ``tracking_state`` (std_msgs/String, latched) is not
-the final approach (the robot may pause between the approach's moves).
+the final approach (the robot may pause between the approach's moves); a goal that cannot
+be planned (where the robot stands) is reached at once if the robot rests within them.
 ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) has ``<node>: goal`` every second and on
 each goal change: what the reference does and the newest goal's report (ERROR while that goal
 is ABORTED), beside ``<node>: health`` (nodes/health.py).
@@ -372,6 +373,7 @@ class TrajectoryNode(HealthyNode):
         requested = stamp_to_seconds(stamp)
         if self._next_start is not None:
             requested, self._next_start = max(requested, self._next_start), None
+        targets = None
         try:
             targets = self._targets(header.frame_id, poses)
             lead = self.parameters['replan_lead']
@@ -388,7 +390,17 @@ class TrajectoryNode(HealthyNode):
                 reference, start, switch, duration = self._plan_from(
                     max(requested, finished + took + lead), targets)
         except GoalRefused as error:
-            self._report(goal_id, stamp, GoalStatus.STATUS_ABORTED, f'goal refused: {error}')
+            there = None if targets is None else self._reached_at_rest(targets)
+            if there is None:
+                self._report(goal_id, stamp, GoalStatus.STATUS_ABORTED, f'goal refused: {error}')
+                return
+            # Nothing to plan (the goal where the robot stands, or no way to keep clear of
+            # it), and the robot rests there within the tolerances: it is reached.
+            self._end_goal(GoalStatus.STATUS_CANCELED, 'replaced by a newer goal')
+            self._report(goal_id, stamp, GoalStatus.STATUS_ACCEPTED, 'goal accepted: the '
+                         'robot is there')
+            self._report(goal_id, stamp, GoalStatus.STATUS_SUCCEEDED,
+                         f'goal reached without a plan ({error}): {there}')
             return
         self._end_goal(GoalStatus.STATUS_CANCELED, 'replaced by a newer goal')
         self.reference, self._start = reference, start
@@ -528,6 +540,19 @@ class TrajectoryNode(HealthyNode):
                    f'{error[0] * 1e3:.1f} mm and {error[1]:.3f} rad off')
             self._end_goal(GoalStatus.STATUS_ABORTED, f'goal not reached within goal_timeout '
                            f'({self.parameters["goal_timeout"]} s) after its plan: {off}')
+
+    def _reached_at_rest(self, targets: list[PoseTarget]) -> Optional[str]:
+        """Say how far off a single goal the robot stands, if at rest within the tolerances."""
+        running = self.reference is not None and self._start is not None and (
+            self._now() <= self._start + self.reference.duration)
+        if len(targets) != 1 or running or self.odometry is None or self.odometry.moving or (
+                self.tracking_state == SETTLING_STATE):
+            return None
+        error = self._goal_error(targets[0])
+        if error is None or error[0] > self.parameters['xy_goal_tolerance'] or (
+                error[1] > self.parameters['yaw_goal_tolerance']):
+            return None
+        return f'{error[0] * 1e3:.1f} mm, {error[1]:.3f} rad off'
 
     def _goal_error(self, target: PoseTarget) -> Optional[tuple[float, float]]:
         """Distance (m) and heading error (rad) of the estimate from ``target``, or None."""
