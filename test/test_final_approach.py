@@ -194,17 +194,18 @@ def _settle_then_creep(noise, seed=0):
     rng = np.random.default_rng(seed)
     approach = FinalApproach(ReferenceEnd((0.0, 0.0), 0.0, 0.0, 0.0), FinalApproachConfig(),
                              CommandLimits(), ControllerConfig().heading_speed, 0.0)
-    x, command, frames = -0.010, (0.0, 0.0), None
+    x, command, frames, seen = -0.010, (0.0, 0.0), None, 0
     approach.begin((0.0, 0.0), 0.0, TS)  # the estimate has it there: nothing to move
     for tick in np.arange(0.0, 4.0, TS):
         for stamp in tick + np.arange(2) * 0.05:
             approach.observe(stamp, (x + noise * rng.standard_normal(),
                                      noise * rng.standard_normal()), 0.0)
+            seen += tick > 0.0  # at rest from the first zero sent (tick 0) on
         command = approach.decide(tick, (x, 0.0), 0.0, command, TS)
         approach.sent(tick, command)
         x += command[0] * TS
         if approach.phase is Phase.CREEP and frames is None:
-            frames = len(approach._positions)
+            frames = seen
         if approach.done:
             break
     return frames, x
