@@ -3,8 +3,9 @@ Keeping a team clear of itself: a new plan checked against the other robots' ref
 
 Each other robot publishes its reference (image px, with the clock time of its ``t = 0``);
 on the floor (through ``H^-1``) it says where that robot will be at every instant. A new
-plan is checked over its whole span, every ``step`` s, against all of them: the robot
-centres must stay ``min_separation`` m apart. A reference that has finished, or is stopped
+plan is checked over its whole span and, resting at its goal, until the last of them ends,
+every ``step`` s, against all of them: the robot centres must stay ``min_separation`` m
+apart. A reference that has finished, or is stopped
 (no start), counts as its end point, where its robot rests.
 
 The plan that came first has right of way: the others' references are fixed, and the new
@@ -13,8 +14,10 @@ plan gives way, in this order:
 1. **delayed** -- started later, in steps of ``step_wait`` s up to ``max_wait`` s (only from
    rest: a moving robot cannot wait);
 2. **slowed** -- planned with a smaller ``limit_fraction`` (each of :data:`SLOWER`);
-3. **one detour waypoint** -- at the closest approach, ``DETOUR_FACTOR * min_separation``
-   away from the other robot, on either side.
+3. **one detour waypoint** -- round the other robot at the closest approach, at
+   ``DETOUR_FACTORS`` times ``min_separation`` from it, in ``DETOUR_ANGLES`` from straight
+   away from it (the first that keeps clear; a moving robot only the first
+   :data:`MOVING_DETOURS`).
 
 If none keeps clear, the goal is refused with the reason.
 """
@@ -34,8 +37,15 @@ from visual_tracking.core.goal_planner import (FloorState, GoalPlan, GoalPlanner
 
 #: Fractions of the planner's limit_fraction tried when slowing down.
 SLOWER = (0.7, 0.5, 0.35)
-#: A detour waypoint is this many min_separation from the other robot.
-DETOUR_FACTOR = 1.5
+#: A detour waypoint is this many min_separation from the other robot (nearest tried first).
+DETOUR_FACTORS = (1.5, 2.0, 2.5)
+#: Directions (rad) of a detour waypoint from the other robot, from straight away from it.
+DETOUR_ANGLES = np.array([0.0, 1.0, -1.0, 2.0, -2.0, 3.0, -3.0, 4.0]) * 0.25 * math.pi
+#: A moving robot tries only the first few detours (1.5 min_separation, away and 45 degrees
+#: either side): its plans cost several times as much (a moving start's search), and all 24
+#: made a refusal 1.0 s late under a load of 3.5 (0.1-0.3 s with these), when its plan was
+#: to take over replan_lead (0.2 s) after the request.
+MOVING_DETOURS = 3
 
 
 @dataclass(frozen=True)
@@ -83,12 +93,16 @@ def closest_approach(camera: GroundPlaneCamera, plan: GoalPlan, switch: float,
     Return the closest the plan, started at clock ``switch``, comes to any track (or None).
 
     From clock ``since`` (default ``switch``): a robot waiting for a delayed start rests at
-    its start meanwhile, and must be clear there too.
+    its start meanwhile, and must be clear there too. Until the last track ends: the robot
+    rests at the goal after its plan, where another robot may still pass (in ``vt-demo
+    --goals`` a 2.3 s plan ended 0.08 m from where another drove 3 s later).
     """
     if not tracks:
         return None
     begin = 0.0 if since is None else min(since - switch, 0.0)
-    local = np.append(np.arange(begin, plan.duration, step), plan.duration)
+    until = max([plan.duration] + [track.start + float(track.reference.duration) - switch
+                                   for track in tracks if track.start is not None])
+    local = np.append(np.arange(begin, until, step), until)
     own = plan.floor_spline.derivative(np.clip(local, 0.0, plan.duration))
     best: Optional[Approach] = None
     for track in tracks:
@@ -141,7 +155,8 @@ def plan_clear_of(planner: GoalPlanner, start: FloorState, targets: Sequence[Pos
         if ok:
             return ClearPlan(candidate, switch, f'slowed to limit_fraction {fraction:.2f}',
                              found)
-    for detour in _detours(first, min_separation):
+    detours = _detours(first, min_separation)
+    for detour in detours if can_wait else detours[:MOVING_DETOURS]:
         waypoints = _with_detour(plan, first.time - switch, detour)
         try:
             candidate = planner.plan(start, waypoints)
@@ -159,16 +174,22 @@ def plan_clear_of(planner: GoalPlanner, start: FloorState, targets: Sequence[Pos
 
 
 def _detours(approach: Approach, min_separation: float) -> list[np.ndarray]:
-    """Detour waypoints away from the other robot at the closest approach, either side."""
+    """
+    Detour waypoints round the other robot at the closest approach, the likeliest first.
+
+    Nearest first (each of :data:`DETOUR_FACTORS` min_separation from it), and at each
+    distance from straight away from it round to its far side. Away and 45 degrees either
+    side of it at 1.5 min_separation only, a detour round a robot at rest passed within
+    0.18 m of where a third was to stop (``vt-demo --goals``, seed 0: refused).
+    """
     away = approach.own - approach.other
     norm = float(np.hypot(*away))
     if norm < 1e-6:
         away, norm = np.array([1.0, 0.0]), 1.0
-    away = away / norm
-    side = np.array([-away[1], away[0]])
-    distance = DETOUR_FACTOR * min_separation
-    return [approach.other + distance * direction for direction in (
-        away, _unit(away + side), _unit(away - side))]
+    angles = math.atan2(away[1], away[0]) + DETOUR_ANGLES
+    directions = np.column_stack([np.cos(angles), np.sin(angles)])
+    return [approach.other + factor * min_separation * direction
+            for factor in DETOUR_FACTORS for direction in directions]
 
 
 def _with_detour(plan: GoalPlan, time: float, detour: np.ndarray) -> list[PoseTarget]:
@@ -178,7 +199,3 @@ def _with_detour(plan: GoalPlan, time: float, detour: np.ndarray) -> list[PoseTa
     targets = list(plan.targets)
     targets.insert(leg, PoseTarget((float(detour[0]), float(detour[1]))))
     return targets
-
-
-def _unit(vector: np.ndarray) -> np.ndarray:
-    return vector / math.hypot(*vector)
