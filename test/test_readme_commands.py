@@ -11,8 +11,9 @@ from __future__ import annotations
 from importlib.metadata import entry_points
 from pathlib import Path
 import re
-import shutil
 import subprocess
+
+from visual_tracking.demo.processes import node_command
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCUMENTS = ('README.md', 'ARCHITECTURE.md')
@@ -38,7 +39,9 @@ def test_every_documented_command_is_an_entry_point_of_the_package():
 
 def test_every_documented_command_answers_help():
     commands = sorted(documented_commands() & installed_commands())
-    runs = {name: subprocess.Popen([shutil.which(name), '--help'], stdout=subprocess.PIPE,
+    # Found as the demo finds a node (next to this interpreter first): the venv's commands
+    # need not be on PATH.
+    runs = {name: subprocess.Popen(node_command(name) + ['--help'], stdout=subprocess.PIPE,
                                    stderr=subprocess.PIPE, text=True) for name in commands}
     failed = {}
     for name, run in runs.items():
