@@ -9,6 +9,7 @@ sent to r1's a moment later, must give way. The judge is both robots' ground tru
 
 import dataclasses
 import math
+import signal
 from types import SimpleNamespace
 
 from action_msgs.msg import GoalStatus
@@ -102,8 +103,17 @@ def test_a_crossing_swap_keeps_min_separation(ros_session):
     assert all(error[0] <= END_POSITION and error[1] <= END_HEADING for error in ends.values())
 
 
-def test_the_demo_strategy_crosses_paths_twice_towards_free_places():
-    rounds = scripted_goals(np.random.default_rng(0), ['r1', 'r2', 'r3'])
+@pytest.mark.parametrize('seed', range(12))
+def test_the_demo_strategy_crosses_paths_twice_towards_free_places(seed):
+    # Seeds 2, 3, 8 and 10 once drew places forever: fail, do not hang, if that comes back.
+    previous = signal.signal(signal.SIGALRM,
+                             lambda *_: pytest.fail(f'seed {seed}: no places in 5 s'))
+    signal.alarm(5)
+    try:
+        rounds = scripted_goals(np.random.default_rng(seed), ['r1', 'r2', 'r3'])
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
     assert [len(goals) for goals in rounds] == [3, 3, 3, 3]
     places = [np.array(goal.position) for goal in rounds[0]]
     centre = np.mean(FIELD, axis=0)

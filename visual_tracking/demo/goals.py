@@ -65,6 +65,8 @@ from visual_tracking.nodes.trajectory_node import LATCHED, TRAJECTORY_PARAMETERS
 HEADING_VARIANCE = 0.05 ** 2
 #: Where random goals are drawn (floor m): inside the soccer rig's view with a margin.
 FIELD = ((-0.6, 0.25), (0.6, 1.35))
+#: Random places tried for one goal before the round's places are drawn again.
+PLACE_TRIES = 1000
 #: The last goal arrives this long (s) after the third was accepted: the robot is moving.
 WHILE_MOVING = 1.0
 #: Simulated seconds a round may take before the demo gives up on it.
@@ -359,13 +361,21 @@ def scripted_goals(rng: np.random.Generator, robots: list[str]) -> list[list[Goa
 
     def apart(count: int) -> list[np.ndarray]:
         points: list[np.ndarray] = []
+        misses = 0
         while len(points) < count:
+            if misses == PLACE_TRIES:
+                # The first places can leave no room for the others (seeds 2 and 3 drew
+                # forever): start the round's places afresh.
+                points, misses = [], 0
             point = rng.uniform(low, high)
             mirrored = 2.0 * centre - point
             if all(min(math.dist(point, other), math.dist(mirrored, other),
                        math.dist(point, 2.0 * centre - other)) > 0.5 for other in points) and (
                     math.dist(point, mirrored) > 0.5):
                 points.append(point)
+                misses = 0
+            else:
+                misses += 1
         return points
 
     places = apart(len(robots))
