@@ -53,7 +53,12 @@ APPROACH_TIME = 2.2
 
 @pytest.fixture
 def rig(ros_session):
-    session = ros_session
+    # A moment at rest, so the controller's odometry has the robot before any goal.
+    return build_rig(ros_session, warm_up=1.0)
+
+
+def build_rig(session, warm_up):
+    """Start the three nodes and a probe, and run the rig ``warm_up`` s of simulated time."""
     simulator = session.add(SimRobotNode(
         context=session.context, cli_args=rig_arguments(), parameter_overrides=[
             Parameter('real_time_factor', value=0.0), Parameter('publish_marker_pose', value=True),
@@ -78,8 +83,8 @@ def rig(ros_session):
     probe.create_subscription(Odometry, 'odometry', probe.odometry.append, 10)
     probe.goal = probe.create_publisher(PoseStamped, 'goal_pose', 10)
     probe.path = probe.create_publisher(Path, 'waypoints', 10)
-    # A moment at rest, so the controller's odometry has the robot before any goal.
-    step_team(session, simulator, 1.0)
+    if warm_up > 0.0:
+        step_team(session, simulator, warm_up)
     return session, simulator, trajectory, controller, probe
 
 
@@ -360,3 +365,43 @@ def test_a_goal_beside_the_resting_robot_is_still_driven_to(rig):
     assert answer.status == GoalStatus.STATUS_ACCEPTED
     final = run_until_done(session, simulator, probe, trajectory.goal.end + GOAL_TIMEOUT + 0.5)
     assert final.status == GoalStatus.STATUS_SUCCEEDED
+
+
+def test_a_goal_before_the_controller_s_first_odometry_is_held_then_reached(ros_session):
+    # vt-demo --goals --processes under load: a goal sent as soon as the nodes were up was
+    # refused ("no estimate of the robot yet"); an outside client does not know to wait.
+    session, simulator, trajectory, _, probe = build_rig(ros_session, warm_up=0.0)
+    assert trajectory.odometry is None
+    accepted = send(session, probe, pose_message(0.5, 0.7, 0.6))
+    assert accepted.status == GoalStatus.STATUS_ACCEPTED
+    assert trajectory.held is not None and trajectory.goal is None
+    step_team(session, simulator, 1.0)
+    assert trajectory.held is None and trajectory.goal is not None  # planned on odometry
+    final = run_until_done(session, simulator, probe, trajectory.goal.end + GOAL_TIMEOUT + 0.5)
+    assert final.status == GoalStatus.STATUS_SUCCEEDED
+    assert {bytes(m.goal_info.goal_id.uuid) for m in probe.status} == {
+        bytes(accepted.goal_info.goal_id.uuid)}
+    assert [m.status for m in probe.status] == [1, 2, 4]  # accepted once, when it came
+    _, x, y, yaw = probe.truth[-1]
+    assert math.hypot(x - 0.5, y - 0.7) <= END_POSITION
+    assert abs(wrapped(yaw - 0.6)) <= END_HEADING
+
+
+def test_a_held_goal_is_aborted_when_no_odometry_comes_within_goal_timeout(ros_session):
+    session = ros_session
+    trajectory = session.add(TrajectoryNode(
+        context=session.context, cli_args=rig_arguments(),
+        parameter_overrides=[Parameter('trajectory_file', value=''),
+                             Parameter('use_sim_time', value=False),
+                             Parameter('goal_timeout', value=0.5)]))
+    probe = session.add(rclpy.create_node('probe', context=session.context))
+    probe.status = []
+    probe.create_subscription(GoalStatus, 'goal_status', probe.status.append, 10)
+    probe.goal = probe.create_publisher(PoseStamped, 'goal_pose', 10)
+    accepted = send(session, probe, pose_message(0.5, 0.7, 0.6))
+    assert accepted.status == GoalStatus.STATUS_ACCEPTED
+    held_at = time.monotonic()
+    assert session.spin_until(lambda: probe.status[-1].status == GoalStatus.STATUS_ABORTED,
+                              timeout=5.0)
+    assert time.monotonic() - held_at >= 0.4  # the timeout, less the check period
+    assert trajectory.held is None and trajectory.goal is None and trajectory.reference is None

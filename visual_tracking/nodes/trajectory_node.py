@@ -21,7 +21,9 @@ whose references ``keep_clear_of`` names (the plan that came first has right of 
 its plan has ended, the controller's ``odometry`` is at rest within ``xy_goal_tolerance``
 and ``yaw_goal_tolerance``, and its ``tracking_state`` (std_msgs/String, latched) is not
 the final approach (the robot may pause between the approach's moves); a goal that cannot
-be planned (where the robot stands) is reached at once if the robot rests within them.
+be planned (where the robot stands) is reached at once if the robot rests within them. A
+goal from rest that comes before the controller's first ``odometry`` is held (ACCEPTED) and
+planned when that comes; none within ``goal_timeout``: ABORTED.
 ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) has ``<node>: goal`` every second and on
 each goal change: what the reference does and the newest goal's report (ERROR while that goal
 is ABORTED), beside ``<node>: health`` (nodes/health.py).
@@ -165,6 +167,27 @@ class ActiveGoal:
     status: int = GoalStatus.STATUS_ACCEPTED
 
 
+class NoEstimateYet(GoalRefused):
+    """No odometry from the controller yet: a goal from rest has no start to plan from."""
+
+
+@dataclass(frozen=True)
+class HeldGoal:
+    """
+    A goal that came before the controller's first ``odometry``: planned when that comes.
+
+    A client that sends a goal as soon as the nodes are up (under load, before the
+    controller has its first frame) has it driven, not refused; ``deadline`` (clock s) is
+    its arrival plus ``goal_timeout``, after which it is ABORTED.
+    """
+
+    goal_id: bytes
+    stamp: Time
+    requested: float
+    targets: list[PoseTarget]
+    deadline: float
+
+
 @dataclass(frozen=True)
 class Odometry2D:
     """The controller's estimate as ``odometry`` gave it: floor m, rad (None: unknown)."""
@@ -204,6 +227,7 @@ class TrajectoryNode(HealthyNode):
         self._start: Optional[float] = None
         self._next_start: Optional[float] = None
         self.goal: Optional[ActiveGoal] = None
+        self.held: Optional[HeldGoal] = None
         self.odometry: Optional[Odometry2D] = None
         self.reference_publisher = self.create_publisher(MultiDOFJointTrajectory, 'reference',
                                                          LATCHED)
@@ -353,6 +377,9 @@ class TrajectoryNode(HealthyNode):
         self.odometry = Odometry2D((pose.pose.position.x, pose.pose.position.y),
                                    quaternion_yaw(pose.pose.orientation) if known else None,
                                    twist.linear.x != 0.0 or twist.angular.z != 0.0)
+        held, self.held = self.held, None
+        if held is not None:
+            self._plan_goal(held.goal_id, held.stamp, held.requested, held.targets, held=True)
 
     def _on_tracking_state(self, message: String) -> None:
         self.tracking_state = message.data
@@ -373,9 +400,23 @@ class TrajectoryNode(HealthyNode):
         requested = stamp_to_seconds(stamp)
         if self._next_start is not None:
             requested, self._next_start = max(requested, self._next_start), None
-        targets = None
         try:
             targets = self._targets(header.frame_id, poses)
+        except GoalRefused as error:
+            self._report(goal_id, stamp, GoalStatus.STATUS_ABORTED, f'goal refused: {error}')
+            return
+        self._plan_goal(goal_id, stamp, requested, targets)
+
+    def _plan_goal(self, goal_id: bytes, stamp: Time, requested: float,
+                   targets: list[PoseTarget], held: bool = False) -> None:
+        """
+        Plan to ``targets`` from clock ``requested`` on; refused with the reason (ABORTED).
+
+        The plan replaces the goal being driven (CANCELED). ``held``: the goal was accepted
+        before (a :class:`HeldGoal`), and is not announced again.
+        """
+        now = self._now()
+        try:
             lead = self.parameters['replan_lead']
             reference, start, switch, duration = self._plan_from(max(requested, now + lead),
                                                                  targets)
@@ -389,8 +430,16 @@ class TrajectoryNode(HealthyNode):
                                           f'({lead} s): planned again to start later')
                 reference, start, switch, duration = self._plan_from(
                     max(requested, finished + took + lead), targets)
+        except NoEstimateYet as error:
+            self._end_goal(GoalStatus.STATUS_CANCELED, 'replaced by a newer goal')
+            self.held = HeldGoal(goal_id, stamp, requested, targets,
+                                 now + self.parameters['goal_timeout'])
+            self._report(goal_id, stamp, GoalStatus.STATUS_ACCEPTED,
+                         f'goal accepted, planned once the controller says where the robot is '
+                         f'({error})')
+            return
         except GoalRefused as error:
-            there = None if targets is None else self._reached_at_rest(targets)
+            there = self._reached_at_rest(targets)
             if there is None:
                 self._report(goal_id, stamp, GoalStatus.STATUS_ABORTED, f'goal refused: {error}')
                 return
@@ -406,9 +455,11 @@ class TrajectoryNode(HealthyNode):
         self.reference, self._start = reference, start
         self.goal = ActiveGoal(goal_id, stamp, targets[-1], switch, switch + duration)
         self.publish()
-        self._report(goal_id, stamp, GoalStatus.STATUS_ACCEPTED,
-                     f'goal accepted: {len(targets)} pose(s), {duration:.2f} s from '
-                     f't = {switch:.3f} s')
+        planned = f'{len(targets)} pose(s), {duration:.2f} s from t = {switch:.3f} s'
+        if held:
+            self.get_logger().info(f'held goal planned: {planned}')
+        else:
+            self._report(goal_id, stamp, GoalStatus.STATUS_ACCEPTED, f'goal accepted: {planned}')
 
     def _camera(self) -> GroundPlaneCamera:
         if self._homography is None:
@@ -466,8 +517,8 @@ class TrajectoryNode(HealthyNode):
             moving = None if state.at_rest else state
         if moving is None:
             if self.odometry is None:
-                raise GoalRefused('no estimate of the robot yet (no odometry from the '
-                                  'controller)')
+                raise NoEstimateYet('no estimate of the robot yet (no odometry from the '
+                                    'controller)')
             position, heading = self.odometry.position, self.odometry.heading
             if heading is None:
                 # Unknown (a marker without heading): the controller starts along the plan.
@@ -519,10 +570,14 @@ class TrajectoryNode(HealthyNode):
         return True
 
     def _check_goal(self) -> None:
+        now = self._now()
+        if self.held is not None and now >= self.held.deadline:
+            self._end_goal(GoalStatus.STATUS_ABORTED, 'no odometry from the controller within '
+                           f'goal_timeout ({self.parameters["goal_timeout"]} s): the goal was '
+                           'never planned')
         goal = self.goal
         if goal is None:
             return
-        now = self._now()
         if goal.status == GoalStatus.STATUS_ACCEPTED and now >= goal.switch:
             goal.status = GoalStatus.STATUS_EXECUTING
             self._report(goal.goal_id, goal.stamp, goal.status, 'goal executing')
@@ -567,7 +622,9 @@ class TrajectoryNode(HealthyNode):
         return distance, abs(math.remainder(odometry.heading - target.heading, 2.0 * math.pi))
 
     def _end_goal(self, status: int, reason: str) -> None:
-        goal, self.goal = self.goal, None
+        """End the goal being driven or held (there is at most one) with ``status``."""
+        goal = self.goal or self.held
+        self.goal = self.held = None
         if goal is not None:
             self._report(goal.goal_id, goal.stamp, status, reason)
 
