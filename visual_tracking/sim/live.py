@@ -14,9 +14,12 @@ known throughout.
 The two triggers are controller_node's:
 
 * ``timer``: a tick every ``Ts`` from clock 0, using every frame delivered by then;
-* ``measurement``: the supervisor is ``aligned``, and ticks on each frame as it is delivered
+* ``measurement``: a tick on each frame as it is delivered
   (once the supervisor accepted it); a watchdog, checked every ``Ts / 2``, ticks when no
   tick came for ``WATCHDOG_SAMPLES`` sample times (coasting, then the safety stops).
+
+In both the supervisor is ``aligned``, as controller_node's is: the sample grid starts on the
+tick that starts the reference.
 """
 
 from __future__ import annotations
@@ -152,7 +155,7 @@ def run_live(experiment: Experiment, rng: np.random.Generator, faults: FrameFaul
         raise ValueError(f'trigger {reason}')
     camera = experiment.controller_camera or experiment.true_camera
     supervisor = TrackingSupervisor(camera, experiment.controller, limits, safety,
-                                    experiment.rejoin, aligned=trigger == 'measurement')
+                                    experiment.rejoin, aligned=True)
     supervisor.set_reference(experiment.reference, start_time)
     rig = SimulatedRig(
         experiment.true_camera, [RobotSetup('robot', experiment.initial_pose)], measure=True,
