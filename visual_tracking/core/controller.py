@@ -37,6 +37,8 @@ from visual_tracking.core.settings import setting
 
 #: A floor speed (m/s) or acceleration (m/s^2) of the reference below this has no direction.
 AT_REST = 1e-6
+#: Instants (a quarter sample apart) the departure heading is looked for at a time.
+DEPARTURE_WINDOW = 64
 
 
 @dataclass(frozen=True)
@@ -217,20 +219,24 @@ class VisualServoController:
         every quarter sample from ``sample`` on, as ``reference_end`` (final approach) finds
         the end heading; 0 rad if it never moves.
         """
-        sample_time = self.config.sample_time
-        start = sample * sample_time
-        count = max(math.ceil(4.0 * (self.reference.duration - start) / sample_time), 0) + 1
-        times = start + 0.25 * sample_time * np.arange(count)
-        _, velocity, acceleration = map_derivatives(self.camera.inverse,
-                                                    *self.reference.evaluate(times))
-        moving = np.hypot(velocity[:, 0], velocity[:, 1]) > AT_REST
-        accelerating = np.hypot(acceleration[:, 0], acceleration[:, 1]) > AT_REST
-        leaving = np.flatnonzero(moving | accelerating)
-        if not leaving.size:
-            return 0.0
-        first = leaving[0]
-        direction = velocity[first] if moving[first] else acceleration[first]
-        return math.atan2(direction[1], direction[0])
+        step = 0.25 * self.config.sample_time
+        start = sample * self.config.sample_time
+        count = max(math.ceil((self.reference.duration - start) / step), 0) + 1
+        # A start runs inside a control tick: look a window at a time, not at the whole
+        # (possibly long) reference, since a curve that leaves does so near its start.
+        for first_index in range(0, count, DEPARTURE_WINDOW):
+            times = start + step * np.arange(first_index, min(first_index + DEPARTURE_WINDOW,
+                                                              count))
+            _, velocity, acceleration = map_derivatives(self.camera.inverse,
+                                                        *self.reference.evaluate(times))
+            moving = np.hypot(velocity[:, 0], velocity[:, 1]) > AT_REST
+            accelerating = np.hypot(acceleration[:, 0], acceleration[:, 1]) > AT_REST
+            leaving = np.flatnonzero(moving | accelerating)
+            if leaving.size:
+                first = leaving[0]
+                direction = velocity[first] if moving[first] else acceleration[first]
+                return math.atan2(direction[1], direction[0])
+        return 0.0
 
     def correct(self, sample: int, measured_position: np.ndarray) -> bool:
         """Feed the image position (px) measured at ``sample``; False if it was too old."""
