@@ -274,6 +274,8 @@ def test_a_teardown_that_hangs_is_ended_within_two_seconds(monkeypatch, capfd):
         nodes.append(node)
         node.create_timer(0.05, lambda: stopped or interrupt())
     monkeypatch.setattr(runner.os, '_exit', end)
+    # Its last resort (which needs no interpreter, so cannot be caught) would end pytest.
+    monkeypatch.setattr(runner.faulthandler, 'dump_traceback_later', lambda *_, **__: None)
     runner.spin_nodes('stuck', create, ['stuck'])
     assert len(ended) == 1
     code, after = ended[0]
@@ -290,3 +292,50 @@ def test_a_teardown_that_hangs_is_ended_within_two_seconds(monkeypatch, capfd):
         nodes[0].create_timer(0.05, lambda: stopped or interrupt())), ['quick'])
     time.sleep(runner.TEARDOWN_GRACE + 0.2)
     assert ended == []
+
+
+#: A node whose callback never returns to Python: the main thread waits in C with SIGINT
+#: blocked, as in a call into the middleware that does not end, so the signal's Python
+#: handler cannot run there.
+_STUCK_IN_C = """
+import ctypes, signal, sys
+import rclpy
+from visual_tracking.nodes import runner
+
+def stuck():
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    print('stuck', flush=True)
+    ctypes.CDLL(None).sleep(60)
+
+def create(nodes):
+    nodes.append(rclpy.create_node('stuck_in_c'))
+    nodes[0].create_timer(0.05, stuck)
+
+runner.spin_nodes('stuck_in_c', create, ['stuck_in_c'])
+"""
+
+
+def test_a_callback_stuck_outside_python_is_ended_within_two_seconds_of_sigint():
+    """
+    A process whose main thread never comes back from a call ends TEARDOWN_GRACE s after SIGINT.
+
+    The stop request is watched off the main thread, so it counts from the signal, and the
+    phase and every thread's stack are printed.
+    """
+    process = subprocess.Popen([sys.executable, '-c', _STUCK_IN_C], text=True,
+                               env=dict(os.environ, **discovery_variables(DOMAIN_ID)),
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        assert process.stdout.readline() == 'stuck\n'
+        process.send_signal(signal.SIGINT)
+        stopping = time.monotonic()
+        process.wait(timeout=EXIT_SECONDS)
+        exit_seconds = time.monotonic() - stopping
+    finally:
+        if process.poll() is None:
+            process.kill()
+        _, errors = process.communicate()
+    assert process.returncode == 0, errors
+    assert runner.TEARDOWN_GRACE <= exit_seconds, errors
+    assert 'still spinning the nodes 1.5 s after the stop request' in errors
+    assert 'in stuck' in errors  # the main thread's stack names where it was stuck

@@ -8,6 +8,7 @@ node's description and parameters and exits without starting ROS.
 from __future__ import annotations
 
 from concurrent.futures import ThreadPoolExecutor
+import faulthandler
 import inspect
 import os
 import signal
@@ -97,7 +98,6 @@ def spin_nodes(name: str, create: Callable[[list[Node]], None], args: Optional[l
     them (default: one thread).
     """
     arguments = sys.argv if args is None else args
-    stop = threading.Event()
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     except _ARGUMENT_ERRORS as error:
@@ -106,8 +106,7 @@ def spin_nodes(name: str, create: Callable[[list[Node]], None], args: Optional[l
         print(f'{name}: cannot start: {"unknown ROS arguments " if unknown else ""}{error}',
               file=sys.stderr)
         raise SystemExit(2) from None
-    previous = {number: signal.signal(number, lambda *_: stop.set())
-                for number in (signal.SIGINT, signal.SIGTERM)}
+    stop = _StopRequest(name)
     nodes: list[Node] = []
     spinner: Optional[Executor] = None
     try:
@@ -138,25 +137,22 @@ def spin_nodes(name: str, create: Callable[[list[Node]], None], args: Optional[l
         print(f'{name}: {error}', file=sys.stderr)
         raise SystemExit(2) from None
     finally:
-        teardown = _Teardown(name, stop.is_set())
         if spinner is not None:
-            teardown.phase = 'stopping the executor'
+            stop.phase = 'stopping the executor'
             _stop_executor(spinner)
-        teardown.phase = 'sending the stop commands (on_shutdown)'
+        stop.phase = 'sending the stop commands (on_shutdown)'
         for node in nodes:
             if rclpy.ok() and hasattr(node, 'on_shutdown'):
                 node.on_shutdown()
-        teardown.phase = 'destroying the nodes'
+        stop.phase = 'destroying the nodes'
         for node in nodes:
             node.destroy_node()
-        teardown.phase = 'shutting ROS down'
+        stop.phase = 'shutting ROS down'
         rclpy.try_shutdown()
-        teardown.done()
-        for number, handler in previous.items():
-            signal.signal(number, handler)
+        stop.close()
 
 
-def _spin_until(stop: threading.Event, spinner: Executor, name: str) -> None:
+def _spin_until(stop: '_StopRequest', spinner: Executor, name: str) -> None:
     """
     Spin ``spinner`` until ``stop`` is set, in waits of at most 0.1 s.
 
@@ -175,35 +171,77 @@ def _spin_until(stop: threading.Event, spinner: Executor, name: str) -> None:
                   file=sys.stderr, flush=True)
 
 
-#: Seconds from a stop request to the end of the teardown, at most: then the process ends.
+#: Seconds from a stop request (the signal) to the end of the process, at most.
 TEARDOWN_GRACE = 1.5
 
 
-class _Teardown:
+class _StopRequest:
     """
-    Bound the teardown after SIGINT or SIGTERM: past TEARDOWN_GRACE s, end the process.
+    SIGINT or SIGTERM: a flag the spin loop checks, and a deadline that runs from the signal.
 
-    Every node must be gone within 2 s of Ctrl-C, also under load. A teardown stuck in the
-    middleware (DDS deleting its endpoints while its peers go too) would otherwise keep the
-    process until its parent kills it; the phase it was stuck in is printed, so that the
-    cause can be found. A robot whose stop command was not sent still stops on its drive's
-    command timeout.
+    Every node must be gone within 2 s of Ctrl-C, also under load. The deadline is kept off
+    the main thread, because a signal's Python handler runs only when the main thread next
+    runs Python: a main thread blocked in a call into the middleware (DDS deleting its
+    endpoints while its peers go too, a write that waits) would never see it. Python's
+    C-level handler writes each signal to a wakeup pipe at once; a watcher thread that reads
+    it sets the flag and starts the deadline. Past TEARDOWN_GRACE s the phase the process
+    was in and every thread's stack are printed, so that the cause can be found, and the
+    process ends; a robot whose stop command was not sent still stops on its drive's
+    command timeout. Should even the watcher not run (a call that holds the interpreter),
+    faulthandler's watchdog, which needs no interpreter, prints the stacks and ends it with
+    exit code 1, 0.4 s later. The Python handler sets the flag too: a main thread that runs
+    Python sees it before its next callback, where the watcher may wait for the interpreter.
     """
 
-    def __init__(self, name: str, asked: bool) -> None:
+    def __init__(self, name: str) -> None:
         self.name = name
-        self.phase = 'starting'
+        self.phase = 'spinning the nodes'
+        self._event = threading.Event()
         self._deadline = threading.Timer(TEARDOWN_GRACE, self._abandon)
         self._deadline.daemon = True
-        if asked:
-            self._deadline.start()
+        self._closed = False
+        # Re-entrant: the handler runs on the main thread, which a second signal interrupts.
+        self._requesting = threading.RLock()
+        self._read, self._write = os.pipe()
+        os.set_blocking(self._write, False)
+        self._previous_wakeup = signal.set_wakeup_fd(self._write, warn_on_full_buffer=False)
+        self._previous = {number: signal.signal(number, lambda *_: self._request())
+                          for number in (signal.SIGINT, signal.SIGTERM)}
+        threading.Thread(target=self._watch, name=f'{name} stop request', daemon=True).start()
 
-    def done(self) -> None:
-        self._deadline.cancel()
+    def is_set(self) -> bool:
+        """Return whether a stop was requested."""
+        return self._event.is_set()
+
+    def close(self) -> None:
+        """End the request once the teardown is done: no deadline, the previous handlers."""
+        with self._requesting:
+            self._closed = True
+            self._deadline.cancel()
+            faulthandler.cancel_dump_traceback_later()
+        signal.set_wakeup_fd(self._previous_wakeup)
+        for number, handler in self._previous.items():
+            signal.signal(number, handler)
+        os.close(self._write)  # the watcher reads the end of the pipe and stops
+
+    def _watch(self) -> None:
+        while received := os.read(self._read, 1):
+            if received[0] in (signal.SIGINT, signal.SIGTERM):
+                self._request()
+        os.close(self._read)
+
+    def _request(self) -> None:
+        with self._requesting:
+            if self._event.is_set() or self._closed:
+                return
+            self._event.set()
+            self._deadline.start()
+            faulthandler.dump_traceback_later(TEARDOWN_GRACE + 0.4, exit=True)
 
     def _abandon(self) -> None:
         print(f'{self.name}: still {self.phase} {TEARDOWN_GRACE:g} s after the stop request: '
               'ending the process', file=sys.stderr, flush=True)
+        faulthandler.dump_traceback(all_threads=True)
         sys.stdout.flush()
         os._exit(0)
 
