@@ -187,10 +187,12 @@ class _StopRequest:
     it sets the flag and starts the deadline. Past TEARDOWN_GRACE s the phase the process
     was in and every thread's stack are printed, so that the cause can be found, and the
     process ends; a robot whose stop command was not sent still stops on its drive's
-    command timeout. Should even the watcher not run (a call that holds the interpreter),
-    faulthandler's watchdog, which needs no interpreter, prints the stacks and ends it with
-    exit code 1, 0.4 s later. The Python handler sets the flag too: a main thread that runs
-    Python sees it before its next callback, where the watcher may wait for the interpreter.
+    command timeout. A call that holds the interpreter cannot be cut short from Python (in
+    CI a ``camera_node`` was still in rclpy's ``destroy_node``, deleting its DDS endpoints,
+    1.9 s after the request): faulthandler's watchdog, which needs no interpreter, prints
+    every stack 0.4 s after the deadline, and the deadline ends the process as soon as the
+    call returns. The Python handler sets the flag too: a main thread that runs Python sees
+    it before its next callback, where the watcher may wait for the interpreter.
     """
 
     def __init__(self, name: str) -> None:
@@ -236,7 +238,7 @@ class _StopRequest:
                 return
             self._event.set()
             self._deadline.start()
-            faulthandler.dump_traceback_later(TEARDOWN_GRACE + 0.4, exit=True)
+            faulthandler.dump_traceback_later(TEARDOWN_GRACE + 0.4)
 
     def _abandon(self) -> None:
         print(f'{self.name}: still {self.phase} {TEARDOWN_GRACE:g} s after the stop request: '
