@@ -9,7 +9,11 @@ limits and planner settings, seeded random requests inside the view:
   between a game decision and the robot's reaction;
 * **time to goal**: each single goal's planned duration against the time-optimal
   straight-line drive at the same ``limit_fraction`` (accelerate, cruise, brake along the
-  straight line from start to goal), which no plan can beat.
+  straight line from start to goal), which no plan can beat;
+* **replans while moving**: a single goal planned from a running reference (a plan from
+  rest to a random pose, 40 % of the way along): the same ratio (the bound from rest, the
+  start's speed left out), refusals, and what planning one costs. Drawn from their own
+  generator, so the figures above do not change with them.
 
 Figures are medians (and the worst), because single timings on a shared machine are noisy.
 """
@@ -50,6 +54,45 @@ def random_pose(rng: np.random.Generator, planner: GoalPlanner) -> PoseTarget:
                               float(rng.uniform(-math.pi, math.pi)))
 
 
+def summary(values: Sequence[float], scale: float = 1.0,
+            percentiles: Sequence[int] = ()) -> Optional[dict]:
+    """Return the median and the worst of ``values`` (times ``scale``), and percentiles."""
+    if not values:
+        return None
+    figures = {'median': float(np.median(values)) * scale, 'max': float(np.max(values)) * scale}
+    figures.update({f'p{q}': float(np.percentile(values, q)) * scale for q in percentiles})
+    return figures
+
+
+def moving_replans(planner: GoalPlanner, requests: int, seed: int) -> dict:
+    """Plan single goals from running references; return the figures of the replans."""
+    rng = np.random.default_rng([seed, 1])
+    limits, fraction = planner.limits, planner.config.limit_fraction
+    ratios, costs, refused = [], [], 0
+    for _ in range(requests):
+        start, first_goal, goal = (random_pose(rng, planner) for _ in range(3))
+        try:
+            first = planner.plan(FloorState(start.position, heading=start.heading),
+                                 [first_goal])
+        except GoalRefused:
+            continue
+        moving = floor_state(planner.camera, first.reference, 0.4 * first.duration,
+                             start.heading)
+        try:
+            began = time.perf_counter()
+            replan = planner.plan(moving, [goal])
+            costs.append(time.perf_counter() - began)
+        except GoalRefused:
+            refused += 1
+            continue
+        ratios.append(replan.duration / straight_line_time(
+            math.dist(moving.position, goal.position), fraction * limits.max_linear_velocity,
+            fraction * limits.max_linear_acceleration))
+    return {'replans': len(costs) + refused, 'refused': refused,
+            'duration_over_straight_line_bound': summary(ratios, percentiles=(90,)),
+            'planning_ms': summary(costs, 1e3)}
+
+
 def bench(requests: int, seed: int) -> dict:
     """Run the benchmark; return its figures."""
     rng = np.random.default_rng(seed)
@@ -86,15 +129,11 @@ def bench(requests: int, seed: int) -> dict:
                                    fraction * limits.max_linear_acceleration)
         ratios.append(single.duration / bound)
 
-    def summary(values: Sequence[float], scale: float = 1.0) -> Optional[dict]:
-        if not values:
-            return None
-        return {'median': float(np.median(values)) * scale, 'max': float(np.max(values)) * scale}
-
     return {'requests': requests, 'refused': refused, 'limit_fraction': fraction,
             'plan_5_waypoints_from_rest_ms': summary(from_rest, 1e3),
             'plan_5_waypoints_while_moving_ms': summary(while_moving, 1e3),
-            'time_to_goal_over_straight_line_bound': summary(ratios)}
+            'time_to_goal_over_straight_line_bound': summary(ratios),
+            'single_goal_replans_while_moving': moving_replans(planner, requests, seed)}
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
@@ -121,4 +160,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if ratio is not None:
         print(f'time to goal / straight-line time-optimal bound: median {ratio["median"]:.2f}, '
               f'worst {ratio["max"]:.2f} (target: median <= 1.5)')
+    replans = figures['single_goal_replans_while_moving']
+    ratio, cost = replans['duration_over_straight_line_bound'], replans['planning_ms']
+    print(f'single goals replanned while moving: {replans["replans"]} '
+          f'({replans["refused"]} refused)')
+    if ratio is not None:
+        print(f'  planned time / straight-line bound: median {ratio["median"]:.2f}, '
+              f'p90 {ratio["p90"]:.2f}, worst {ratio["max"]:.2f}')
+        print(f'  planning: median {cost["median"]:.1f} ms, worst {cost["max"]:.1f} ms')
     return report('vt-bench-goals', figures, options.json)
