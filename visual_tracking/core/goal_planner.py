@@ -80,6 +80,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
+import itertools
 import math
 from typing import Optional, Sequence
 
@@ -98,16 +99,16 @@ from visual_tracking.core.settings import setting
 _REST_FRACTIONS = (0.08, 0.16, 0.26, 0.4, 0.6)
 #: From rest, each pair of them for the start and the goal end (a closed form each).
 _REST_SHAPES = tuple((first, last) for first in _REST_FRACTIONS for last in _REST_FRACTIONS)
-#: Coarse search over the total duration: this ratio between candidates, then bisection.
+#: From a moving start, geometries of durations this ratio apart, this many at a time.
 _COARSE_RATIO = 1.25
 _COARSE_CHUNK = 4
-_BISECTIONS = 5
 #: The chosen plan is checked on a grid this many times denser than the search's.
 _VERIFY = 16
 #: The pace a geometry allows is found on a grid this many times denser than the check's
 #: (the end knots are 0.03 apart).
 _PACE_GRID = 2
-#: Stretches in time tried at most per plan from a moving start (from rest one is exact).
+#: Levels of the pace tried at most per geometry from a moving start (from rest one
+#: stretch is exact).
 _STRETCHES = 6
 #: Waypoints closer than this (m) to the point before them are dropped (a leg needs length).
 _SAME_POINT = 1e-3
@@ -251,7 +252,7 @@ class GoalPlanner:
         self.image_size = (int(image_size[0]), int(image_size[1]))
         self.limits = limits
         self.config = config
-        self._grids: dict[tuple[int, bool], tuple[np.ndarray, list[np.ndarray]]] = {}
+        self._grids: dict[int, tuple[np.ndarray, list[np.ndarray]]] = {}
         order = config.leg_order
         # Bernstein to power coefficients, and j! / (j - k)! of d^k/dlambda^k of lambda^j.
         self._to_power = np.array([[(-1) ** (j - i) * math.comb(order, i)
@@ -263,24 +264,20 @@ class GoalPlanner:
         self._end_operators = [derivative_control_points(np.eye(order + 1), k)[[0, -1]]
                                for k in (2, 3)]
 
-    def _grid(self, samples: int, steady: bool = False) -> tuple[np.ndarray, list[np.ndarray]]:
+    def _grid(self, samples: int) -> tuple[np.ndarray, list[np.ndarray]]:
         """
         Return a grid in each leg's ``lambda`` and ``d^k p / dlambda^k`` there (k < 4).
 
-        The midpoints of ``samples`` intervals per leg, or (``steady``) those of ``samples``
-        intervals per piece of the time law at its knots, where a steady pace (``tau = t``)
-        samples. Each derivative is one matrix acting on the control points, made once per
-        grid.
+        The midpoints of ``samples`` intervals per leg. Each derivative is one matrix acting
+        on the control points, made once per grid.
         """
-        if (samples, steady) not in self._grids:
+        if samples not in self._grids:
             order = self.config.leg_order
-            midpoints = (np.arange(samples) + 0.5) / samples
-            lam = (_KNOTS[:-1, None] + np.diff(_KNOTS)[:, None] * midpoints).ravel() if steady \
-                else midpoints
-            self._grids[samples, steady] = (
+            lam = (np.arange(samples) + 0.5) / samples
+            self._grids[samples] = (
                 lam, [bernstein_basis(order - k, lam) @ derivative_control_points(
                     np.eye(order + 1), k) for k in range(4)])
-        return self._grids[samples, steady]
+        return self._grids[samples]
 
     def in_view(self, floor_points: np.ndarray) -> np.ndarray:
         """Whether floor points (m, ``(..., 2)``) are seen ``view_margin`` px inside the image."""
@@ -317,21 +314,13 @@ class GoalPlanner:
         for bound, variant in sorted(zip(bounds, variants), key=lambda item: item[0]):
             if best is not None and bound >= best[0]:
                 break
-            found = self._stretched(start, *variant)
+            found = (self._stretched if start.at_rest else self._paced)(start, *variant)
             if found is None or (best is not None and found[0] >= best[0]):
                 continue
             checked = self._verified(start, *variant, *found[1:],
                                      math.inf if best is None else best[0])
             if checked is not None and (best is None or checked[0] < best[0]):
                 best = (*checked, variant[0])
-        if best is None and not start.at_rest:
-            # A moving start's stretches may not settle: the search over the duration, up
-            # to the first variant it times (searching the others costs more).
-            for variant in variants:
-                found = self._searched(start, *variant, self._shapes(start), math.inf)
-                if found is not None:
-                    best = (*found, variant[0])
-                    break
         if best is None:
             raise GoalRefused('no plan keeps within the limits and the camera view '
                               f'(limit_fraction {self.config.limit_fraction}, view_margin '
@@ -424,16 +413,13 @@ class GoalPlanner:
     def _stretched(self, start: FloorState, targets: tuple[PoseTarget, ...],
                    positions: np.ndarray, chords: np.ndarray):
         """
-        Return ``(time to drive, G, shape)`` of the fastest shape by stretching, or None.
+        Return ``(time to drive, G, shape, None)`` of the fastest shape from rest, or None.
 
-        Each shape's plan is stretched until it just keeps the limits.
-
-        From rest every end velocity of the geometry scales as ``1 / T`` and its time law's
-        pieces as ``T``, so the plan in ``t / T`` does not depend on ``T``: stretching it by ``s``
+        Each shape's plan is stretched so that it just keeps the limits. From rest every
+        end velocity of the geometry scales as ``1 / T`` and its time law's pieces as
+        ``T``, so the plan in ``t / T`` does not depend on ``T``: stretching it by ``s``
         divides speed and turn rates by ``s`` and accelerations by ``s^2``. One evaluation
-        (at any ``T``) gives the shortest feasible ``T`` in closed form. A moving start's
-        fixed velocity and acceleration do not scale: the same stretch, repeated, converges
-        to the shortest ``T`` in a few steps.
+        (at any ``T``) gives the shortest feasible ``T`` in closed form.
         """
         fraction = self.config.limit_fraction
         shapes = self._shapes(start)
@@ -441,42 +427,88 @@ class GoalPlanner:
         totals = np.full(len(shapes), straight_line_time(
             float(chords.sum()), fraction * self.limits.max_linear_velocity,
             fraction * self.limits.max_linear_acceleration))
-        feasible = np.full(len(shapes), np.inf)
-        for _ in range(_STRETCHES):
-            stretch, law = self._stretch(start, targets, positions, chords,
-                                         totals[:, None] * shares, shapes)
-            # Time driven per second of geometry, fixed per shape from rest.
-            pace = law.driven() / totals
-            feasible = np.where(stretch <= 1.0, np.minimum(feasible, totals), feasible)
-            finite = np.isfinite(stretch)
-            if np.all(~finite | ((stretch <= 1.0) & (stretch > 1.0 - 1e-6))):
-                break
-            # A hair longer than the limit: the fraction then holds after rounding.
-            totals = np.where(finite, totals * stretch * (1.0 + 1e-9), totals)
-            if start.at_rest:  # exact: the check on the dense grid below confirms it
-                feasible = np.where(finite, totals, np.inf)
-                break
+        stretch, law = self._stretch(start, targets, positions, chords,
+                                     totals[:, None] * shares, shapes)
+        # Time driven per second of geometry, fixed per shape; a hair longer than the
+        # limit, so that the fraction holds after rounding (the dense check confirms it).
+        pace = law.driven() / totals
+        feasible = np.where(np.isfinite(stretch), totals * stretch * (1.0 + 1e-9), np.inf)
         best = int(np.argmin(feasible * pace))
         if not feasible[best] * pace[best] <= self.config.longest_plan:
             return None
-        return float(feasible[best] * pace[best]), float(feasible[best]), shapes[best:best + 1]
+        return (float(feasible[best] * pace[best]), float(feasible[best]),
+                shapes[best:best + 1], None)
+
+    def _paced(self, start: FloorState, targets: tuple[PoseTarget, ...],
+               positions: np.ndarray, chords: np.ndarray):
+        """
+        Return ``(time to drive, G, shape, level)`` of the fastest moving-start plan, or None.
+
+        A moving start's velocity and acceleration are fixed in m/s, so its geometry
+        changes with ``G`` (the longer, the further its start velocity carries it before
+        the other end-point velocities, ``1 / G``, take over) and no stretch is exact.
+        Geometries of ``G`` from the straight-line bound up (:data:`_COARSE_RATIO` apart,
+        :data:`_COARSE_CHUNK` at a time, each with every goal-end shape) are each driven
+        at the pace their points allow times a ``level``, which the stretch, repeated,
+        brings to the limits; the first chunk with a feasible plan gives the fastest.
+        """
+        fraction, longest = self.config.limit_fraction, self.config.longest_plan
+        shapes = self._shapes(start)
+        shares = chords / chords.sum()
+        bound = straight_line_time(float(chords.sum()), fraction * self.limits.max_linear_velocity,
+                                   fraction * self.limits.max_linear_acceleration)
+        for first in itertools.count(0, _COARSE_CHUNK):
+            geometries = bound * _COARSE_RATIO ** np.arange(first, first + _COARSE_CHUNK)
+            if geometries[0] > longest:
+                return None
+            totals = np.repeat(geometries, len(shapes))
+            candidate_shapes = np.tile(shapes, len(geometries))
+            # Each point at the fraction of its speed and turn rate (of its acceleration,
+            # at its square): a level the stretch then corrects.
+            level = np.full(len(totals), fraction)
+            feasible, levels = np.full(len(totals), np.inf), np.full(len(totals), np.nan)
+            previous, hopeless = np.full(len(totals), np.inf), np.zeros(len(totals), bool)
+            for _ in range(_STRETCHES):
+                stretch, law = self._stretch(start, targets, positions, chords,
+                                             totals[:, None] * shares, candidate_shapes,
+                                             level=level)
+                driven = law.driven()
+                better = (stretch <= 1.0) & (driven < feasible)
+                feasible, levels = (np.where(better, driven, feasible),
+                                    np.where(better, level, levels))
+                # Slowed down and no nearer the limits: what exceeds them is next to the
+                # pinned start, which no level slows. Or slowed past the longest plan.
+                hopeless |= ((previous > 1.0) & (stretch >= previous)) | ~(driven <= longest)
+                active = np.isfinite(stretch) & ~hopeless
+                if np.all(~active | ((stretch <= 1.0) & (stretch > 1.0 - 1e-6))):
+                    break
+                # A hair slower than the limit: the fraction then holds after rounding.
+                level = np.where(active, level / (stretch * (1.0 + 1e-9)), level)
+                previous = stretch
+            best = int(np.argmin(feasible))
+            if feasible[best] <= longest:
+                return (float(feasible[best]), float(totals[best]),
+                        candidate_shapes[best:best + 1], levels[best:best + 1])
+        raise AssertionError('unreachable: the geometries grow past longest_plan')
 
     def _verified(self, start: FloorState, targets: tuple[PoseTarget, ...],
                   positions: np.ndarray, chords: np.ndarray, total: float, shape: np.ndarray,
-                  within: float):
+                  level: Optional[np.ndarray], within: float):
         """
         Return (T, usage, points, durations, law) of a plan checked on a dense grid, or None.
 
         The grid is :data:`_VERIFY` times as dense as the search's; a plan it finds over
-        the limits is stretched by what it finds. None if longer than ``within`` s (another
-        variant's plan) or ``longest_plan``.
+        the limits is stretched by what it finds (from a moving start, its pace ``level``
+        is slowed instead). None if longer than ``within`` s (another variant's plan) or
+        ``longest_plan``.
         """
         fraction, longest = self.config.limit_fraction, min(within, self.config.longest_plan)
         shares = chords / chords.sum()
         samples = _VERIFY * self.config.check_samples
         for _ in range(2):
             rates, accelerations, points, durations, law = self._demands(
-                start, targets, positions, chords, total * shares[None, :], shape, samples)
+                start, targets, positions, chords, total * shares[None, :], shape, samples,
+                level)
             if not law.driven()[0] <= longest:
                 return None
             used = float(max(rates[0], accelerations[0]))
@@ -484,84 +516,38 @@ class GoalPlanner:
                 return float(law.driven()[0]), used, points[0], durations[0], law
             stretch = max(rates[0] / fraction, math.sqrt(accelerations[0] / fraction)) * (
                 1.0 + 1e-9)
+            if not math.isfinite(stretch):  # out of view on the dense grid
+                return None
+            if not start.at_rest:
+                # Its start's pace is pinned, so a slower level is not exact: checked again.
+                level = level / stretch
+                continue
+            # From rest the plan stretched is the same in t / T (see _stretched): its rates
+            # divided by the stretch, its accelerations by its square, exactly.
             total *= stretch
-            if start.at_rest:
-                # From rest the plan stretched is the same in t / T (see _stretched): its
-                # rates divided by the stretch, its accelerations by its square, exactly.
-                points, _, _, law = self._designed(start, targets, positions, chords,
-                                                   total * shares[None, :], shape)
-                if not law.driven()[0] <= longest:
-                    return None
-                used = float(max(rates[0] / stretch, accelerations[0] / stretch ** 2))
-                return float(law.driven()[0]), used, points[0], total * shares, law
+            points, _, _, law = self._designed(start, targets, positions, chords,
+                                               total * shares[None, :], shape)
+            if not law.driven()[0] <= longest:
+                return None
+            used = float(max(rates[0] / stretch, accelerations[0] / stretch ** 2))
+            return float(law.driven()[0]), used, points[0], total * shares, law
         return None
 
     def _stretch(self, start: FloorState, targets: tuple[PoseTarget, ...],
                  positions: np.ndarray, chords: np.ndarray, durations: np.ndarray,
-                 shapes: np.ndarray, samples: Optional[int] = None):
+                 shapes: np.ndarray, samples: Optional[int] = None,
+                 level: Optional[np.ndarray] = None):
         """By how much each candidate must be stretched to keep the limits, and its time law."""
         fraction = self.config.limit_fraction
         rates, accelerations, _, _, law = self._demands(start, targets, positions, chords,
-                                                        durations, shapes, samples)
+                                                        durations, shapes, samples, level)
         with np.errstate(invalid='ignore'):
             return np.maximum(rates / fraction, np.sqrt(accelerations / fraction)), law
 
-    def _searched(self, start: FloorState, targets: tuple[PoseTarget, ...],
-                  positions: np.ndarray, chords: np.ndarray, shapes: np.ndarray, within: float):
-        """Return what :meth:`_verified` does, by a search over ``G`` (stretches unsettled)."""
-        limits, fraction = self.limits, self.config.limit_fraction
-        shortest = 0.5 * straight_line_time(float(np.linalg.norm(positions[-1] - positions[0])),
-                                            fraction * limits.max_linear_velocity,
-                                            fraction * limits.max_linear_acceleration)
-        count = int(math.ceil(math.log(self.config.longest_plan / shortest)
-                              / math.log(_COARSE_RATIO))) + 1
-        totals = shortest * _COARSE_RATIO ** np.arange(max(count, 1))
-        # From the shortest up, a few durations at a time: most goals are feasible within
-        # the first few, and the first feasible duration of any shape brackets the optimum
-        # (a shape first feasible later cannot bisect below the one before it).
-        for first in range(0, len(totals), _COARSE_CHUNK):
-            chunk = totals[first:first + _COARSE_CHUNK]
-            if chunk[0] >= within:
-                return None
-            usage = self._usage(start, targets, positions, chords, np.repeat(chunk, len(shapes)),
-                                np.tile(shapes, len(chunk)))[0]
-            feasible = (usage <= fraction).reshape(len(chunk), len(shapes))
-            if np.any(feasible):
-                break
-        else:
-            return None
-        index = int(np.flatnonzero(feasible.any(axis=1))[0])
-        shape_index = np.flatnonzero(feasible[index])
-        high = np.full(len(shape_index), chunk[index])
-        low = np.full(len(shape_index), totals[first + index - 1] if first + index > 0
-                      else 0.5 * chunk[index])
-        for _ in range(_BISECTIONS):
-            middle = 0.5 * (low + high)
-            ok = self._usage(start, targets, positions, chords, middle,
-                             shapes[shape_index])[0] <= fraction
-            high, low = np.where(ok, middle, high), np.where(ok, low, middle)
-        used, points, durations, law = self._usage(start, targets, positions, chords, high,
-                                                   shapes[shape_index])
-        best = int(np.argmin(law.driven()))
-        law = law.take(best)
-        return float(law.driven()[0]), float(used[best]), points[best], durations[best], law
-
-    def _usage(self, start: FloorState, targets: tuple[PoseTarget, ...], positions: np.ndarray,
-               chords: np.ndarray, totals: np.ndarray, shapes: np.ndarray):
-        """
-        Fraction of the limits needed by each candidate ``(total, shape)`` (inf: not in view).
-
-        Returns it with the candidates' control points ``(n, legs, b + 1, 2)``, leg
-        durations ``(n, legs)`` and time laws.
-        """
-        durations = np.asarray(totals, dtype=float)[:, None] * (chords / chords.sum())[None, :]
-        rates, accelerations, points, durations, law = self._demands(
-            start, targets, positions, chords, durations, shapes)
-        return np.maximum(rates, accelerations), points, durations, law
-
     def _demands(self, start: FloorState, targets: tuple[PoseTarget, ...],
                  positions: np.ndarray, chords: np.ndarray, durations: np.ndarray,
-                 shapes: np.ndarray, samples: Optional[int] = None):
+                 shapes: np.ndarray, samples: Optional[int] = None,
+                 level: Optional[np.ndarray] = None):
         """
         Largest fractions of the rate limits and of the acceleration limits per candidate.
 
@@ -572,24 +558,25 @@ class GoalPlanner:
         The rates (speed, turn rate, turn between samples) scale as ``1 / T`` under a time
         scaling, the accelerations (tangential, angular) as ``1 / T^2``. Both are inf for a
         candidate out of view or with a non-finite figure. Returns them with the control
-        points ``(n, legs, b + 1, 2)``, leg durations ``(n, legs)`` and the time laws.
+        points ``(n, legs, b + 1, 2)``, leg durations ``(n, legs)`` and the time laws
+        (from a moving start at each candidate's ``level``, :meth:`_TimeLaw.design`).
         """
         limits = self.limits
         durations = np.asarray(durations, dtype=float)
         points, unscaled, scale, law = self._designed(start, targets, positions, chords,
-                                                      durations, shapes)
+                                                      durations, shapes, level)
         candidates, legs = durations.shape
         flat_points, flat_durations = points.reshape(candidates * legs, -1), durations.ravel()
         # From rest each distinct leg is sampled once, at its unscaled pace: scaling a pace
         # by c multiplies the rates by c and the accelerations by c^2 at the same points. A
-        # moving start's legs are sampled on fixed grids, at less than finding them costs.
+        # moving start's legs all differ (its geometry changes with G).
         rows = inverse = np.arange(candidates * legs)
         if start.at_rest:
             rows, inverse = _distinct(np.column_stack([
                 flat_points, flat_durations, unscaled.pace.reshape(candidates * legs, -1)]))
         leg_rates, leg_accelerations, visible, ends = (
             value[inverse].reshape((candidates, legs) + value.shape[1:])
-            for value in self._leg_demands(start.at_rest, flat_points[rows].reshape(
+            for value in self._leg_demands(flat_points[rows].reshape(
                 (len(rows), 1) + points.shape[2:]), flat_durations[rows][:, None],
                 unscaled.rows(rows), samples))
         # Across a waypoint, the turn between the last instant of one leg and the first of
@@ -630,11 +617,12 @@ class GoalPlanner:
 
     def _designed(self, start: FloorState, targets: tuple[PoseTarget, ...],
                   positions: np.ndarray, chords: np.ndarray, durations: np.ndarray,
-                  shapes: np.ndarray):
+                  shapes: np.ndarray, level: Optional[np.ndarray] = None):
         """
         Return the candidates' control points ``(n, legs, b + 1, 2)`` and time laws.
 
-        The laws unscaled, their scales (:meth:`_TimeLaw.design`) and scaled.
+        The laws unscaled, their scales (:meth:`_TimeLaw.design`) and scaled; from a moving
+        start at ``level`` (scales 1).
         """
         order = self.config.leg_order
         velocities, accelerations = self._motion_at_points(start, targets, positions, chords,
@@ -646,17 +634,22 @@ class GoalPlanner:
         # Legs designed alike in several candidates (from rest, every leg but the first and
         # the last, whatever the end shapes) are worked on once: each distinct leg is a row.
         flat_points, flat_durations = points.reshape(candidates * legs, -1), durations.ravel()
+        rows = inverse = np.arange(candidates * legs)
         if start.at_rest:
             rows, inverse = _distinct(np.column_stack([flat_points, flat_durations]))
-            lam, allowed = self._allowed_pace(flat_points[rows].reshape(
-                (len(rows), 1) + points.shape[2:]), flat_durations[rows][:, None])
-            unscaled, scale = _TimeLaw.design(True, durations, lam,
-                                              allowed[inverse].reshape(candidates, legs, -1))
+        lam, allowed, speed = (value[inverse].reshape(candidates, legs, -1) if value.ndim > 1
+                               else value for value in self._allowed_pace(
+                                   flat_points[rows].reshape((len(rows), 1) + points.shape[2:]),
+                                   flat_durations[rows][:, None]))
+        if start.at_rest:
+            unscaled, scale = _TimeLaw.design(durations, lam, allowed)
         else:
-            unscaled, scale = _TimeLaw.design(False, durations, None, None)
+            unscaled, scale = _TimeLaw.design(
+                durations, lam, allowed, level=level, speed=speed,
+                braking=self.config.limit_fraction * self.limits.max_linear_acceleration)
         return points, unscaled, scale, unscaled.scaled(scale)
 
-    def _leg_demands(self, at_rest: bool, points: np.ndarray, durations: np.ndarray,
+    def _leg_demands(self, points: np.ndarray, durations: np.ndarray,
                      law: '_TimeLaw', samples: Optional[int]):
         """
         Return what :meth:`_demands` finds along each of ``n`` legs alone.
@@ -668,32 +661,23 @@ class GoalPlanner:
         order = self.config.leg_order
         limits = self.limits
         per_piece = max((samples or self.config.check_samples) // _PACE_PIECES, 2)
-        if at_rest:
-            times, tau_rates, leg = law.samples(per_piece)
-            lam = np.clip(leg, 0.0, 1.0)
-            # At instants the law sets, not on a fixed grid: the power basis (products, as a
-            # float power costs several times more).
-            powers = np.cumprod(np.concatenate([np.ones(lam.shape + (1,)), np.broadcast_to(
-                lam[..., None], lam.shape + (order,))], axis=-1), axis=-1)
-            coefficients = self._to_power @ points
-            geometric = []
-            for k in range(4):
-                derivative = coefficients[..., k:, :] * self._falling[k][:, None]
-                geometric.append(powers[..., :order + 1 - k] @ derivative
-                                 / durations[..., None, None] ** k)
-            rate, change, jerk = (value[..., None] for value in tau_rates)
-            position, first = geometric[0], geometric[1] * rate
-            second = geometric[2] * rate ** 2 + geometric[1] * change
-            third = (geometric[3] * rate ** 3 + 3.0 * geometric[2] * rate * change
-                     + geometric[1] * jerk)
-        else:
-            # A moving start keeps the pace 1 (tau = t): its instants are fixed in each
-            # leg's lambda, where the derivatives are matrices made once.
-            lam, operators = self._grid(per_piece, steady=True)
-            position, first, second, third = (operators[k] @ points
-                                              / durations[..., None, None] ** k
-                                              for k in range(4))
-            times = durations[..., None] * lam
+        times, tau_rates, leg = law.samples(per_piece)
+        lam = np.clip(leg, 0.0, 1.0)
+        # At instants the law sets, not on a fixed grid: the power basis (products, as a
+        # float power costs several times more).
+        powers = np.cumprod(np.concatenate([np.ones(lam.shape + (1,)), np.broadcast_to(
+            lam[..., None], lam.shape + (order,))], axis=-1), axis=-1)
+        coefficients = self._to_power @ points
+        geometric = []
+        for k in range(4):
+            derivative = coefficients[..., k:, :] * self._falling[k][:, None]
+            geometric.append(powers[..., :order + 1 - k] @ derivative
+                             / durations[..., None, None] ** k)
+        rate, change, jerk = (value[..., None] for value in tau_rates)
+        position, first = geometric[0], geometric[1] * rate
+        second = geometric[2] * rate ** 2 + geometric[1] * change
+        third = (geometric[3] * rate ** 3 + 3.0 * geometric[2] * rate * change
+                 + geometric[1] * jerk)
         speed_squared = np.sum(first ** 2, axis=-1)
         speed = np.sqrt(speed_squared)
         cross = first[..., 0] * second[..., 1] - first[..., 1] * second[..., 0]
@@ -721,12 +705,12 @@ class GoalPlanner:
         return rates, accelerations, self.in_view(position).all(axis=(1, 2)), ends
 
     def _allowed_pace(self, points: np.ndarray,
-                      durations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                      durations: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """
-        Return the grid, and the pace ``tau'`` each point allows alone, ``(n, legs, grid)``.
+        Return the grid, the pace ``tau'`` each point allows alone, and ``|p'|`` there.
 
         Its speed and turn rate, and (roughly, the pace's own change left out) its
-        acceleration bound it, in geometric time.
+        acceleration bound it, in geometric time; both ``(n, legs, grid)``.
         """
         limits = self.limits
         lam, operators = self._grid(_PACE_GRID * self.config.check_samples)
@@ -735,12 +719,13 @@ class GoalPlanner:
         first, second = (np.moveaxis((operators[k] @ flat).reshape(
             (len(lam),) + points.shape[:-2] + (2,)), 0, -2) / durations[..., None, None] ** k
             for k in (1, 2))
+        speed = np.linalg.norm(first, axis=-1)
         with np.errstate(all='ignore'):
             return lam, 1.0 / np.maximum(np.maximum(
-                np.linalg.norm(first, axis=-1) / limits.max_linear_velocity,
+                speed / limits.max_linear_velocity,
                 np.abs(first[..., 0] * second[..., 1] - first[..., 1] * second[..., 0])
-                / np.sum(first ** 2, axis=-1) / limits.max_angular_velocity),
-                np.sqrt(np.linalg.norm(second, axis=-1) / limits.max_linear_acceleration))
+                / speed ** 2 / limits.max_angular_velocity),
+                np.sqrt(np.linalg.norm(second, axis=-1) / limits.max_linear_acceleration)), speed
 
     def _motion_at_points(self, start: FloorState, targets: tuple[PoseTarget, ...],
                           positions: np.ndarray, chords: np.ndarray, durations: np.ndarray,
@@ -806,43 +791,55 @@ class _TimeLaw:
     durations: np.ndarray
 
     @classmethod
-    def design(cls, at_rest: bool, durations: np.ndarray, lam: Optional[np.ndarray],
-               allowed: Optional[np.ndarray]) -> tuple['_TimeLaw', np.ndarray]:
+    def design(cls, durations: np.ndarray, lam: np.ndarray, allowed: np.ndarray,
+               level: Optional[np.ndarray] = None, speed: Optional[np.ndarray] = None,
+               braking: float = 0.0) -> tuple['_TimeLaw', np.ndarray]:
         """
         Return time laws for geometries of leg ``durations`` (s, ``(n, legs)``), and scales.
 
         ``allowed`` (``(n, legs, samples)`` at ``lam``) is the pace each point allows alone
-        (:meth:`GoalPlanner._allowed_pace`, from rest only);
-        from rest each knot takes the least around it, and :meth:`scaled` by the scale
-        returned the fastest is 1 (the stretch sets the scale). Unscaled, a leg's law
-        depends on that leg and its neighbours alone, so legs alike in several candidates
-        are alike here too. From a moving start the pace stays 1: its velocity and
-        acceleration are the geometry's at ``tau' = 1``.
+        (:meth:`GoalPlanner._allowed_pace`); each knot takes the least around it. From rest
+        (no ``level``) :meth:`scaled` by the scale returned the fastest is 1 (the stretch
+        sets the scale). Unscaled, a leg's law depends on that leg and its neighbours alone,
+        so legs alike in several candidates are alike here too.
+
+        From a moving start the knots' paces are those times ``level`` (``(n,)``), the
+        scales 1, and the pace at the start is pinned to 1 (``tau'' = 0`` at every knot):
+        the plan leaves with the geometry's velocity and acceleration, the running
+        reference's. Blending from there to another pace adds ``p' tau''`` to the
+        acceleration, at most ``0.75 |p'| |Delta tau'^2| / (Delta lambda Lambda)`` on a
+        piece, so ``tau'^2`` changes by at most what keeps that within ``braking`` (m/s^2)
+        at the piece's largest ``|p'|`` (``speed``): knots before a slower one are slowed
+        (backwards), and those after the start, where it is faster than that allows, kept
+        faster (forwards), as a time-optimal pace along a path is.
         """
         candidates, legs = durations.shape
         knots = np.broadcast_to(_KNOTS, (candidates, legs, len(_KNOTS)))
-        if at_rest:
-            # Each knot takes the least from half-way to the one before to half-way to the
-            # next (between them the pace is a blend of the two): these spans cut the leg.
-            starts = np.searchsorted(lam, np.concatenate([[0.0], 0.5 * (_KNOTS[1:]
-                                                                        + _KNOTS[:-1])]))
-            pace = np.minimum.reduceat(np.where(np.isfinite(allowed), allowed, np.inf),
-                                       np.minimum(starts, len(lam) - 1), axis=-1)
-            joint = np.minimum(pace[:, :-1, -1], pace[:, 1:, 0])
-            pace[:, :-1, -1], pace[:, 1:, 0] = joint, joint
-            # A steady pace next to rest: there the acceleration |p''| tau'^2 sets it, and
-            # the piece stays the leg's own curve (order b, as well evaluated as the leg).
-            for leg, near in ((0, [0, 1]), (-1, [-1, -2])):
-                pace[:, leg, near] = pace[:, leg, near].min(axis=-1, keepdims=True)
-            fastest = np.max(np.where(np.isfinite(pace), pace, 0.0), axis=(1, 2))
-            usable = fastest > 0.0
-            # A knot nothing bounds is driven at the fastest pace.
-            pace = np.where(np.isfinite(pace) & usable[:, None, None], pace,
-                            np.where(usable, fastest, 1.0)[:, None, None])
+        # Each knot takes the least from half-way to the one before to half-way to the
+        # next (between them the pace is a blend of the two): these spans cut the leg.
+        starts = np.searchsorted(lam, np.concatenate([[0.0], 0.5 * (_KNOTS[1:] + _KNOTS[:-1])]))
+        pace = np.minimum.reduceat(np.where(np.isfinite(allowed), allowed, np.inf),
+                                   np.minimum(starts, len(lam) - 1), axis=-1)
+        joint = np.minimum(pace[:, :-1, -1], pace[:, 1:, 0])
+        pace[:, :-1, -1], pace[:, 1:, 0] = joint, joint
+        # A steady pace next to rest: there the acceleration |p''| tau'^2 sets it, and
+        # the piece stays the leg's own curve (order b, as well evaluated as the leg).
+        rest_ends = ((0, [0, 1]), (-1, [-1, -2])) if level is None else ((-1, [-1, -2]),)
+        for leg, near in rest_ends:
+            pace[:, leg, near] = pace[:, leg, near].min(axis=-1, keepdims=True)
+        fastest = np.max(np.where(np.isfinite(pace), pace, 0.0), axis=(1, 2))
+        usable = fastest > 0.0
+        # A knot nothing bounds is driven at the fastest pace.
+        pace = np.where(np.isfinite(pace) & usable[:, None, None], pace,
+                        np.where(usable, fastest, 1.0)[:, None, None])
+        spans = np.diff(knots, axis=-1) * durations[..., None]
+        if level is None:
             scale = 1.0 / np.where(usable, fastest, 1.0)
         else:
-            pace, scale = np.ones_like(knots), np.ones(candidates)
-        spans = np.diff(knots, axis=-1) * durations[..., None]
+            pieces = np.maximum.reduceat(speed, np.searchsorted(lam, _KNOTS[:-1]), axis=-1)
+            with np.errstate(all='ignore'):
+                pace = _pinned(pace * level[:, None, None], braking * spans / (0.75 * pieces))
+            scale = np.ones(candidates)
         return cls(knots, pace, 2.0 * spans / (pace[..., :-1] + pace[..., 1:]),
                    durations), scale
 
@@ -919,6 +916,32 @@ class _TimeLaw:
             pieces += [BezierCurve(composed[(leg, index)], float(time))
                        for index, time in enumerate(times[leg])]
         return BezierSpline(pieces)
+
+
+def _pinned(pace: np.ndarray, budget: np.ndarray) -> np.ndarray:
+    """
+    Return knot paces ``(n, legs, knots)`` from ``pace``, the first 1, ``tau'^2`` kept within.
+
+    ``budget`` (``(n, legs, pieces)``) is how much ``tau'^2`` may change across each piece.
+    Along one leg after the other (a leg's last knot is the next one's first), by
+    cumulative extremes rather than knot by knot.
+    """
+    candidates, legs, count = pace.shape
+    along = np.concatenate([pace[:, 0, :1], pace[:, :, 1:].reshape(candidates, -1)], axis=1)
+    squared = along ** 2
+    squared[:, 0] = 1.0
+    reach = np.concatenate([np.zeros((candidates, 1)),
+                            np.cumsum(budget.reshape(candidates, -1), axis=1)], axis=1)
+    # Backwards: no knot faster than it can slow down from to the slowest after it.
+    squared = np.minimum(squared, np.minimum.accumulate(
+        (squared + reach)[:, ::-1], axis=1)[:, ::-1] - reach)
+    squared[:, 0] = 1.0
+    # Forwards: the pinned start slows down no faster than allowed, and nothing speeds up
+    # faster than allowed.
+    squared = np.maximum(squared, 1.0 - reach)
+    squared = np.minimum(squared, reach + np.minimum.accumulate(squared - reach, axis=1))
+    indices = np.arange(legs)[:, None] * (count - 1) + np.arange(count)
+    return np.sqrt(squared)[:, indices]
 
 
 def _distinct(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
