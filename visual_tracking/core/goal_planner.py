@@ -42,8 +42,16 @@ speeds up there at ``|p''| tau'^2``). A BB curve of order ``b`` composed with a 
 of order 4 is exactly a BB curve of order ``4 b``
 (:func:`~visual_tracking.core.bezier.composed_control_points`): the plan is a C2 BB spline
 of such pieces (eqs 55-60: C2 where the geometry and the law both are), mapped by eq 61 as
-before. A moving start keeps the pace 1 (its velocity and acceleration are the geometry's
-at ``t_s``, so the hand-over stays C2) and is driven as designed.
+before. A moving start has a variable pace too, pinned at its first knot to ``tau' = 1``
+(``tau'' = 0`` there as at every knot), so ``r' = p'`` and ``r'' = p''`` at ``t_s``: the
+running reference's velocity and acceleration, and the hand-over stays C2. Its other knots
+take what their points allow alone, times a level (below). Blending from the pinned pace
+to a lower one adds ``p' tau''``, a deceleration (the checks sample the composed law, so
+they see it); ``tau'^2`` changes across a piece by at most what keeps that within half the
+acceleration limit's fraction (:data:`_PACE_CHANGE`), and leaving the start by 0.4 of that
+(:data:`_HAND_OVER`: a hard brake into a tight turn just after a switch raised the
+tracking error): knots before a slower one are slowed (backwards), those after the start
+kept faster where it cannot slow down so soon (forwards).
 
 The total ``G`` is the shortest for which every point keeps within ``limit_fraction`` of
 the command limits (0.5 by default: on a camera 0.2 s late the feedback needs the rest):
@@ -58,10 +66,16 @@ differences. From rest the control points of the geometry do not depend on ``G``
 end velocity is a multiple of ``1 / G``, every end acceleration of ``1 / G^2``) and neither
 do the paces, so a plan stretched in time by ``s`` has its speed and turn rates divided by
 ``s`` and its accelerations by ``s^2``: one evaluation gives each shape's shortest duration
-in closed form. A moving start's velocity and acceleration are fixed, and the same
-stretch, repeated, converges in a few steps (a search over ``G`` is the fallback). The plan
-chosen is checked again on a grid 16 times as dense and stretched by what that finds (from
-rest exactly, by the same scaling, so it is not sampled again).
+in closed form. A moving start's velocity and acceleration are fixed in m/s while its
+other end-point velocities scale as ``1 / G``: its geometry changes with ``G``, and the
+pace, not ``G``, sets how long it takes. Geometries of ``G`` from the straight-line bound
+up, 1.25 apart, are tried four at a time with every goal-end shape, each at the level of
+pace that brings it to the limits, found by stretching the level (repeated: the demands
+next to the pinned start do not scale with it, so the steps after the first are a secant
+in logarithms); the fastest of the first four with a feasible plan and of the next four
+is taken. The plan chosen is checked again on a grid 16 times as dense and stretched by
+what that finds (from rest exactly, by the same scaling, so it is not sampled again; a
+moving start's level is slowed and checked again).
 
 **Cost.** None of the following changes a plan. The variants (loops, approaches) are taken
 from the shortest polygon through their points up: no plan beats the straight drive along
@@ -69,8 +83,10 @@ its polygon, so a variant whose bound is no shorter than a checked plan is not s
 From rest the shapes change only the first and the last leg, and a leg's pace before its
 scaling depends on that leg and its neighbours alone: each distinct leg is sampled once
 for all the candidates it appears in, and its figures scaled (rates by the pace's scale,
-accelerations by its square). A moving start's pace is 1, so it samples on fixed grids in
-``lambda`` whose derivatives are matrices made once.
+accelerations by its square). A moving start's legs all differ (its geometry changes with
+``G``): each geometry is made once for all the levels tried on it, and a candidate leaves
+the rounds once settled at the limits, no nearer them after slowing down, or slower than
+the fastest plan found.
 
 **View.** Every sampled point must be inside the image by ``view_margin`` px; a goal or a
 waypoint outside it is refused before any search.
@@ -102,6 +118,9 @@ _REST_SHAPES = tuple((first, last) for first in _REST_FRACTIONS for last in _RES
 #: From a moving start, geometries of durations this ratio apart, this many at a time.
 _COARSE_RATIO = 1.25
 _COARSE_CHUNK = 4
+#: Chunks searched after the first with a feasible plan (the shortest drive is not always
+#: at the shortest feasible G).
+_CHUNKS_AFTER = 1
 #: The chosen plan is checked on a grid this many times denser than the search's.
 _VERIFY = 16
 #: The pace a geometry allows is found on a grid this many times denser than the check's
@@ -110,6 +129,18 @@ _PACE_GRID = 2
 #: Levels of the pace tried at most per geometry from a moving start (from rest one
 #: stretch is exact).
 _STRETCHES = 6
+#: The least power of the level the demands are taken to scale with (the pinned start's
+#: demands do not scale at all).
+_LEAST_POWER = 0.25
+#: Leaving the pinned start, the pace slows at most at this fraction of what the budget
+#: of the acceleration for its change allows: a running reference handed over gently
+#: keeps the transient after a replan small (test_goals' replan, 2.16 px of true tracking
+#: error before the switch: after it 1.73 px, 1.84 px at the uniform pace, 2.88 px with
+#: the whole budget, braking hard into a tight turn at 5 cm/s).
+_HAND_OVER = 0.4
+#: The budget of the acceleration for the pace's change: this fraction of the plan's
+#: (the rest is left to the geometry's own ``p'' tau'^2``).
+_PACE_CHANGE = 0.5
 #: Waypoints closer than this (m) to the point before them are dropped (a leg needs length).
 _SAME_POINT = 1e-3
 #: A target this far (rad) off the starting direction needs a loop.
@@ -450,45 +481,61 @@ class GoalPlanner:
         Geometries of ``G`` from the straight-line bound up (:data:`_COARSE_RATIO` apart,
         :data:`_COARSE_CHUNK` at a time, each with every goal-end shape) are each driven
         at the pace their points allow times a ``level``, which the stretch, repeated,
-        brings to the limits; the first chunk with a feasible plan gives the fastest.
+        brings to the limits (:func:`_next_level`); the fastest of the first chunk with a
+        feasible plan and of the next is taken.
         """
         fraction, longest = self.config.limit_fraction, self.config.longest_plan
         shapes = self._shapes(start)
         shares = chords / chords.sum()
         bound = straight_line_time(float(chords.sum()), fraction * self.limits.max_linear_velocity,
                                    fraction * self.limits.max_linear_acceleration)
+        best, chunks_after = None, 0
         for first in itertools.count(0, _COARSE_CHUNK):
             geometries = bound * _COARSE_RATIO ** np.arange(first, first + _COARSE_CHUNK)
-            if geometries[0] > longest:
-                return None
+            if geometries[0] > longest or chunks_after > _CHUNKS_AFTER:
+                return best
+            fastest = longest if best is None else best[0]
             totals = np.repeat(geometries, len(shapes))
             candidate_shapes = np.tile(shapes, len(geometries))
             # Each point at the fraction of its speed and turn rate (of its acceleration,
             # at its square): a level the stretch then corrects.
             level = np.full(len(totals), fraction)
             feasible, levels = np.full(len(totals), np.inf), np.full(len(totals), np.nan)
-            previous, hopeless = np.full(len(totals), np.inf), np.zeros(len(totals), bool)
+            previous, before = np.full(len(totals), np.inf), np.full(len(totals), np.nan)
+            searched = np.arange(len(totals))
+            # The geometries do not change with the level: made once.
+            points, lam, allowed, speed = self._geometry(start, targets, positions, chords,
+                                                         totals[:, None] * shares,
+                                                         candidate_shapes)
             for _ in range(_STRETCHES):
-                stretch, law = self._stretch(start, targets, positions, chords,
-                                             totals[:, None] * shares, candidate_shapes,
-                                             level=level)
+                stretch, law = self._stretch(
+                    start, targets, positions, chords, totals[searched, None] * shares,
+                    candidate_shapes[searched], level=level[searched],
+                    geometry=(points[searched], lam, allowed[searched], speed[searched]))
                 driven = law.driven()
-                better = (stretch <= 1.0) & (driven < feasible)
-                feasible, levels = (np.where(better, driven, feasible),
-                                    np.where(better, level, levels))
-                # Slowed down and no nearer the limits: what exceeds them is next to the
-                # pinned start, which no level slows. Or slowed past the longest plan.
-                hopeless |= ((previous > 1.0) & (stretch >= previous)) | ~(driven <= longest)
-                active = np.isfinite(stretch) & ~hopeless
-                if np.all(~active | ((stretch <= 1.0) & (stretch > 1.0 - 1e-6))):
+                better = (stretch <= 1.0) & (driven < feasible[searched])
+                feasible[searched] = np.where(better, driven, feasible[searched])
+                levels[searched] = np.where(better, level[searched], levels[searched])
+                # Left: settled at the limits; slowed down and no nearer them (what exceeds
+                # them is next to the pinned start, which no level slows); too slow to win
+                # (a lower level drives no faster).
+                settled = (stretch <= 1.0) & (stretch > 1.0 - 1e-6)
+                hopeless = ~np.isfinite(stretch) | ((previous[searched] > 1.0)
+                                                    & (stretch >= previous[searched]))
+                slower = (stretch > 1.0) & ~(driven < min(feasible.min(), fastest))
+                kept = ~(settled | hopeless | slower)
+                level[searched], before[searched] = np.where(kept, _next_level(
+                    level[searched], stretch, before[searched], previous[searched]),
+                    level[searched]), level[searched]
+                previous[searched] = stretch
+                searched = searched[kept]
+                if not len(searched):
                     break
-                # A hair slower than the limit: the fraction then holds after rounding.
-                level = np.where(active, level / (stretch * (1.0 + 1e-9)), level)
-                previous = stretch
-            best = int(np.argmin(feasible))
-            if feasible[best] <= longest:
-                return (float(feasible[best]), float(totals[best]),
-                        candidate_shapes[best:best + 1], levels[best:best + 1])
+            index = int(np.argmin(feasible))
+            if feasible[index] < fastest:
+                best = (float(feasible[index]), float(totals[index]),
+                        candidate_shapes[index:index + 1], levels[index:index + 1])
+            chunks_after += best is not None
         raise AssertionError('unreachable: the geometries grow past longest_plan')
 
     def _verified(self, start: FloorState, targets: tuple[PoseTarget, ...],
@@ -505,7 +552,8 @@ class GoalPlanner:
         fraction, longest = self.config.limit_fraction, min(within, self.config.longest_plan)
         shares = chords / chords.sum()
         samples = _VERIFY * self.config.check_samples
-        for _ in range(2):
+        before = previous = np.full(1, np.nan)
+        for _ in range(_STRETCHES):
             rates, accelerations, points, durations, law = self._demands(
                 start, targets, positions, chords, total * shares[None, :], shape, samples,
                 level)
@@ -520,7 +568,8 @@ class GoalPlanner:
                 return None
             if not start.at_rest:
                 # Its start's pace is pinned, so a slower level is not exact: checked again.
-                level = level / stretch
+                level, before, previous = (_next_level(level, np.full(1, stretch), before,
+                                                       previous), level, np.full(1, stretch))
                 continue
             # From rest the plan stretched is the same in t / T (see _stretched): its rates
             # divided by the stretch, its accelerations by its square, exactly.
@@ -536,18 +585,19 @@ class GoalPlanner:
     def _stretch(self, start: FloorState, targets: tuple[PoseTarget, ...],
                  positions: np.ndarray, chords: np.ndarray, durations: np.ndarray,
                  shapes: np.ndarray, samples: Optional[int] = None,
-                 level: Optional[np.ndarray] = None):
+                 level: Optional[np.ndarray] = None, geometry: Optional[tuple] = None):
         """By how much each candidate must be stretched to keep the limits, and its time law."""
         fraction = self.config.limit_fraction
         rates, accelerations, _, _, law = self._demands(start, targets, positions, chords,
-                                                        durations, shapes, samples, level)
+                                                        durations, shapes, samples, level,
+                                                        geometry)
         with np.errstate(invalid='ignore'):
             return np.maximum(rates / fraction, np.sqrt(accelerations / fraction)), law
 
     def _demands(self, start: FloorState, targets: tuple[PoseTarget, ...],
                  positions: np.ndarray, chords: np.ndarray, durations: np.ndarray,
                  shapes: np.ndarray, samples: Optional[int] = None,
-                 level: Optional[np.ndarray] = None):
+                 level: Optional[np.ndarray] = None, geometry: Optional[tuple] = None):
         """
         Largest fractions of the rate limits and of the acceleration limits per candidate.
 
@@ -560,11 +610,14 @@ class GoalPlanner:
         candidate out of view or with a non-finite figure. Returns them with the control
         points ``(n, legs, b + 1, 2)``, leg durations ``(n, legs)`` and the time laws
         (from a moving start at each candidate's ``level``, :meth:`_TimeLaw.design`).
+        ``geometry`` is :meth:`_geometry`'s, if already made.
         """
         limits = self.limits
         durations = np.asarray(durations, dtype=float)
-        points, unscaled, scale, law = self._designed(start, targets, positions, chords,
-                                                      durations, shapes, level)
+        if geometry is None:
+            geometry = self._geometry(start, targets, positions, chords, durations, shapes)
+        points = geometry[0]
+        unscaled, scale, law = self._timed(start, durations, *geometry[1:], level)
         candidates, legs = durations.shape
         flat_points, flat_durations = points.reshape(candidates * legs, -1), durations.ravel()
         # From rest each distinct leg is sampled once, at its unscaled pace: scaling a pace
@@ -624,6 +677,19 @@ class GoalPlanner:
         The laws unscaled, their scales (:meth:`_TimeLaw.design`) and scaled; from a moving
         start at ``level`` (scales 1).
         """
+        points, lam, allowed, speed = self._geometry(start, targets, positions, chords,
+                                                     durations, shapes)
+        return (points, *self._timed(start, durations, lam, allowed, speed, level))
+
+    def _geometry(self, start: FloorState, targets: tuple[PoseTarget, ...],
+                  positions: np.ndarray, chords: np.ndarray, durations: np.ndarray,
+                  shapes: np.ndarray):
+        """
+        Return the candidates' control points, and the pace their points allow alone.
+
+        The points ``(n, legs, b + 1, 2)``, and :meth:`_allowed_pace`'s grid, pace and
+        ``|p'|``, each ``(n, legs, grid)``.
+        """
         order = self.config.leg_order
         velocities, accelerations = self._motion_at_points(start, targets, positions, chords,
                                                            durations, shapes)
@@ -641,13 +707,19 @@ class GoalPlanner:
                                else value for value in self._allowed_pace(
                                    flat_points[rows].reshape((len(rows), 1) + points.shape[2:]),
                                    flat_durations[rows][:, None]))
+        return points, lam, allowed, speed
+
+    def _timed(self, start: FloorState, durations: np.ndarray, lam: np.ndarray,
+               allowed: np.ndarray, speed: np.ndarray, level: Optional[np.ndarray]):
+        """Return the time laws of :meth:`_designed` for the pace the points allow."""
         if start.at_rest:
             unscaled, scale = _TimeLaw.design(durations, lam, allowed)
         else:
             unscaled, scale = _TimeLaw.design(
                 durations, lam, allowed, level=level, speed=speed,
-                braking=self.config.limit_fraction * self.limits.max_linear_acceleration)
-        return points, unscaled, scale, unscaled.scaled(scale)
+                braking=_PACE_CHANGE * self.config.limit_fraction
+                * self.limits.max_linear_acceleration)
+        return unscaled, scale, unscaled.scaled(scale)
 
     def _leg_demands(self, points: np.ndarray, durations: np.ndarray,
                      law: '_TimeLaw', samples: Optional[int]):
@@ -838,7 +910,8 @@ class _TimeLaw:
         else:
             pieces = np.maximum.reduceat(speed, np.searchsorted(lam, _KNOTS[:-1]), axis=-1)
             with np.errstate(all='ignore'):
-                pace = _pinned(pace * level[:, None, None], braking * spans / (0.75 * pieces))
+                pace = _pinned(pace * level[:, None, None], braking * spans / (0.75 * pieces),
+                               _HAND_OVER)
             scale = np.ones(candidates)
         return cls(knots, pace, 2.0 * spans / (pace[..., :-1] + pace[..., 1:]),
                    durations), scale
@@ -852,12 +925,6 @@ class _TimeLaw:
         """Return the laws of single legs: ``indices`` into the ``(n legs)`` flattened legs."""
         return _TimeLaw(*(value.reshape((-1, 1) + value.shape[2:])[indices]
                           for value in (self.knots, self.pace, self.spans, self.durations)))
-
-    def take(self, index: int) -> '_TimeLaw':
-        """Return the law of candidate ``index`` alone."""
-        part = slice(index, index + 1)
-        return _TimeLaw(self.knots[part], self.pace[part], self.spans[part],
-                        self.durations[part])
 
     def driven(self) -> np.ndarray:
         """Return the time (s) each candidate takes to drive its plan."""
@@ -918,7 +985,24 @@ class _TimeLaw:
         return BezierSpline(pieces)
 
 
-def _pinned(pace: np.ndarray, budget: np.ndarray) -> np.ndarray:
+def _next_level(level: np.ndarray, stretch: np.ndarray, before: np.ndarray,
+                previous: np.ndarray) -> np.ndarray:
+    """
+    Return the levels of pace that bring the demands to the limits, from the stretches.
+
+    The demands scale as the level (its square for accelerations, the stretch taking their
+    root) except next to the pinned start, where they fall less: after a first step the
+    power is taken from the last two levels (``before`` and its stretch ``previous``), a
+    secant in logarithms. A hair slower than the limit, so that the fraction holds after
+    rounding.
+    """
+    with np.errstate(all='ignore'):
+        power = np.log(stretch / previous) / np.log(level / before)
+    power = np.clip(np.where(np.isfinite(power), power, 1.0), _LEAST_POWER, 1.0)
+    return level / (stretch ** (1.0 / power) * (1.0 + 1e-9))
+
+
+def _pinned(pace: np.ndarray, budget: np.ndarray, gentle: float) -> np.ndarray:
     """
     Return knot paces ``(n, legs, knots)`` from ``pace``, the first 1, ``tau'^2`` kept within.
 
@@ -932,14 +1016,20 @@ def _pinned(pace: np.ndarray, budget: np.ndarray) -> np.ndarray:
     squared[:, 0] = 1.0
     reach = np.concatenate([np.zeros((candidates, 1)),
                             np.cumsum(budget.reshape(candidates, -1), axis=1)], axis=1)
-    # Backwards: no knot faster than it can slow down from to the slowest after it.
-    squared = np.minimum(squared, np.minimum.accumulate(
-        (squared + reach)[:, ::-1], axis=1)[:, ::-1] - reach)
+    # Backwards: no knot faster than it can slow down from to the slowest after it. (None
+    # slower than the slowest after it either: what rounding in the sums may say when
+    # the paces are far below the budgets.)
+    squared = np.minimum(squared, np.maximum(np.minimum.accumulate(
+        (squared + reach)[:, ::-1], axis=1)[:, ::-1] - reach,
+        np.minimum.accumulate(squared[:, ::-1], axis=1)[:, ::-1]))
     squared[:, 0] = 1.0
-    # Forwards: the pinned start slows down no faster than allowed, and nothing speeds up
-    # faster than allowed.
-    squared = np.maximum(squared, 1.0 - reach)
-    squared = np.minimum(squared, reach + np.minimum.accumulate(squared - reach, axis=1))
+    # Forwards: the pinned start slows down no faster than ``gentle`` times that allows,
+    # and nothing speeds up faster than allowed (nor, as above, slows below the slowest
+    # before it).
+    squared = np.maximum(squared, 1.0 - gentle * reach)
+    squared = np.minimum(squared, np.maximum(
+        reach + np.minimum.accumulate(squared - reach, axis=1),
+        np.minimum.accumulate(squared, axis=1)))
     indices = np.arange(legs)[:, None] * (count - 1) + np.arange(count)
     return np.sqrt(squared)[:, indices]
 
