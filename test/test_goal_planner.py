@@ -65,10 +65,10 @@ def kinematics(spline):
             'angular_acceleration': np.diff(turn_rate) / step}
 
 
-def assert_within_limits(spline, camera):
+def assert_within_limits(spline, camera, fraction=FRACTION):
     """Every limit within the fraction (1 % for the differencing) and every point in view."""
     motion = kinematics(spline)
-    bound = FRACTION * 1.01
+    bound = fraction * 1.01
     assert motion['speed'].max() <= bound * LIMITS.max_linear_velocity
     assert np.abs(motion['tangential']).max() <= bound * LIMITS.max_linear_acceleration
     # The first and last few instants of a rest end have no tangent to difference yet.
@@ -212,6 +212,72 @@ def test_a_replan_from_a_running_reference_hands_over_c2_to_1e_9(planner, camera
     assert_within_limits(plan.floor_spline, camera)
 
 
+def moving_starts(camera, planner, count, seed):
+    """Floor states of running references: plans from rest to random poses, 40 % along."""
+    rng = np.random.default_rng(seed)
+    starts = []
+    while len(starts) < count:
+        start, goal = random_pose(rng, planner), random_pose(rng, planner)
+        try:
+            running = planner.plan(FloorState(start.position, heading=start.heading), [goal])
+        except GoalRefused:
+            continue
+        starts.append(floor_state(camera, running.reference, 0.4 * running.duration,
+                                  start.heading))
+    return starts, rng
+
+
+def test_replans_from_running_references_hand_over_c2_and_keep_every_limit(planner, camera):
+    # The pace of a moving start varies as from rest but is pinned to 1 (tau'' = 0) at the
+    # start: the plan leaves with the running reference's velocity and acceleration, and
+    # slowing from there (p' tau'', a deceleration) keeps the limits, by finite differences.
+    starts, rng = moving_starts(camera, planner, 8, seed=3)
+    checked = 0
+    for start in starts:
+        try:  # a refusal is safe (the robot drives on, then stops): not what is tested here
+            plan = planner.plan(start, [random_pose(rng, planner)])
+        except GoalRefused:
+            continue
+        checked += 1
+        for derivative, (old, new) in enumerate(zip(
+                (start.position, start.velocity, start.acceleration),
+                plan.floor_spline.evaluate(np.array([0.0])))):
+            np.testing.assert_allclose(new[0], old, atol=1e-9, err_msg=f'derivative {derivative}')
+        assert_c2_at_every_joint(plan.floor_spline)
+        assert_within_limits(plan.floor_spline, camera)
+        assert plan.limit_usage <= FRACTION
+    assert checked >= 6
+
+
+@pytest.mark.parametrize('fraction, start, goal, factor', [
+    # vt-demo --goals (seed 0), r3's last goal: sent at 0.21 m/s westwards, 0.15 m ahead,
+    # its heading pointing back. At a uniform pace the plan took 15.03 s, 19.3 times the
+    # bound; paced, 2.07 s (2.66 times).
+    (0.5, FloorState((0.4095, 0.7467), (-0.2143, -0.0060), (-0.0886, 0.0684)),
+     PoseTarget((0.2607, 0.7830), -1.156), 3.0),
+    # Moving east at 0.2 m/s, a goal 0.3 m behind facing west: a forward loop. 6.09 s at a
+    # uniform pace (6.65 times the bound), 3.76 s paced (4.10 times).
+    (FRACTION, FloorState((0.0, 0.6), (0.2, 0.0)), PoseTarget((-0.3, 0.6), math.pi), 4.5),
+])
+def test_a_moving_start_slows_through_its_turn_instead_of_stretching_the_whole_plan(
+        camera, fraction, start, goal, factor):
+    planner = GoalPlanner(camera, IMAGE_SIZE, LIMITS,
+                          PlannerConfig(limit_fraction=fraction, view_margin=MARGIN))
+    plan = planner.plan(start, [goal])
+    bound = straight_line_time(math.dist(start.position, goal.position),
+                               fraction * LIMITS.max_linear_velocity,
+                               fraction * LIMITS.max_linear_acceleration)
+    print(f'planned {plan.duration:.2f} s, {plan.duration / bound:.2f} times the bound')
+    assert plan.duration <= factor * bound
+    motion = assert_within_limits(plan.floor_spline, camera, fraction)
+    np.testing.assert_allclose(plan.floor_spline.evaluate(np.array([0.0]))[1][0],
+                               start.velocity, atol=1e-9)
+    assert wrapped(motion['heading'][-1] - goal.heading) == pytest.approx(0.0, abs=1e-3)
+    # It slows through the turn and speeds up again, not crawling the whole way.
+    speed = motion['speed'] / (fraction * LIMITS.max_linear_velocity)
+    assert speed.max() > 0.9
+
+
 def test_a_goal_behind_the_robot_is_reached_by_a_forward_loop(planner, camera):
     start = FloorState((0.0, 0.5), heading=0.0)
     plan = planner.plan(start, [PoseTarget((-0.3, 0.5), math.pi)])
@@ -270,3 +336,7 @@ def test_vt_bench_goals_reports_plans_no_faster_than_the_straight_line_bound():
     ratio = figures['time_to_goal_over_straight_line_bound']
     assert ratio is not None and ratio['median'] >= 1.0
     assert figures['plan_5_waypoints_from_rest_ms']['median'] > 0.0
+    replans = figures['single_goal_replans_while_moving']
+    ratio = replans['duration_over_straight_line_bound']
+    assert replans['replans'] == 4 and ratio['median'] <= ratio['p90'] <= ratio['max']
+    assert ratio['median'] >= 1.0 and replans['planning_ms']['max'] > 0.0
