@@ -72,10 +72,10 @@ pace, not ``G``, sets how long it takes. Geometries of ``G`` from the straight-l
 up, 1.25 apart, are tried four at a time with every goal-end shape, each at the level of
 pace that brings it to the limits, found by stretching the level (repeated: the demands
 next to the pinned start do not scale with it, so the steps after the first are a secant
-in logarithms); the fastest of the first four with a feasible plan and of the next four
-is taken. The plan chosen is checked again on a grid 16 times as dense and stretched by
-what that finds (from rest exactly, by the same scaling, so it is not sampled again; a
-moving start's level is slowed and checked again).
+in logarithms); the fastest of the first four with a feasible plan is taken. The plan
+chosen is checked again on a grid 16 times as dense and stretched by what that finds (from
+rest exactly, by the same scaling, so it is not sampled again; a moving start's level is
+slowed and checked again).
 
 **Cost.** None of the following changes a plan. The variants (loops, approaches) are taken
 from the shortest polygon through their points up: no plan beats the straight drive along
@@ -118,9 +118,6 @@ _REST_SHAPES = tuple((first, last) for first in _REST_FRACTIONS for last in _RES
 #: From a moving start, geometries of durations this ratio apart, this many at a time.
 _COARSE_RATIO = 1.25
 _COARSE_CHUNK = 4
-#: Chunks searched after the first with a feasible plan (the shortest drive is not always
-#: at the shortest feasible G).
-_CHUNKS_AFTER = 1
 #: The chosen plan is checked on a grid this many times denser than the search's.
 _VERIFY = 16
 #: The pace a geometry allows is found on a grid this many times denser than the check's
@@ -482,19 +479,17 @@ class GoalPlanner:
         :data:`_COARSE_CHUNK` at a time, each with every goal-end shape) are each driven
         at the pace their points allow times a ``level``, which the stretch, repeated,
         brings to the limits (:func:`_next_level`); the fastest of the first chunk with a
-        feasible plan and of the next is taken.
+        feasible plan is taken.
         """
         fraction, longest = self.config.limit_fraction, self.config.longest_plan
         shapes = self._shapes(start)
         shares = chords / chords.sum()
         bound = straight_line_time(float(chords.sum()), fraction * self.limits.max_linear_velocity,
                                    fraction * self.limits.max_linear_acceleration)
-        best, chunks_after = None, 0
         for first in itertools.count(0, _COARSE_CHUNK):
             geometries = bound * _COARSE_RATIO ** np.arange(first, first + _COARSE_CHUNK)
-            if geometries[0] > longest or chunks_after > _CHUNKS_AFTER:
-                return best
-            fastest = longest if best is None else best[0]
+            if geometries[0] > longest:
+                return None
             totals = np.repeat(geometries, len(shapes))
             candidate_shapes = np.tile(shapes, len(geometries))
             # Each point at the fraction of its speed and turn rate (of its acceleration,
@@ -522,7 +517,7 @@ class GoalPlanner:
                 settled = (stretch <= 1.0) & (stretch > 1.0 - 1e-6)
                 hopeless = ~np.isfinite(stretch) | ((previous[searched] > 1.0)
                                                     & (stretch >= previous[searched]))
-                slower = (stretch > 1.0) & ~(driven < min(feasible.min(), fastest))
+                slower = (stretch > 1.0) & ~(driven < min(feasible.min(), longest))
                 kept = ~(settled | hopeless | slower)
                 level[searched], before[searched] = np.where(kept, _next_level(
                     level[searched], stretch, before[searched], previous[searched]),
@@ -531,11 +526,10 @@ class GoalPlanner:
                 searched = searched[kept]
                 if not len(searched):
                     break
-            index = int(np.argmin(feasible))
-            if feasible[index] < fastest:
-                best = (float(feasible[index]), float(totals[index]),
-                        candidate_shapes[index:index + 1], levels[index:index + 1])
-            chunks_after += best is not None
+            best = int(np.argmin(feasible))
+            if feasible[best] <= longest:
+                return (float(feasible[best]), float(totals[best]),
+                        candidate_shapes[best:best + 1], levels[best:best + 1])
         raise AssertionError('unreachable: the geometries grow past longest_plan')
 
     def _verified(self, start: FloorState, targets: tuple[PoseTarget, ...],
