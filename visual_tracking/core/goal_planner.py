@@ -72,10 +72,11 @@ pace, not ``G``, sets how long it takes. Geometries of ``G`` from the straight-l
 up, 1.25 apart, are tried four at a time with every goal-end shape, each at the level of
 pace that brings it to the limits, found by stretching the level (repeated: the demands
 next to the pinned start do not scale with it, so the steps after the first are a secant
-in logarithms); the fastest of the first four with a feasible plan is taken. The plan
-chosen is checked again on a grid 16 times as dense and stretched by what that finds (from
-rest exactly, by the same scaling, so it is not sampled again; a moving start's level is
-slowed and checked again).
+in logarithms; a candidate leaves the rounds once settled at the limits, no nearer them
+after slowing down, or slower than the fastest feasible one); the fastest of the first
+four with a feasible plan is taken. The plan chosen is checked again on a grid 16 times
+as dense and stretched by what that finds (from rest exactly, by the same scaling, so it
+is not sampled again; a moving start's level is slowed and checked again).
 
 **Cost.** None of the following changes a plan. The variants (loops, approaches) are taken
 from the shortest polygon through their points up: no plan beats the straight drive along
@@ -84,9 +85,7 @@ From rest the shapes change only the first and the last leg, and a leg's pace be
 scaling depends on that leg and its neighbours alone: each distinct leg is sampled once
 for all the candidates it appears in, and its figures scaled (rates by the pace's scale,
 accelerations by its square). A moving start's legs all differ (its geometry changes with
-``G``): each geometry is made once for all the levels tried on it, and a candidate leaves
-the rounds once settled at the limits, no nearer them after slowing down, or slower than
-the fastest plan found.
+``G``): each geometry is made once for all the levels tried on it.
 
 **View.** Every sampled point must be inside the image by ``view_margin`` px; a goal or a
 waypoint outside it is refused before any search.
