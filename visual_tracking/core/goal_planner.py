@@ -85,7 +85,11 @@ From rest the shapes change only the first and the last leg, and a leg's pace be
 scaling depends on that leg and its neighbours alone: each distinct leg is sampled once
 for all the candidates it appears in, and its figures scaled (rates by the pace's scale,
 accelerations by its square). A moving start's legs all differ (its geometry changes with
-``G``): each geometry is made once for all the levels tried on it.
+``G``): each geometry is made once for all the levels tried on it. Not quite without
+changing a plan: a moving start's candidates already slower than another variant's plan
+leave the rounds, and the search ends at a chunk of ``G`` that had any (its levels only
+fall, so they only get slower; but a secant step may overshoot: one of vt-bench-goals'
+50 replans, 5.67 s before, is 5.89 s).
 
 **View.** Every sampled point must be inside the image by ``view_margin`` px; a goal or a
 waypoint outside it is refused before any search.
@@ -341,7 +345,8 @@ class GoalPlanner:
         for bound, variant in sorted(zip(bounds, variants), key=lambda item: item[0]):
             if best is not None and bound >= best[0]:
                 break
-            found = (self._stretched if start.at_rest else self._paced)(start, *variant)
+            found = (self._stretched(start, *variant) if start.at_rest else self._paced(
+                start, *variant, math.inf if best is None else best[0]))
             if found is None or (best is not None and found[0] >= best[0]):
                 continue
             checked = self._verified(start, *variant, *found[1:],
@@ -467,7 +472,7 @@ class GoalPlanner:
                 shapes[best:best + 1], None)
 
     def _paced(self, start: FloorState, targets: tuple[PoseTarget, ...],
-               positions: np.ndarray, chords: np.ndarray):
+               positions: np.ndarray, chords: np.ndarray, within: float):
         """
         Return ``(time to drive, G, shape, level)`` of the fastest moving-start plan, or None.
 
@@ -478,9 +483,10 @@ class GoalPlanner:
         :data:`_COARSE_CHUNK` at a time, each with every goal-end shape) are each driven
         at the pace their points allow times a ``level``, which the stretch, repeated,
         brings to the limits (:func:`_next_level`); the fastest of the first chunk with a
-        feasible plan is taken.
+        feasible plan is taken. None too if it would take ``within`` s or more (another
+        variant's plan), or ``longest_plan``.
         """
-        fraction, longest = self.config.limit_fraction, self.config.longest_plan
+        fraction, longest = self.config.limit_fraction, min(within, self.config.longest_plan)
         shapes = self._shapes(start)
         shares = chords / chords.sum()
         bound = straight_line_time(float(chords.sum()), fraction * self.limits.max_linear_velocity,
@@ -496,7 +502,7 @@ class GoalPlanner:
             level = np.full(len(totals), fraction)
             feasible, levels = np.full(len(totals), np.inf), np.full(len(totals), np.nan)
             previous, before = np.full(len(totals), np.inf), np.full(len(totals), np.nan)
-            searched = np.arange(len(totals))
+            searched, outrun = np.arange(len(totals)), False
             # The geometries do not change with the level: made once.
             points, lam, allowed, speed = self._geometry(start, targets, positions, chords,
                                                          totals[:, None] * shares,
@@ -518,6 +524,7 @@ class GoalPlanner:
                                                     & (stretch >= previous[searched]))
                 slower = (stretch > 1.0) & ~(driven < min(feasible.min(), longest))
                 kept = ~(settled | hopeless | slower)
+                outrun |= bool(np.any(slower))
                 level[searched], before[searched] = np.where(kept, _next_level(
                     level[searched], stretch, before[searched], previous[searched]),
                     level[searched]), level[searched]
@@ -529,6 +536,8 @@ class GoalPlanner:
             if feasible[best] <= longest:
                 return (float(feasible[best]), float(totals[best]),
                         candidate_shapes[best:best + 1], levels[best:best + 1])
+            if outrun:  # this chunk's plans, feasible or not, are slower than ``within``
+                return None
         raise AssertionError('unreachable: the geometries grow past longest_plan')
 
     def _verified(self, start: FloorState, targets: tuple[PoseTarget, ...],
