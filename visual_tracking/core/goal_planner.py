@@ -69,14 +69,16 @@ do the paces, so a plan stretched in time by ``s`` has its speed and turn rates 
 in closed form. A moving start's velocity and acceleration are fixed in m/s while its
 other end-point velocities scale as ``1 / G``: its geometry changes with ``G``, and the
 pace, not ``G``, sets how long it takes. Geometries of ``G`` from the straight-line bound
-up, 1.25 apart, are tried four at a time with every goal-end shape, each at the level of
-pace that brings it to the limits, found by stretching the level (repeated: the demands
-next to the pinned start do not scale with it, so the steps after the first are a secant
-in logarithms; a candidate leaves the rounds once settled at the limits, no nearer them
-after slowing down, or slower than the fastest feasible one); the fastest of the first
-four with a feasible plan is taken. The plan chosen is checked again on a grid 16 times
-as dense and stretched by what that finds (from rest exactly, by the same scaling, so it
-is not sampled again; a moving start's level is slowed and checked again).
+up to 4.8 times it, 1.25 apart, are tried four at a time with every goal-end shape (the
+next four only while shorter than the fastest plan found; longer geometries carry the
+start velocity far out, and crawl), each at the level of pace that brings it to the
+limits, found by stretching the level (repeated: the demands next to the pinned start do
+not scale with it, so the steps after the first are a secant in logarithms; a candidate
+leaves the rounds once settled at the limits, hardly nearer them after slowing down, or
+slower than the fastest feasible one); the fastest is taken. The plan chosen is checked
+again on a grid 16 times as dense and stretched by what that finds (from rest exactly, by
+the same scaling, so it is not sampled again; a moving start's level is slowed and
+checked again).
 
 **Cost.** None of the following changes a plan. The variants (loops, approaches) are taken
 from the shortest polygon through their points up: no plan beats the straight drive along
@@ -99,7 +101,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
-import itertools
 import math
 from typing import Optional, Sequence
 
@@ -121,6 +122,12 @@ _REST_SHAPES = tuple((first, last) for first in _REST_FRACTIONS for last in _RES
 #: From a moving start, geometries of durations this ratio apart, this many at a time.
 _COARSE_RATIO = 1.25
 _COARSE_CHUNK = 4
+#: Chunks of them at most (up to 4.8 times the straight-line bound): a longer geometry
+#: carries its fixed start velocity far out (``v_s Lambda_0 / b``) and gives crawling plans
+#: (one of vt-demo's detours, 42 s, 10 times its bound, taken where refusing it would have
+#: let the next detour, 8 s, be tried). Of 197 replans of vt-bench-goals (seeds 0-2), the
+#: fastest plan of 196 was on a geometry of at most 3.8 times the bound.
+_MOVING_CHUNKS = 2
 #: The chosen plan is checked on a grid this many times denser than the search's.
 _VERIFY = 16
 #: The pace a geometry allows is found on a grid this many times denser than the check's
@@ -480,21 +487,25 @@ class GoalPlanner:
         changes with ``G`` (the longer, the further its start velocity carries it before
         the other end-point velocities, ``1 / G``, take over) and no stretch is exact.
         Geometries of ``G`` from the straight-line bound up (:data:`_COARSE_RATIO` apart,
-        :data:`_COARSE_CHUNK` at a time, each with every goal-end shape) are each driven
-        at the pace their points allow times a ``level``, which the stretch, repeated,
-        brings to the limits (:func:`_next_level`); the fastest of the first chunk with a
-        feasible plan is taken. None too if it would take ``within`` s or more (another
-        variant's plan), or ``longest_plan``.
+        :data:`_COARSE_CHUNK` at a time, each with every goal-end shape, at most
+        :data:`_MOVING_CHUNKS` chunks, and none longer than the fastest plan found) are
+        each driven at the pace their points allow times a ``level``, which the stretch,
+        repeated, brings to the limits (:func:`_next_level`); the fastest is taken. None
+        too if it would take ``within`` s or more (another variant's plan), or
+        ``longest_plan``.
         """
         fraction, longest = self.config.limit_fraction, min(within, self.config.longest_plan)
         shapes = self._shapes(start)
         shares = chords / chords.sum()
         bound = straight_line_time(float(chords.sum()), fraction * self.limits.max_linear_velocity,
                                    fraction * self.limits.max_linear_acceleration)
-        for first in itertools.count(0, _COARSE_CHUNK):
+        found = None
+        for first in range(0, _MOVING_CHUNKS * _COARSE_CHUNK, _COARSE_CHUNK):
             geometries = bound * _COARSE_RATIO ** np.arange(first, first + _COARSE_CHUNK)
+            # No geometry longer than the fastest plan found is tried: a plan far slower
+            # than its geometry crawls, and a longer geometry may drive faster.
             if geometries[0] > longest:
-                return None
+                break
             totals = np.repeat(geometries, len(shapes))
             candidate_shapes = np.tile(shapes, len(geometries))
             # Each point at the fraction of its speed and turn rate (of its acceleration,
@@ -516,12 +527,14 @@ class GoalPlanner:
                 better = (stretch <= 1.0) & (driven < feasible[searched])
                 feasible[searched] = np.where(better, driven, feasible[searched])
                 levels[searched] = np.where(better, level[searched], levels[searched])
-                # Left: settled at the limits; slowed down and no nearer them (what exceeds
-                # them is next to the pinned start, which no level slows); too slow to win
-                # (a lower level drives no faster).
+                # Left: settled at the limits; slowed down and hardly nearer them (what
+                # exceeds them is next to the pinned start, which no level slows: slowing
+                # the rest down to a crawl is no plan); too slow to win (a lower level
+                # drives no faster).
                 settled = (stretch <= 1.0) & (stretch > 1.0 - 1e-6)
-                hopeless = ~np.isfinite(stretch) | ((previous[searched] > 1.0)
-                                                    & (stretch >= previous[searched]))
+                hopeless = ~np.isfinite(stretch) | ((previous[searched] > 1.0) & (_response(
+                    level[searched], stretch, before[searched], previous[searched])
+                    < _LEAST_POWER))
                 slower = (stretch > 1.0) & ~(driven < min(feasible.min(), longest))
                 kept = ~(settled | hopeless | slower)
                 outrun |= bool(np.any(slower))
@@ -534,11 +547,12 @@ class GoalPlanner:
                     break
             best = int(np.argmin(feasible))
             if feasible[best] <= longest:
-                return (float(feasible[best]), float(totals[best]),
-                        candidate_shapes[best:best + 1], levels[best:best + 1])
-            if outrun:  # this chunk's plans, feasible or not, are slower than ``within``
-                return None
-        raise AssertionError('unreachable: the geometries grow past longest_plan')
+                found = (float(feasible[best]), float(totals[best]),
+                         candidate_shapes[best:best + 1], levels[best:best + 1])
+                longest = found[0]
+            elif outrun and found is None:
+                break  # this chunk's plans, feasible or not, are slower than ``within``
+        return found
 
     def _verified(self, start: FloorState, targets: tuple[PoseTarget, ...],
                   positions: np.ndarray, chords: np.ndarray, total: float, shape: np.ndarray,
@@ -998,10 +1012,16 @@ def _next_level(level: np.ndarray, stretch: np.ndarray, before: np.ndarray,
     secant in logarithms. A hair slower than the limit, so that the fraction holds after
     rounding.
     """
-    with np.errstate(all='ignore'):
-        power = np.log(stretch / previous) / np.log(level / before)
+    power = _response(level, stretch, before, previous)
     power = np.clip(np.where(np.isfinite(power), power, 1.0), _LEAST_POWER, 1.0)
     return level / (stretch ** (1.0 / power) * (1.0 + 1e-9))
+
+
+def _response(level: np.ndarray, stretch: np.ndarray, before: np.ndarray,
+              previous: np.ndarray) -> np.ndarray:
+    """Return the power of the level the stretch changed with since ``before`` (nan: none)."""
+    with np.errstate(all='ignore'):
+        return np.log(stretch / previous) / np.log(level / before)
 
 
 def _pinned(pace: np.ndarray, budget: np.ndarray, gentle: float) -> np.ndarray:
