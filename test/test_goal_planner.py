@@ -278,6 +278,47 @@ def test_a_moving_start_slows_through_its_turn_instead_of_stretching_the_whole_p
     assert speed.max() > 0.9
 
 
+#: The controller's heading_speed (m/s): below it the robot crawls and cannot follow a turn.
+CRAWL = 0.03
+
+
+def turn_while_crawling(motion):
+    """Return how far (rad) the heading turns between fine instants slower than CRAWL."""
+    slow = motion['speed'] < CRAWL
+    return float(np.abs(np.diff(motion['heading']))[slow[1:] | slow[:-1]].sum())
+
+
+def test_a_moving_start_arrives_without_swinging_round_at_a_crawl(camera):
+    # vt-demo --goals seed 1, r1's replan while moving: a goal 0.37 m ahead facing back. The
+    # plan ended in a hook, turning 1.66 rad over its last 0.95 s at about 1 cm/s and the
+    # turn-rate limit; the robot could not follow it and ended 1.7 rad off (ABORTED).
+    planner = GoalPlanner(camera, IMAGE_SIZE, LIMITS,
+                          PlannerConfig(limit_fraction=0.5, view_margin=MARGIN))
+    start = FloorState((-0.23850, 0.34898), (-0.17375, 0.08861), (0.06063, 0.07934))
+    goal = PoseTarget((-0.34026, 0.70612), -1.46278)
+    plan = planner.plan(start, [goal])
+    motion = assert_within_limits(plan.floor_spline, camera, 0.5)
+    assert turn_while_crawling(motion) <= 0.3
+    assert wrapped(motion['heading'][-1] - goal.heading) == pytest.approx(0.0, abs=1e-3)
+    assert plan.duration <= 3.4  # no slower than the swinging plan (3.31 s)
+
+
+def test_replans_from_running_references_do_not_swing_round_at_a_crawl(planner, camera):
+    # The heading settles before the robot crawls to its goal (of these 12 replans, 2 turned
+    # 1.05 and 1.36 rad below 3 cm/s before the crawl was checked; since, at most 0.13 rad).
+    starts, rng = moving_starts(camera, planner, 12, seed=11)
+    turns = []
+    for start in starts:
+        try:
+            plan = planner.plan(start, [random_pose(rng, planner)])
+        except GoalRefused:
+            continue
+        turns.append(turn_while_crawling(kinematics(plan.floor_spline)))
+    print('turned while crawling (rad):', np.round(sorted(turns), 3))
+    assert len(turns) >= 10
+    assert max(turns) <= 0.3
+
+
 def test_a_goal_behind_the_robot_is_reached_by_a_forward_loop(planner, camera):
     start = FloorState((0.0, 0.5), heading=0.0)
     plan = planner.plan(start, [PoseTarget((-0.3, 0.5), math.pi)])

@@ -53,6 +53,13 @@ acceleration limit's fraction (:data:`_PACE_CHANGE`), and leaving the start by 0
 tracking error): knots before a slower one are slowed (backwards), those after the start
 kept faster where it cannot slow down so soon (forwards).
 
+A moving start's geometry can crawl while it turns: with its start velocity fixed it may end
+in a hook or nearly stop inside a leg and swing round there, at the turn-rate limit and 1 cm/s,
+where the compensator is near its singularity (``zeta = 0``) and the robot cannot follow.
+Its candidates that turn by more than :data:`_CRAWL_TURN` between instants slower than
+:data:`_CRAWL` are searched on (the level changes where they crawl) but not taken, unless
+every plan that does not is more than :data:`_SWING_COST` times slower.
+
 The total ``G`` is the shortest for which every point keeps within ``limit_fraction`` of
 the command limits (0.5 by default: on a camera 0.2 s late the feedback needs the rest):
 speed ``|r'|``, turn rate ``omega = r' x r'' / |r'|^2`` (eq 47), tangential acceleration
@@ -148,6 +155,20 @@ _HAND_OVER = 0.4
 #: The budget of the acceleration for the pace's change: this fraction of the plan's
 #: (the rest is left to the geometry's own ``p'' tau'^2``).
 _PACE_CHANGE = 0.5
+#: Below this floor speed (m/s, the controller's ``heading_speed``) the robot crawls: the
+#: compensator is near its singularity at ``zeta = 0`` and cannot follow a turn.
+_CRAWL = 0.03
+#: A moving start's plan turns by at most this much (rad) while it crawls. Its geometry, of
+#: a ``G`` up to 4.8 times the bound with its start velocity fixed, can end in a hook or
+#: nearly stop inside a leg and swing round there at the turn-rate limit at 1 cm/s (vt-demo
+#: --goals seed 1: r1's replan turned 1.66 rad over its last 0.95 s, and ended 1.7 rad
+#: off; r2's 2.24 rad over 1.5 s, 11.3 mm off); the pace's search then takes another.
+_CRAWL_TURN = 0.3
+#: ... unless the fastest plan that does not is this many times slower (seed 1's r2: a
+#: goal at the view's edge facing back, every plan of it with no loop swings 1.2 rad or
+#: more; the loop took 12.4 s, 2.6 times the 4.75 s swinging one, and was refused for
+#: keeping clear where the swinging one had reached the goal 11.3 mm off).
+_SWING_COST = 2.0
 #: Waypoints closer than this (m) to the point before them are dropped (a leg needs length).
 _SAME_POINT = 1e-3
 #: A target this far (rad) off the starting direction needs a loop.
@@ -349,17 +370,21 @@ class GoalPlanner:
                                      fraction * limits.max_linear_acceleration)
                   for _, _, chords in variants]
         best = None
-        for bound, variant in sorted(zip(bounds, variants), key=lambda item: item[0]):
-            if best is not None and bound >= best[0]:
-                break
-            found = (self._stretched(start, *variant) if start.at_rest else self._paced(
-                start, *variant, math.inf if best is None else best[0]))
-            if found is None or (best is not None and found[0] >= best[0]):
-                continue
-            checked = self._verified(start, *variant, *found[1:],
-                                     math.inf if best is None else best[0])
-            if checked is not None and (best is None or checked[0] < best[0]):
-                best = (*checked, variant[0])
+        # A moving start's plan that swings round while crawling is taken only if it is
+        # more than _SWING_COST times faster than the fastest that does not (a goal facing
+        # back with no room for an approach may have none, or only a long loop).
+        for crawl_turn in ((math.inf,) if start.at_rest else (_CRAWL_TURN, math.inf)):
+            beaten = math.inf if best is None else best[0] / _SWING_COST
+            for bound, variant in sorted(zip(bounds, variants), key=lambda item: item[0]):
+                if bound >= beaten:
+                    break
+                found = (self._stretched(start, *variant) if start.at_rest else self._paced(
+                    start, *variant, beaten, crawl_turn))
+                if found is None or found[0] >= beaten:
+                    continue
+                checked = self._verified(start, *variant, *found[1:], beaten, crawl_turn)
+                if checked is not None and checked[0] < beaten:
+                    best, beaten = (*checked, variant[0]), checked[0]
         if best is None:
             raise GoalRefused('no plan keeps within the limits and the camera view '
                               f'(limit_fraction {self.config.limit_fraction}, view_margin '
@@ -466,8 +491,8 @@ class GoalPlanner:
         totals = np.full(len(shapes), straight_line_time(
             float(chords.sum()), fraction * self.limits.max_linear_velocity,
             fraction * self.limits.max_linear_acceleration))
-        stretch, law = self._stretch(start, targets, positions, chords,
-                                     totals[:, None] * shares, shapes)
+        stretch, law, _ = self._stretch(start, targets, positions, chords,
+                                        totals[:, None] * shares, shapes)
         # Time driven per second of geometry, fixed per shape; a hair longer than the
         # limit, so that the fraction holds after rounding (the dense check confirms it).
         pace = law.driven() / totals
@@ -479,7 +504,8 @@ class GoalPlanner:
                 shapes[best:best + 1], None)
 
     def _paced(self, start: FloorState, targets: tuple[PoseTarget, ...],
-               positions: np.ndarray, chords: np.ndarray, within: float):
+               positions: np.ndarray, chords: np.ndarray, within: float,
+               crawl_turn: float = math.inf):
         """
         Return ``(time to drive, G, shape, level)`` of the fastest moving-start plan, or None.
 
@@ -492,7 +518,8 @@ class GoalPlanner:
         each driven at the pace their points allow times a ``level``, which the stretch,
         repeated, brings to the limits (:func:`_next_level`); the fastest is taken. None
         too if it would take ``within`` s or more (another variant's plan), or
-        ``longest_plan``.
+        ``longest_plan``. A plan turning by more than ``crawl_turn`` (rad) while it crawls
+        (:data:`_CRAWL`) is not feasible.
         """
         fraction, longest = self.config.limit_fraction, min(within, self.config.longest_plan)
         shapes = self._shapes(start)
@@ -513,18 +540,23 @@ class GoalPlanner:
             level = np.full(len(totals), fraction)
             feasible, levels = np.full(len(totals), np.inf), np.full(len(totals), np.nan)
             previous, before = np.full(len(totals), np.inf), np.full(len(totals), np.nan)
-            searched, outrun = np.arange(len(totals)), False
+            searched, outrun, swung = np.arange(len(totals)), False, False
             # The geometries do not change with the level: made once.
             points, lam, allowed, speed = self._geometry(start, targets, positions, chords,
                                                          totals[:, None] * shares,
                                                          candidate_shapes)
             for _ in range(_STRETCHES):
-                stretch, law = self._stretch(
+                stretch, law, crawled = self._stretch(
                     start, targets, positions, chords, totals[searched, None] * shares,
                     candidate_shapes[searched], level=level[searched],
                     geometry=(points[searched], lam, allowed[searched], speed[searched]))
                 driven = law.driven()
-                better = (stretch <= 1.0) & (driven < feasible[searched])
+                # One that swings round while crawling is searched on (the level changes
+                # where it crawls), but not taken.
+                better = ((stretch <= 1.0) & (driven < feasible[searched])
+                          & (crawled <= crawl_turn))
+                swung |= bool(np.any((stretch <= 1.0) & (crawled > crawl_turn)
+                                     & (driven < longest)))
                 feasible[searched] = np.where(better, driven, feasible[searched])
                 levels[searched] = np.where(better, level[searched], levels[searched])
                 # Left: settled at the limits; slowed down and hardly nearer them (what
@@ -550,13 +582,14 @@ class GoalPlanner:
                 found = (float(feasible[best]), float(totals[best]),
                          candidate_shapes[best:best + 1], levels[best:best + 1])
                 longest = found[0]
-            elif outrun and found is None:
+            elif outrun and found is None and not swung:
                 break  # this chunk's plans, feasible or not, are slower than ``within``
         return found
 
     def _verified(self, start: FloorState, targets: tuple[PoseTarget, ...],
                   positions: np.ndarray, chords: np.ndarray, total: float, shape: np.ndarray,
-                  level: Optional[np.ndarray], within: float):
+                  level: Optional[np.ndarray], within: float,
+                  crawl_turn: float = math.inf):
         """
         Return (T, usage, points, durations, law) of a plan checked on a dense grid, or None.
 
@@ -570,10 +603,10 @@ class GoalPlanner:
         samples = _VERIFY * self.config.check_samples
         before = previous = np.full(1, np.nan)
         for _ in range(_STRETCHES):
-            rates, accelerations, points, durations, law = self._demands(
+            rates, accelerations, points, durations, law, crawled = self._demands(
                 start, targets, positions, chords, total * shares[None, :], shape, samples,
                 level)
-            if not law.driven()[0] <= longest:
+            if not (law.driven()[0] <= longest and crawled[0] <= crawl_turn):
                 return None
             used = float(max(rates[0], accelerations[0]))
             if used <= fraction:
@@ -602,13 +635,16 @@ class GoalPlanner:
                  positions: np.ndarray, chords: np.ndarray, durations: np.ndarray,
                  shapes: np.ndarray, samples: Optional[int] = None,
                  level: Optional[np.ndarray] = None, geometry: Optional[tuple] = None):
-        """By how much each candidate must be stretched to keep the limits, and its time law."""
+        """
+        By how much each candidate must be stretched to keep the limits, its time law.
+
+        And how far it turns while crawling (:meth:`_demands`).
+        """
         fraction = self.config.limit_fraction
-        rates, accelerations, _, _, law = self._demands(start, targets, positions, chords,
-                                                        durations, shapes, samples, level,
-                                                        geometry)
+        rates, accelerations, _, _, law, crawled = self._demands(
+            start, targets, positions, chords, durations, shapes, samples, level, geometry)
         with np.errstate(invalid='ignore'):
-            return np.maximum(rates / fraction, np.sqrt(accelerations / fraction)), law
+            return np.maximum(rates / fraction, np.sqrt(accelerations / fraction)), law, crawled
 
     def _demands(self, start: FloorState, targets: tuple[PoseTarget, ...],
                  positions: np.ndarray, chords: np.ndarray, durations: np.ndarray,
@@ -626,7 +662,8 @@ class GoalPlanner:
         candidate out of view or with a non-finite figure. Returns them with the control
         points ``(n, legs, b + 1, 2)``, leg durations ``(n, legs)`` and the time laws
         (from a moving start at each candidate's ``level``, :meth:`_TimeLaw.design`).
-        ``geometry`` is :meth:`_geometry`'s, if already made.
+        ``geometry`` is :meth:`_geometry`'s, if already made. Last, how far each turns
+        (rad) between instants slower than :data:`_CRAWL`.
         """
         limits = self.limits
         durations = np.asarray(durations, dtype=float)
@@ -643,7 +680,7 @@ class GoalPlanner:
         if start.at_rest:
             rows, inverse = _distinct(np.column_stack([
                 flat_points, flat_durations, unscaled.pace.reshape(candidates * legs, -1)]))
-        leg_rates, leg_accelerations, visible, ends = (
+        leg_rates, leg_accelerations, visible, ends, crawled = (
             value[inverse].reshape((candidates, legs) + value.shape[1:])
             for value in self._leg_demands(flat_points[rows].reshape(
                 (len(rows), 1) + points.shape[2:]), flat_durations[rows][:, None],
@@ -682,7 +719,7 @@ class GoalPlanner:
                                    / limits.max_linear_acceleration)
         valid = visible.all(axis=1) & np.isfinite(rates) & np.isfinite(accelerations)
         return (np.where(valid, rates, np.inf), np.where(valid, accelerations, np.inf),
-                points, durations, law)
+                points, durations, law, crawled.sum(axis=1))
 
     def _designed(self, start: FloorState, targets: tuple[PoseTarget, ...],
                   positions: np.ndarray, chords: np.ndarray, durations: np.ndarray,
@@ -782,6 +819,8 @@ class GoalPlanner:
         turn = np.abs(np.arctan2(earlier[..., 0] * later[..., 1] - earlier[..., 1] * later[..., 0],
                                  np.sum(earlier * later, axis=-1)))
         turned = turn / np.diff(times, axis=1)
+        crawling = speed[:, 0] < _CRAWL
+        crawled = np.sum(np.where(crawling[:, 1:] | crawling[:, :-1], turn, 0.0), axis=1)
         rates = np.maximum(np.maximum(
             speed / limits.max_linear_velocity,
             np.abs(turn_rate) / limits.max_angular_velocity).max(axis=(1, 2)),
@@ -790,7 +829,8 @@ class GoalPlanner:
             np.abs(tangential) / limits.max_linear_acceleration,
             np.abs(turn_acceleration) / limits.max_angular_acceleration).max(axis=(1, 2))
         ends = np.concatenate([direction[:, [0, -1]], times[:, [0, -1], None]], axis=-1)
-        return rates, accelerations, self.in_view(position).all(axis=(1, 2)), ends
+        return (rates, accelerations, self.in_view(position).all(axis=(1, 2)), ends,
+                crawled)
 
     def _allowed_pace(self, points: np.ndarray,
                       durations: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
