@@ -373,13 +373,19 @@ class GoalPlanner:
         # A moving start's plan that swings round while crawling is taken only if it is
         # more than _SWING_COST times faster than the fastest that does not (a goal facing
         # back with no room for an approach may have none, or only a long loop).
+        swinging = math.inf
         for crawl_turn in ((math.inf,) if start.at_rest else (_CRAWL_TURN, math.inf)):
             beaten = math.inf if best is None else best[0] / _SWING_COST
+            if best is not None and not swinging < beaten:
+                break  # no swinging plan was that fast
             for bound, variant in sorted(zip(bounds, variants), key=lambda item: item[0]):
                 if bound >= beaten:
                     break
-                found = (self._stretched(start, *variant) if start.at_rest else self._paced(
-                    start, *variant, beaten, crawl_turn))
+                if start.at_rest:
+                    found = self._stretched(start, *variant)
+                else:
+                    found, faster = self._paced(start, *variant, beaten, crawl_turn)
+                    swinging = min(swinging, faster)
                 if found is None or found[0] >= beaten:
                     continue
                 checked = self._verified(start, *variant, *found[1:], beaten, crawl_turn)
@@ -509,6 +515,8 @@ class GoalPlanner:
         """
         Return ``(time to drive, G, shape, level)`` of the fastest moving-start plan, or None.
 
+        And the time of the fastest that would have been taken but for ``crawl_turn``.
+
         A moving start's velocity and acceleration are fixed in m/s, so its geometry
         changes with ``G`` (the longer, the further its start velocity carries it before
         the other end-point velocities, ``1 / G``, take over) and no stretch is exact.
@@ -526,7 +534,7 @@ class GoalPlanner:
         shares = chords / chords.sum()
         bound = straight_line_time(float(chords.sum()), fraction * self.limits.max_linear_velocity,
                                    fraction * self.limits.max_linear_acceleration)
-        found = None
+        found, swinging = None, math.inf
         for first in range(0, _MOVING_CHUNKS * _COARSE_CHUNK, _COARSE_CHUNK):
             geometries = bound * _COARSE_RATIO ** np.arange(first, first + _COARSE_CHUNK)
             # No geometry longer than the fastest plan found is tried: a plan far slower
@@ -540,7 +548,7 @@ class GoalPlanner:
             level = np.full(len(totals), fraction)
             feasible, levels = np.full(len(totals), np.inf), np.full(len(totals), np.nan)
             previous, before = np.full(len(totals), np.inf), np.full(len(totals), np.nan)
-            searched, outrun, swung = np.arange(len(totals)), False, False
+            searched, outrun = np.arange(len(totals)), False
             # The geometries do not change with the level: made once.
             points, lam, allowed, speed = self._geometry(start, targets, positions, chords,
                                                          totals[:, None] * shares,
@@ -555,8 +563,8 @@ class GoalPlanner:
                 # where it crawls), but not taken.
                 better = ((stretch <= 1.0) & (driven < feasible[searched])
                           & (crawled <= crawl_turn))
-                swung |= bool(np.any((stretch <= 1.0) & (crawled > crawl_turn)
-                                     & (driven < longest)))
+                swinging = min(swinging, float(np.min(driven, initial=math.inf, where=(
+                    stretch <= 1.0) & (crawled > crawl_turn))))
                 feasible[searched] = np.where(better, driven, feasible[searched])
                 levels[searched] = np.where(better, level[searched], levels[searched])
                 # Left: settled at the limits; slowed down and hardly nearer them (what
@@ -582,9 +590,9 @@ class GoalPlanner:
                 found = (float(feasible[best]), float(totals[best]),
                          candidate_shapes[best:best + 1], levels[best:best + 1])
                 longest = found[0]
-            elif outrun and found is None and not swung:
+            elif outrun and found is None and not swinging < longest:
                 break  # this chunk's plans, feasible or not, are slower than ``within``
-        return found
+        return found, swinging
 
     def _verified(self, start: FloorState, targets: tuple[PoseTarget, ...],
                   positions: np.ndarray, chords: np.ndarray, total: float, shape: np.ndarray,
