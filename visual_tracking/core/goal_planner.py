@@ -369,28 +369,33 @@ class GoalPlanner:
         bounds = [straight_line_time(float(chords.sum()), fraction * limits.max_linear_velocity,
                                      fraction * limits.max_linear_acceleration)
                   for _, _, chords in variants]
-        best = None
+        best, swing = None, None
+        for bound, variant in sorted(zip(bounds, variants), key=lambda item: item[0]):
+            if best is not None and bound >= best[0]:
+                break
+            if start.at_rest:
+                found = self._stretched(start, *variant)
+            else:
+                found, swinging = self._paced(start, *variant,
+                                              math.inf if best is None else best[0])
+                if swinging is not None and (swing is None or swinging[0] < swing[0][0]):
+                    swing = (swinging, variant)
+            if found is None or (best is not None and found[0] >= best[0]):
+                continue
+            checked = self._verified(start, *variant, *found[1:],
+                                     math.inf if best is None else best[0],
+                                     math.inf if start.at_rest else _CRAWL_TURN)
+            if checked is not None and (best is None or checked[0] < best[0]):
+                best = (*checked, variant[0])
         # A moving start's plan that swings round while crawling is taken only if it is
         # more than _SWING_COST times faster than the fastest that does not (a goal facing
         # back with no room for an approach may have none, or only a long loop).
-        swinging = math.inf
-        for crawl_turn in ((math.inf,) if start.at_rest else (_CRAWL_TURN, math.inf)):
-            beaten = math.inf if best is None else best[0] / _SWING_COST
-            if best is not None and not swinging < beaten:
-                break  # no swinging plan was that fast
-            for bound, variant in sorted(zip(bounds, variants), key=lambda item: item[0]):
-                if bound >= beaten:
-                    break
-                if start.at_rest:
-                    found = self._stretched(start, *variant)
-                else:
-                    found, faster = self._paced(start, *variant, beaten, crawl_turn)
-                    swinging = min(swinging, faster)
-                if found is None or found[0] >= beaten:
-                    continue
-                checked = self._verified(start, *variant, *found[1:], beaten, crawl_turn)
-                if checked is not None and checked[0] < beaten:
-                    best, beaten = (*checked, variant[0]), checked[0]
+        within = math.inf if best is None else best[0] / _SWING_COST
+        if swing is not None and swing[0][0] < within:
+            (_, *found), variant = swing
+            checked = self._verified(start, *variant, *found, within)
+            if checked is not None:
+                best = (*checked, variant[0])
         if best is None:
             raise GoalRefused('no plan keeps within the limits and the camera view '
                               f'(limit_fraction {self.config.limit_fraction}, view_margin '
@@ -510,12 +515,11 @@ class GoalPlanner:
                 shapes[best:best + 1], None)
 
     def _paced(self, start: FloorState, targets: tuple[PoseTarget, ...],
-               positions: np.ndarray, chords: np.ndarray, within: float,
-               crawl_turn: float = math.inf):
+               positions: np.ndarray, chords: np.ndarray, within: float):
         """
         Return ``(time to drive, G, shape, level)`` of the fastest moving-start plan, or None.
 
-        And the time of the fastest that would have been taken but for ``crawl_turn``.
+        And the same of the fastest that swings round while crawling, or None.
 
         A moving start's velocity and acceleration are fixed in m/s, so its geometry
         changes with ``G`` (the longer, the further its start velocity carries it before
@@ -526,15 +530,15 @@ class GoalPlanner:
         each driven at the pace their points allow times a ``level``, which the stretch,
         repeated, brings to the limits (:func:`_next_level`); the fastest is taken. None
         too if it would take ``within`` s or more (another variant's plan), or
-        ``longest_plan``. A plan turning by more than ``crawl_turn`` (rad) while it crawls
-        (:data:`_CRAWL`) is not feasible.
+        ``longest_plan``. A plan turning by more than :data:`_CRAWL_TURN` while it crawls
+        (:data:`_CRAWL`) is not taken, but kept apart (:meth:`plan`).
         """
         fraction, longest = self.config.limit_fraction, min(within, self.config.longest_plan)
         shapes = self._shapes(start)
         shares = chords / chords.sum()
         bound = straight_line_time(float(chords.sum()), fraction * self.limits.max_linear_velocity,
                                    fraction * self.limits.max_linear_acceleration)
-        found, swinging = None, math.inf
+        found = swinging = None
         for first in range(0, _MOVING_CHUNKS * _COARSE_CHUNK, _COARSE_CHUNK):
             geometries = bound * _COARSE_RATIO ** np.arange(first, first + _COARSE_CHUNK)
             # No geometry longer than the fastest plan found is tried: a plan far slower
@@ -547,6 +551,7 @@ class GoalPlanner:
             # at its square): a level the stretch then corrects.
             level = np.full(len(totals), fraction)
             feasible, levels = np.full(len(totals), np.inf), np.full(len(totals), np.nan)
+            swung, swung_levels = np.full(len(totals), np.inf), np.full(len(totals), np.nan)
             previous, before = np.full(len(totals), np.inf), np.full(len(totals), np.nan)
             searched, outrun = np.arange(len(totals)), False
             # The geometries do not change with the level: made once.
@@ -561,12 +566,15 @@ class GoalPlanner:
                 driven = law.driven()
                 # One that swings round while crawling is searched on (the level changes
                 # where it crawls), but not taken.
-                better = ((stretch <= 1.0) & (driven < feasible[searched])
-                          & (crawled <= crawl_turn))
-                swinging = min(swinging, float(np.min(driven, initial=math.inf, where=(
-                    stretch <= 1.0) & (crawled > crawl_turn))))
-                feasible[searched] = np.where(better, driven, feasible[searched])
-                levels[searched] = np.where(better, level[searched], levels[searched])
+                within_limits = stretch <= 1.0
+                gentle = crawled <= _CRAWL_TURN
+                for times, kept_levels, taken in (
+                        (feasible, levels, within_limits & gentle),
+                        (swung, swung_levels, within_limits & ~gentle)):
+                    better = taken & (driven < times[searched])
+                    times[searched] = np.where(better, driven, times[searched])
+                    kept_levels[searched] = np.where(better, level[searched],
+                                                     kept_levels[searched])
                 # Left: settled at the limits; slowed down and hardly nearer them (what
                 # exceeds them is next to the pinned start, which no level slows: slowing
                 # the rest down to a crawl is no plan); too slow to win (a lower level
@@ -575,7 +583,10 @@ class GoalPlanner:
                 hopeless = ~np.isfinite(stretch) | ((previous[searched] > 1.0) & (_response(
                     level[searched], stretch, before[searched], previous[searched])
                     < _LEAST_POWER))
-                slower = (stretch > 1.0) & ~(driven < min(feasible.min(), longest))
+                # (A gentle plan more than _SWING_COST times slower than a swinging one is
+                # not taken either: plan.)
+                slower = (stretch > 1.0) & ~(driven < min(
+                    feasible.min(), _SWING_COST * swung.min(), longest))
                 kept = ~(settled | hopeless | slower)
                 outrun |= bool(np.any(slower))
                 level[searched], before[searched] = np.where(kept, _next_level(
@@ -585,12 +596,18 @@ class GoalPlanner:
                 searched = searched[kept]
                 if not len(searched):
                     break
+            fastest = int(np.argmin(swung))
+            if swung[fastest] < (math.inf if swinging is None else swinging[0]):
+                swinging = (float(swung[fastest]), float(totals[fastest]),
+                            candidate_shapes[fastest:fastest + 1],
+                            swung_levels[fastest:fastest + 1])
+                longest = min(longest, _SWING_COST * swinging[0])
             best = int(np.argmin(feasible))
             if feasible[best] <= longest:
                 found = (float(feasible[best]), float(totals[best]),
                          candidate_shapes[best:best + 1], levels[best:best + 1])
                 longest = found[0]
-            elif outrun and found is None and not swinging < longest:
+            elif outrun and found is None and not swung[fastest] < longest:
                 break  # this chunk's plans, feasible or not, are slower than ``within``
         return found, swinging
 
