@@ -252,9 +252,10 @@ def test_replans_from_running_references_hand_over_c2_and_keep_every_limit(plann
 @pytest.mark.parametrize('fraction, start, goal, factor', [
     # vt-demo --goals (seed 0), r3's last goal: sent at 0.21 m/s westwards, 0.15 m ahead,
     # its heading pointing back. At a uniform pace the plan took 15.03 s, 19.3 times the
-    # bound; paced, 2.07 s (2.66 times).
+    # bound; paced, 2.07 s (2.66 times), swinging round 2.15 rad below 3 cm/s at its end;
+    # paced without that, 3.07 s (3.94 times).
     (0.5, FloorState((0.4095, 0.7467), (-0.2143, -0.0060), (-0.0886, 0.0684)),
-     PoseTarget((0.2607, 0.7830), -1.156), 3.0),
+     PoseTarget((0.2607, 0.7830), -1.156), 4.0),
     # Moving east at 0.2 m/s, a goal 0.3 m behind facing west: a forward loop. 6.09 s at a
     # uniform pace (6.65 times the bound), 3.76 s paced (4.10 times).
     (FRACTION, FloorState((0.0, 0.6), (0.2, 0.0)), PoseTarget((-0.3, 0.6), math.pi), 4.5),
