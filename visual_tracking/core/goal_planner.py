@@ -621,7 +621,7 @@ class GoalPlanner:
         The grid is :data:`_VERIFY` times as dense as the search's; a plan it finds over
         the limits is stretched by what it finds (from a moving start, its pace ``level``
         is slowed instead). None if longer than ``within`` s (another variant's plan) or
-        ``longest_plan``.
+        ``longest_plan``, or if it turns by more than ``crawl_turn`` (rad) while it crawls.
         """
         fraction, longest = self.config.limit_fraction, min(within, self.config.longest_plan)
         shares = chords / chords.sum()
