@@ -14,11 +14,12 @@ import numpy as np
 import pytest
 
 from visual_tracking.bench.goals import bench, random_pose
-from visual_tracking.core.bezier import BezierSpline, ProjectedReference, Waypoint
+from visual_tracking.core.bezier import BezierCurve, BezierSpline, ProjectedReference, Waypoint
 from visual_tracking.core.camera import GroundPlaneCamera
+from visual_tracking.core.final_approach import reference_end
 from visual_tracking.core.goal_planner import (floor_state, FloorState, GoalPlanner,
                                                GoalRefused, PlannerConfig, PoseTarget,
-                                               straight_line_time)
+                                               SplicedReference, straight_line_time)
 from visual_tracking.core.limits import CommandLimits
 
 #: The simulated rig's camera (config/sim_rig.yaml, config/soccer_rig_3.yaml): 640 x 480 px.
@@ -318,6 +319,33 @@ def test_replans_from_running_references_do_not_swing_round_at_a_crawl(planner, 
     print('turned while crawling (rad):', np.round(sorted(turns), 3))
     assert len(turns) >= 10
     assert max(turns) <= 0.3
+
+
+def test_a_spliced_reference_ends_with_the_end_deceleration_of_its_plan(camera):
+    # vt-demo --goals seed 1: switch + duration - switch is a hair past the plan's end, where
+    # it is at rest: the reference's end deceleration was lost, and with it the end heading
+    # of the final approach (reference_end fell back to the last direction moving).
+    switch, duration = 1.3, 3.3057603383905874
+    assert (switch + duration) - switch > duration
+    running = BezierSpline([BezierCurve(np.array(
+        [[0.0, 0.3], [0.05, 0.3], [0.1, 0.32], [0.15, 0.35], [0.2, 0.4], [0.2, 0.45]]), 3.0)])
+    heading = -1.2
+    arrival = np.array([math.cos(heading), math.sin(heading)])
+    end = np.array([0.1, 0.6])
+    # A leg ending at rest along ``heading``: its last two points at the end, the one
+    # before them behind it.
+    plan = BezierSpline([BezierCurve(np.array(
+        [[0.0, 0.45], [0.05, 0.55], [0.1, 0.7], [0.1, 0.7], end - 0.05 * arrival, end, end]),
+        duration)])
+    spliced = SplicedReference(ProjectedReference(running, HOMOGRAPHY),
+                               ProjectedReference(plan, HOMOGRAPHY), switch)
+    ending = spliced.evaluate(np.array([spliced.duration]))
+    for derivative, (got, want) in enumerate(zip(ending, ProjectedReference(
+            plan, HOMOGRAPHY).evaluate(np.array([duration])))):
+        np.testing.assert_allclose(got, want, atol=1e-9, err_msg=f'derivative {derivative}')
+    assert np.hypot(*ending[2][0]) > 0.0
+    rest = reference_end(camera, spliced, 0.03, 0.1)
+    assert wrapped(rest.heading - heading) == pytest.approx(0.0, abs=1e-6)
 
 
 def test_a_goal_behind_the_robot_is_reached_by_a_forward_loop(planner, camera):

@@ -267,7 +267,11 @@ class SplicedReference:
         time = np.asarray(time, dtype=float)
         later = (time >= self.switch)[..., None]
         old = self.before.evaluate(np.minimum(time, self.switch))
-        new = self.after.evaluate(np.maximum(time - self.switch, 0.0))
+        # At its end exactly, ``duration - switch`` may round past the end of ``after``, where
+        # it is at rest without the end's deceleration (whose direction the final approach
+        # turns to: vt-demo --goals seed 1's r1 was turned 1.7 rad off its goal's heading).
+        new = self.after.evaluate(np.maximum(np.where(
+            time == self.duration, self.after.duration, time - self.switch), 0.0))
         return tuple(np.where(later, b, a) for a, b in zip(old, new))
 
 
