@@ -14,11 +14,12 @@ import numpy as np
 import pytest
 
 from visual_tracking.bench.goals import bench, random_pose
-from visual_tracking.core.bezier import BezierSpline, ProjectedReference, Waypoint
+from visual_tracking.core.bezier import BezierCurve, BezierSpline, ProjectedReference, Waypoint
 from visual_tracking.core.camera import GroundPlaneCamera
+from visual_tracking.core.final_approach import reference_end
 from visual_tracking.core.goal_planner import (floor_state, FloorState, GoalPlanner,
                                                GoalRefused, PlannerConfig, PoseTarget,
-                                               straight_line_time)
+                                               SplicedReference, straight_line_time)
 from visual_tracking.core.limits import CommandLimits
 
 #: The simulated rig's camera (config/sim_rig.yaml, config/soccer_rig_3.yaml): 640 x 480 px.
@@ -65,10 +66,10 @@ def kinematics(spline):
             'angular_acceleration': np.diff(turn_rate) / step}
 
 
-def assert_within_limits(spline, camera):
+def assert_within_limits(spline, camera, fraction=FRACTION):
     """Every limit within the fraction (1 % for the differencing) and every point in view."""
     motion = kinematics(spline)
-    bound = FRACTION * 1.01
+    bound = fraction * 1.01
     assert motion['speed'].max() <= bound * LIMITS.max_linear_velocity
     assert np.abs(motion['tangential']).max() <= bound * LIMITS.max_linear_acceleration
     # The first and last few instants of a rest end have no tangent to difference yet.
@@ -212,6 +213,141 @@ def test_a_replan_from_a_running_reference_hands_over_c2_to_1e_9(planner, camera
     assert_within_limits(plan.floor_spline, camera)
 
 
+def moving_starts(camera, planner, count, seed):
+    """Floor states of running references: plans from rest to random poses, 40 % along."""
+    rng = np.random.default_rng(seed)
+    starts = []
+    while len(starts) < count:
+        start, goal = random_pose(rng, planner), random_pose(rng, planner)
+        try:
+            running = planner.plan(FloorState(start.position, heading=start.heading), [goal])
+        except GoalRefused:
+            continue
+        starts.append(floor_state(camera, running.reference, 0.4 * running.duration,
+                                  start.heading))
+    return starts, rng
+
+
+def test_replans_from_running_references_hand_over_c2_and_keep_every_limit(planner, camera):
+    # The pace of a moving start varies as from rest but is pinned to 1 (tau'' = 0) at the
+    # start: the plan leaves with the running reference's velocity and acceleration, and
+    # slowing from there (p' tau'', a deceleration) keeps the limits, by finite differences.
+    starts, rng = moving_starts(camera, planner, 8, seed=3)
+    checked = 0
+    for start in starts:
+        try:  # a refusal is safe (the robot drives on, then stops): not what is tested here
+            plan = planner.plan(start, [random_pose(rng, planner)])
+        except GoalRefused:
+            continue
+        checked += 1
+        for derivative, (old, new) in enumerate(zip(
+                (start.position, start.velocity, start.acceleration),
+                plan.floor_spline.evaluate(np.array([0.0])))):
+            np.testing.assert_allclose(new[0], old, atol=1e-9, err_msg=f'derivative {derivative}')
+        assert_c2_at_every_joint(plan.floor_spline)
+        assert_within_limits(plan.floor_spline, camera)
+        assert plan.limit_usage <= FRACTION
+    assert checked >= 6
+
+
+@pytest.mark.parametrize('fraction, start, goal, factor', [
+    # vt-demo --goals (seed 0), r3's last goal: sent at 0.21 m/s westwards, 0.15 m ahead,
+    # its heading pointing back. At a uniform pace the plan took 15.03 s, 19.3 times the
+    # bound; paced, 2.07 s (2.66 times), swinging round 2.15 rad below 3 cm/s at its end;
+    # paced without that, 3.07 s (3.94 times).
+    (0.5, FloorState((0.4095, 0.7467), (-0.2143, -0.0060), (-0.0886, 0.0684)),
+     PoseTarget((0.2607, 0.7830), -1.156), 4.0),
+    # Moving east at 0.2 m/s, a goal 0.3 m behind facing west: a forward loop. 6.09 s at a
+    # uniform pace (6.65 times the bound), 3.76 s paced (4.10 times).
+    (FRACTION, FloorState((0.0, 0.6), (0.2, 0.0)), PoseTarget((-0.3, 0.6), math.pi), 4.5),
+])
+def test_a_moving_start_slows_through_its_turn_instead_of_stretching_the_whole_plan(
+        camera, fraction, start, goal, factor):
+    planner = GoalPlanner(camera, IMAGE_SIZE, LIMITS,
+                          PlannerConfig(limit_fraction=fraction, view_margin=MARGIN))
+    plan = planner.plan(start, [goal])
+    bound = straight_line_time(math.dist(start.position, goal.position),
+                               fraction * LIMITS.max_linear_velocity,
+                               fraction * LIMITS.max_linear_acceleration)
+    print(f'planned {plan.duration:.2f} s, {plan.duration / bound:.2f} times the bound')
+    assert plan.duration <= factor * bound
+    motion = assert_within_limits(plan.floor_spline, camera, fraction)
+    np.testing.assert_allclose(plan.floor_spline.evaluate(np.array([0.0]))[1][0],
+                               start.velocity, atol=1e-9)
+    assert wrapped(motion['heading'][-1] - goal.heading) == pytest.approx(0.0, abs=1e-3)
+    # It slows through the turn and speeds up again, not crawling the whole way.
+    speed = motion['speed'] / (fraction * LIMITS.max_linear_velocity)
+    assert speed.max() > 0.9
+
+
+#: The controller's heading_speed (m/s): below it the robot crawls and cannot follow a turn.
+CRAWL = 0.03
+
+
+def turn_while_crawling(motion):
+    """Return how far (rad) the heading turns between fine instants slower than CRAWL."""
+    slow = motion['speed'] < CRAWL
+    return float(np.abs(np.diff(motion['heading']))[slow[1:] | slow[:-1]].sum())
+
+
+def test_a_moving_start_arrives_without_swinging_round_at_a_crawl(camera):
+    # vt-demo --goals seed 1, r1's replan while moving: a goal 0.37 m ahead facing back. The
+    # plan ended in a hook, turning 1.66 rad over its last 0.95 s at about 1 cm/s and the
+    # turn-rate limit; the robot could not follow it and ended 1.7 rad off (ABORTED).
+    planner = GoalPlanner(camera, IMAGE_SIZE, LIMITS,
+                          PlannerConfig(limit_fraction=0.5, view_margin=MARGIN))
+    start = FloorState((-0.23850, 0.34898), (-0.17375, 0.08861), (0.06063, 0.07934))
+    goal = PoseTarget((-0.34026, 0.70612), -1.46278)
+    plan = planner.plan(start, [goal])
+    motion = assert_within_limits(plan.floor_spline, camera, 0.5)
+    assert turn_while_crawling(motion) <= 0.3
+    assert wrapped(motion['heading'][-1] - goal.heading) == pytest.approx(0.0, abs=1e-3)
+    assert plan.duration <= 3.4  # no slower than the swinging plan (3.31 s)
+
+
+def test_replans_from_running_references_do_not_swing_round_at_a_crawl(planner, camera):
+    # The heading settles before the robot crawls to its goal (of these 12 replans, 2 turned
+    # 1.05 and 1.36 rad below 3 cm/s before the crawl was checked; since, at most 0.13 rad).
+    starts, rng = moving_starts(camera, planner, 12, seed=11)
+    turns = []
+    for start in starts:
+        try:
+            plan = planner.plan(start, [random_pose(rng, planner)])
+        except GoalRefused:
+            continue
+        turns.append(turn_while_crawling(kinematics(plan.floor_spline)))
+    print('turned while crawling (rad):', np.round(sorted(turns), 3))
+    assert len(turns) >= 10
+    assert max(turns) <= 0.3
+
+
+def test_a_spliced_reference_ends_with_the_end_deceleration_of_its_plan(camera):
+    # vt-demo --goals seed 1: switch + duration - switch is a hair past the plan's end, where
+    # it is at rest: the reference's end deceleration was lost, and with it the end heading
+    # of the final approach (reference_end fell back to the last direction moving).
+    switch, duration = 1.3, 3.3057603383905874
+    assert (switch + duration) - switch > duration
+    running = BezierSpline([BezierCurve(np.array(
+        [[0.0, 0.3], [0.05, 0.3], [0.1, 0.32], [0.15, 0.35], [0.2, 0.4], [0.2, 0.45]]), 3.0)])
+    heading = -1.2
+    arrival = np.array([math.cos(heading), math.sin(heading)])
+    end = np.array([0.1, 0.6])
+    # A leg ending at rest along ``heading``: its last two points at the end, the one
+    # before them behind it.
+    plan = BezierSpline([BezierCurve(np.array(
+        [[0.0, 0.45], [0.05, 0.55], [0.1, 0.7], [0.1, 0.7], end - 0.05 * arrival, end, end]),
+        duration)])
+    spliced = SplicedReference(ProjectedReference(running, HOMOGRAPHY),
+                               ProjectedReference(plan, HOMOGRAPHY), switch)
+    ending = spliced.evaluate(np.array([spliced.duration]))
+    for derivative, (got, want) in enumerate(zip(ending, ProjectedReference(
+            plan, HOMOGRAPHY).evaluate(np.array([duration])))):
+        np.testing.assert_allclose(got, want, atol=1e-9, err_msg=f'derivative {derivative}')
+    assert np.hypot(*ending[2][0]) > 0.0
+    rest = reference_end(camera, spliced, 0.03, 0.1)
+    assert wrapped(rest.heading - heading) == pytest.approx(0.0, abs=1e-6)
+
+
 def test_a_goal_behind_the_robot_is_reached_by_a_forward_loop(planner, camera):
     start = FloorState((0.0, 0.5), heading=0.0)
     plan = planner.plan(start, [PoseTarget((-0.3, 0.5), math.pi)])
@@ -270,3 +406,7 @@ def test_vt_bench_goals_reports_plans_no_faster_than_the_straight_line_bound():
     ratio = figures['time_to_goal_over_straight_line_bound']
     assert ratio is not None and ratio['median'] >= 1.0
     assert figures['plan_5_waypoints_from_rest_ms']['median'] > 0.0
+    replans = figures['single_goal_replans_while_moving']
+    ratio = replans['duration_over_straight_line_bound']
+    assert replans['replans'] == 4 and ratio['median'] <= ratio['p90'] <= ratio['max']
+    assert ratio['median'] >= 1.0 and replans['planning_ms']['max'] > 0.0
