@@ -14,8 +14,10 @@ import numpy as np
 import pytest
 
 from visual_tracking.bench.goals import bench, random_pose
+from visual_tracking.core import goal_planner
 from visual_tracking.core.bezier import BezierCurve, BezierSpline, ProjectedReference, Waypoint
 from visual_tracking.core.camera import GroundPlaneCamera
+from visual_tracking.core.controller import ControllerConfig
 from visual_tracking.core.final_approach import reference_end
 from visual_tracking.core.goal_planner import (floor_state, FloorState, GoalPlanner,
                                                GoalRefused, PlannerConfig, PoseTarget,
@@ -410,3 +412,8 @@ def test_vt_bench_goals_reports_plans_no_faster_than_the_straight_line_bound():
     ratio = replans['duration_over_straight_line_bound']
     assert replans['replans'] == 4 and ratio['median'] <= ratio['p90'] <= ratio['max']
     assert ratio['median'] >= 1.0 and replans['planning_ms']['max'] > 0.0
+
+
+def test_the_planner_s_crawl_is_the_controller_s_heading_speed():
+    """The planner may not import the controller (layering): the one speed is pinned here."""
+    assert goal_planner._CRAWL == ControllerConfig.heading_speed
