@@ -216,9 +216,12 @@ def test_restarted_controller_process_rejoins(tmp_path, ros_session):
             'the reference did not run'
         nodes['controller_node'].send_signal(signal.SIGKILL)
         nodes['controller_node'].wait(timeout=10)
-        killed = time.monotonic()
         killed_at = reference_time()
-        session.spin_until(lambda: False, killed + 2.5 - time.monotonic(), processes[:-1])
+        # 2.5 s of the robot's own time, not of the wall: after a SIGKILL, under load, the
+        # ground truth once stopped coming for those 2.5 s of wall time, and the robot had
+        # not yet drifted when the controller came back.
+        assert session.spin_until(lambda: reference_time() >= killed_at + 2.5, 30.0,
+                                  processes[:-1]), 'the simulation stopped after the kill'
         restarted = time.monotonic()
         restarted_at = reference_time()
         second = start_node('controller_node', environment, tmp_path, '_restarted')

@@ -274,6 +274,8 @@ def test_a_teardown_that_hangs_is_ended_within_two_seconds(monkeypatch, capfd):
         nodes.append(node)
         node.create_timer(0.05, lambda: stopped or interrupt())
     monkeypatch.setattr(runner.os, '_exit', end)
+    # The last resort needs no interpreter, so nothing here could catch it ending pytest.
+    monkeypatch.setattr(runner.faulthandler, 'dump_traceback_later', lambda *_, **__: None)
     runner.spin_nodes('stuck', create, ['stuck'])
     assert len(ended) == 1
     code, after = ended[0]

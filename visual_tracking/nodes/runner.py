@@ -173,6 +173,9 @@ def _spin_until(stop: '_StopRequest', spinner: Executor, name: str) -> None:
 
 #: Seconds from a stop request (the signal) to the end of the process, at most.
 TEARDOWN_GRACE = 1.5
+#: Seconds from a stop request after which the process is ended even inside a call that
+#: holds the interpreter, with exit code 1 and every thread's stack.
+LAST_RESORT = 4.5
 
 
 class _StopRequest:
@@ -187,12 +190,15 @@ class _StopRequest:
     it sets the flag and starts the deadline. Past TEARDOWN_GRACE s the phase the process
     was in and every thread's stack are printed, so that the cause can be found, and the
     process ends; a robot whose stop command was not sent still stops on its drive's
-    command timeout. A call that holds the interpreter cannot be cut short from Python (in
-    CI a ``camera_node`` was still in rclpy's ``destroy_node``, deleting its DDS endpoints,
-    1.9 s after the request): faulthandler's watchdog, which needs no interpreter, prints
-    every stack 0.4 s after the deadline, and the deadline ends the process as soon as the
-    call returns. The Python handler sets the flag too: a main thread that runs Python sees
-    it before its next callback, where the watcher may wait for the interpreter.
+    command timeout. A call that holds the interpreter cannot be cut short from Python: in
+    CI, rclpy's ``destroy_node`` (the last node's takes its DDS participant with it) was
+    still running 1.9 s after the request in a ``camera_node``, and 10 s after it in a
+    ``trajectory_node``. The deadline then ends the process as soon as the call returns;
+    should it never return, faulthandler's watchdog, a thread that needs no interpreter,
+    prints every stack and ends the process at LAST_RESORT s, with exit code 1: the
+    teardown did not finish. The Python handler sets the flag too: a main thread that runs
+    Python sees it before its next callback, where the watcher may wait for the
+    interpreter.
     """
 
     def __init__(self, name: str) -> None:
@@ -238,7 +244,7 @@ class _StopRequest:
                 return
             self._event.set()
             self._deadline.start()
-            faulthandler.dump_traceback_later(TEARDOWN_GRACE + 0.4)
+            faulthandler.dump_traceback_later(LAST_RESORT, exit=True)
 
     def _abandon(self) -> None:
         print(f'{self.name}: still {self.phase} {TEARDOWN_GRACE:g} s after the stop request: '
