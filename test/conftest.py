@@ -17,6 +17,7 @@ from visual_tracking.core.camera import (
     homography_from_camera,
     intrinsic_matrix,
 )
+from visual_tracking.nodes import exit_timer
 
 # The same commit passes or fails the same way every time: Hypothesis draws its examples from a
 # seed fixed by each test and keeps no database of past failures (CI and the default). Found
@@ -56,6 +57,9 @@ def no_hard_exit(monkeypatch):
             hard_exit(code)  # a forked worker (multiprocessing, flake8's jobs) ends as usual
         raise RuntimeError(f'os._exit({code}) called in the test process')
     monkeypatch.setattr(os, '_exit', refuse)
+    # A stop's last resort ends its process from a thread of the C library (or
+    # faulthandler's): nothing here could refuse it. Tests of it run nodes as processes.
+    monkeypatch.setattr(exit_timer, 'arm_last_resort', lambda seconds: lambda: None)
 
 
 @pytest.fixture

@@ -274,8 +274,6 @@ def test_a_teardown_that_hangs_is_ended_within_two_seconds(monkeypatch, capfd):
         nodes.append(node)
         node.create_timer(0.05, lambda: stopped or interrupt())
     monkeypatch.setattr(runner.os, '_exit', end)
-    # The last resort needs no interpreter, so nothing here could catch it ending pytest.
-    monkeypatch.setattr(runner.faulthandler, 'dump_traceback_later', lambda *_, **__: None)
     runner.spin_nodes('stuck', create, ['stuck'])
     assert len(ended) == 1
     code, after = ended[0]
@@ -339,3 +337,43 @@ def test_a_callback_stuck_outside_python_is_ended_within_two_seconds_of_sigint()
     assert runner.TEARDOWN_GRACE <= exit_seconds, errors
     assert 'still spinning the nodes 1.5 s after the stop request' in errors
     assert 'in stuck' in errors  # the main thread's stack names where it was stuck
+
+
+#: A node whose stop command holds the interpreter for a minute (a call through PyDLL keeps
+#: it), as rclpy's destroy_node did in CI: no Python thread can end the process.
+_HOLDING_THE_INTERPRETER = """
+import ctypes, os, signal
+import rclpy
+from rclpy.node import Node
+from visual_tracking.nodes import runner
+
+class Holding(Node):
+    def on_shutdown(self):
+        ctypes.PyDLL(None).sleep(60)
+
+def create(nodes):
+    nodes.append(Holding('holding'))
+    nodes[0].create_timer(0.05, lambda: print('up', flush=True))
+
+runner.spin_nodes('holding', create, ['holding'])
+"""
+
+
+def test_a_teardown_that_holds_the_interpreter_is_ended_at_the_last_resort():
+    """Neither the deadline nor any Python thread can run: the C library's timer ends it, 0."""
+    process = subprocess.Popen([sys.executable, '-c', _HOLDING_THE_INTERPRETER], text=True,
+                               env=dict(os.environ, **discovery_variables(DOMAIN_ID)),
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        assert process.stdout.readline() == 'up\n'
+        process.send_signal(signal.SIGINT)
+        stopping = time.monotonic()
+        process.wait(timeout=runner.LAST_RESORT + 5.0)
+        exit_seconds = time.monotonic() - stopping
+    finally:
+        if process.poll() is None:
+            process.kill()
+        _, errors = process.communicate()
+    assert process.returncode == 0, errors
+    assert runner.LAST_RESORT <= exit_seconds, errors
+    assert 'in on_shutdown' in errors  # the stacks, printed just before

@@ -27,6 +27,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
+from visual_tracking.nodes import exit_timer
 from visual_tracking.nodes.parameters import (describe_parameters, ParameterRefusal,
                                               ParameterSpec)
 from visual_tracking.nodes.unknown_parameters import check_node_parameters, refusal_message
@@ -174,7 +175,7 @@ def _spin_until(stop: '_StopRequest', spinner: Executor, name: str) -> None:
 #: Seconds from a stop request (the signal) to the end of the process, at most.
 TEARDOWN_GRACE = 1.5
 #: Seconds from a stop request after which the process is ended even inside a call that
-#: holds the interpreter, with exit code 1 and every thread's stack.
+#: holds the interpreter, with every thread's stack printed (nodes/exit_timer.py).
 LAST_RESORT = 4.5
 
 
@@ -193,10 +194,12 @@ class _StopRequest:
     command timeout. A call that holds the interpreter cannot be cut short from Python: in
     CI, rclpy's ``destroy_node`` (the last node's takes its DDS participant with it) was
     still running 1.9 s after the request in a ``camera_node``, and 10 s after it in a
-    ``trajectory_node``. The deadline then ends the process as soon as the call returns;
-    should it never return, faulthandler's watchdog, a thread that needs no interpreter,
-    prints every stack and ends the process at LAST_RESORT s, with exit code 1: the
-    teardown did not finish. The Python handler sets the flag too: a main thread that runs
+    ``trajectory_node``, and 4.5 s in a ``sim_robot_node`` on a quiet machine. The deadline
+    then ends the process as soon as the call returns; should it never return, a POSIX
+    timer's own thread, which needs no interpreter, ends it at LAST_RESORT s with exit code
+    0, as the deadline would, after faulthandler has printed every stack
+    (:func:`~visual_tracking.nodes.exit_timer.arm_last_resort`). The stop command was sent
+    before the teardown began. The Python handler sets the flag too: a main thread that runs
     Python sees it before its next callback, where the watcher may wait for the
     interpreter.
     """
@@ -208,6 +211,7 @@ class _StopRequest:
         self._deadline = threading.Timer(TEARDOWN_GRACE, self._abandon)
         self._deadline.daemon = True
         self._closed = False
+        self._disarm: Callable[[], None] = lambda: None
         # Re-entrant: the handler runs on the main thread, which a second signal interrupts.
         self._requesting = threading.RLock()
         self._read, self._write = os.pipe()
@@ -226,7 +230,7 @@ class _StopRequest:
         with self._requesting:
             self._closed = True
             self._deadline.cancel()
-            faulthandler.cancel_dump_traceback_later()
+            self._disarm()
         signal.set_wakeup_fd(self._previous_wakeup)
         for number, handler in self._previous.items():
             signal.signal(number, handler)
@@ -244,7 +248,7 @@ class _StopRequest:
                 return
             self._event.set()
             self._deadline.start()
-            faulthandler.dump_traceback_later(LAST_RESORT, exit=True)
+            self._disarm = exit_timer.arm_last_resort(LAST_RESORT)
 
     def _abandon(self) -> None:
         print(f'{self.name}: still {self.phase} {TEARDOWN_GRACE:g} s after the stop request: '
