@@ -22,11 +22,13 @@ import pytest
 import rclpy
 from rclpy.parameter import Parameter
 from ros_harness import rig_arguments, step_team
+from rosgraph_msgs.msg import Clock as ClockMessage
 from std_srvs.srv import Trigger
 
 from visual_tracking.core.goal_planner import GoalPlanner, SplicedReference
 from visual_tracking.nodes.controller_node import ControllerNode
-from visual_tracking.nodes.messages import quaternion_yaw, stamp_to_seconds, yaw_quaternion
+from visual_tracking.nodes.messages import (quaternion_yaw, seconds_to_stamp, stamp_to_seconds,
+                                            yaw_quaternion)
 from visual_tracking.nodes.sim_robot_node import SimRobotNode
 from visual_tracking.nodes.trajectory_node import TrajectoryNode
 
@@ -304,26 +306,45 @@ def test_start_at_sets_when_the_next_goal_starts(rig):
     assert trajectory.start_time == pytest.approx(3.5)
 
 
+#: The simulated clock before a goal, and where the simulation has got to while it is planned.
+CLOCK_BEFORE, CLOCK_DURING = 10.0, 11.0
+
+
+@pytest.mark.parametrize('simulated', [False, True], ids=['wall clock', 'simulated clock'])
 def test_a_plan_that_outlasts_replan_lead_is_planned_again_to_start_after_it(ros_session,
-                                                                             monkeypatch):
-    """On the wall clock a loaded machine can plan for longer than replan_lead (0.2 s)."""
+                                                                             monkeypatch,
+                                                                             simulated):
+    """
+    A loaded machine can plan for longer than replan_lead (0.2 s); the plan starts after it.
+
+    Under simulated time the node's clock stands still while it plans, while a simulation in
+    another process runs on (vt-demo --goals --processes: a plan took over 0.35 s before it
+    came): here ``/clock`` moves on by 1 s during the planning.
+    """
     session = ros_session
+    probe = session.add(rclpy.create_node('probe', context=session.context))
+    clock = probe.create_publisher(ClockMessage, '/clock', 10)
     finished = []
     plan = GoalPlanner.plan
 
     def slow_plan(planner, start, targets):
         if not finished:
+            if simulated:
+                clock.publish(ClockMessage(clock=seconds_to_stamp(CLOCK_DURING)))
             time.sleep(0.4)
         result = plan(planner, start, targets)
-        finished.append(time.time())
+        finished.append(CLOCK_DURING if simulated else time.time())
         return result
 
     monkeypatch.setattr(GoalPlanner, 'plan', slow_plan)
     trajectory = session.add(TrajectoryNode(
         context=session.context, cli_args=rig_arguments(),
         parameter_overrides=[Parameter('trajectory_file', value=''),
-                             Parameter('use_sim_time', value=False)]))
-    probe = session.add(rclpy.create_node('probe', context=session.context))
+                             Parameter('use_sim_time', value=simulated)]))
+    if simulated:
+        assert session.spin_until(
+            lambda: clock.publish(ClockMessage(clock=seconds_to_stamp(CLOCK_BEFORE)))
+            or trajectory.get_clock().now().nanoseconds == CLOCK_BEFORE * 1e9, timeout=5.0)
     probe.status = []
     probe.create_subscription(GoalStatus, 'goal_status', probe.status.append, 10)
     probe.goal = probe.create_publisher(PoseStamped, 'goal_pose', 10)

@@ -21,7 +21,8 @@ from rclpy.parameter import Parameter
 from ros_harness import rig_arguments, step_team
 
 from visual_tracking.core.hermite import HermiteReference
-from visual_tracking.demo.goals import FIELD, Goal, goal_phases, scripted_goals
+from visual_tracking.demo.goals import (FIELD, Goal, goal_phases, scripted_goals,
+                                        send_while_moving, WHILE_MOVING)
 from visual_tracking.nodes.controller_node import ControllerNode
 from visual_tracking.nodes.messages import (quaternion_yaw, reference_message, seconds_to_stamp,
                                             stamp_to_seconds, yaw_quaternion)
@@ -161,3 +162,49 @@ def test_the_demo_says_where_a_goal_reached_spent_its_time():
     assert phases.judged == pytest.approx(0.05)
     # All that is not the plan: the wait, the approach beyond its end, the judging.
     assert phases.overhead == pytest.approx(6.65 - 2.0 - 3.0)
+
+
+class ScriptedTeam:
+    """A strategy's view of a team whose goals' statuses come at scripted times."""
+
+    def __init__(self, script):
+        self.now = 0.0
+        self.script = {robot: list(events) for robot, events in script.items()}
+        self.status = {robot: [] for robot in script}
+        self.sent = {}
+
+    def advance(self, until):
+        self.now = until
+        for robot, events in self.script.items():
+            while events and events[0][0] <= self.now:
+                time, code = events.pop(0)
+                message = GoalStatus(status=code)
+                message.goal_info.goal_id.uuid = list(goal_id(robot, 2))
+                self.status[robot].append((time, message))
+
+    def send(self, goal):
+        self.sent[goal.robot] = self.now
+        goal.goal_id = goal_id(goal.robot, goal.round_number)
+
+
+def goal_id(robot, round_number):
+    return bytes([int(robot[1:]), round_number] + [0] * 14)
+
+
+def test_the_demo_sends_each_robot_its_last_goal_while_it_drives_its_third():
+    # r1 drives its third goal from 0.3 s; r2's was delayed to keep clear and drives from
+    # 1.8 s (a fixed second after sending, it was still at rest: no replan while moving);
+    # r3's was refused, so its last goal goes at once.
+    team = ScriptedTeam({'r1': [(0.0, GoalStatus.STATUS_ACCEPTED),
+                                (0.3, GoalStatus.STATUS_EXECUTING)],
+                         'r2': [(0.0, GoalStatus.STATUS_ACCEPTED),
+                                (1.8, GoalStatus.STATUS_EXECUTING)],
+                         'r3': [(0.0, GoalStatus.STATUS_ABORTED)]})
+    team.advance(0.0)
+    third = [Goal(robot, 2, (0.0, 0.0), 0.0, goal_id=goal_id(robot, 2))
+             for robot in ('r1', 'r2', 'r3')]
+    last = [Goal(robot, 3, (0.0, 0.0), 0.0) for robot in ('r1', 'r2', 'r3')]
+    send_while_moving(team, third, last)
+    assert team.sent['r1'] == pytest.approx(0.3 + WHILE_MOVING, abs=0.051)
+    assert team.sent['r2'] == pytest.approx(1.8 + WHILE_MOVING, abs=0.051)
+    assert team.sent['r3'] == 0.0

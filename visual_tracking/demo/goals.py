@@ -7,7 +7,7 @@ with noise, and a two-colour marker's heading), and per robot a trajectory_node,
 file), keeping clear of the others' references, and a controller_node. A seeded strategy
 sends each robot four goals: a random place, its mirror image through the field's centre
 and the place again (so the paths cross twice, and a later plan gives way to an earlier
-one), and a last one that arrives while the robot is still moving (it replaces the third,
+one), and a last one that arrives 1 s into the third (the robot is moving: it replaces the third,
 which ends CANCELED). Printed per goal: the time until it was answered, its outcome, the
 time from its acceptance to its end and its ratio to the straight-line time-optimal bound
 (:func:`~visual_tracking.core.goal_planner.straight_line_time` from where the true robot was
@@ -67,7 +67,7 @@ HEADING_VARIANCE = 0.05 ** 2
 FIELD = ((-0.6, 0.25), (0.6, 1.35))
 #: Random places tried for one goal before the round's places are drawn again.
 PLACE_TRIES = 1000
-#: The last goal arrives this long (s) after the third was accepted: the robot is moving.
+#: A robot's last goal arrives this long (s) after its third began EXECUTING: it is moving.
 WHILE_MOVING = 1.0
 #: Simulated seconds a round may take before the demo gives up on it.
 ROUND_LIMIT = 30.0
@@ -398,13 +398,14 @@ def run_goals(team: Strategy, output: Path, seed: int = 0,
         team.ready()
         plan = scripted_goals(np.random.default_rng(seed), team.robots)[:rounds]
         for index, goals in enumerate(plan):
-            for goal in goals:
-                team.send(goal)
-                sent.append(goal)
+            if index == 3:
+                send_while_moving(team, plan[2], goals)
+            else:
+                for goal in goals:
+                    team.send(goal)
+            sent.extend(goals)
             if index == 2 and index + 1 < len(plan):
-                # The next round comes while these goals are being driven.
-                team.advance(team.now + WHILE_MOVING)
-                continue
+                continue  # the next round comes while these goals are being driven
             team.advance_while(lambda goals=goals: any(_outcome(team, goal)[0] not in DONE
                                                        for goal in goals), ROUND_LIMIT)
         team.advance_while(lambda: any(_outcome(team, goal)[0] not in DONE for goal in sent),
@@ -423,6 +424,34 @@ def run_goals(team: Strategy, output: Path, seed: int = 0,
         print(f'vt-demo: the nodes did not stop cleanly ({problem}); see {output}/', flush=True)
         return 1
     return 0 if all(goal.status in DONE for goal in sent) else 1
+
+
+def send_while_moving(team: Strategy, driven: list[Goal], goals: list[Goal]) -> None:
+    """
+    Send each robot's goal of ``goals`` once it has driven its goal of ``driven`` for a while.
+
+    ``WHILE_MOVING`` s after that goal began EXECUTING, or at once if it has ended (refused,
+    or reached): a fixed time after sending them all, a robot whose goal was delayed to keep
+    clear was still at rest (seed 0: no replan while moving at all).
+    """
+    waiting = list(zip(driven, goals))
+    end = team.now + ROUND_LIMIT
+    while waiting:
+        for old, goal in list(waiting):
+            began = _executing_at(team, old)
+            if (_outcome(team, old)[0] in DONE or team.now >= end
+                    or (began is not None and team.now >= began + WHILE_MOVING)):
+                waiting.remove((old, goal))
+                team.send(goal)
+        if waiting:
+            team.advance(team.now + 0.05)
+
+
+def _executing_at(team: Strategy, goal: Goal) -> Optional[float]:
+    """Return the time ``goal`` was heard EXECUTING, or None."""
+    return next((time for time, m in team.status[goal.robot]
+                 if bytes(m.goal_info.goal_id.uuid) == goal.goal_id
+                 and m.status == GoalStatus.STATUS_EXECUTING), None)
 
 
 def _at(path: np.ndarray, time: float) -> np.ndarray:
@@ -462,9 +491,7 @@ class Phases:
 def goal_phases(team: Strategy, goal: Goal) -> Optional[Phases]:
     """Return where a SUCCEEDED goal's time went, from its statuses, plan and controller."""
     planned = _goal_reference(team, goal)
-    executing = next((time for time, m in team.status[goal.robot]
-                      if bytes(m.goal_info.goal_id.uuid) == goal.goal_id
-                      and m.status == GoalStatus.STATUS_EXECUTING), None)
+    executing = _executing_at(team, goal)
     if goal.status != GoalStatus.STATUS_SUCCEEDED or planned is None or executing is None:
         return None
     plan_end = planned[0] + planned[1].duration

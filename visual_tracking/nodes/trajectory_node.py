@@ -66,6 +66,7 @@ from visual_tracking.core.keep_clear import plan_clear_of, Track
 from visual_tracking.core.limits import CommandLimits
 from visual_tracking.core.settings import settings_from
 from visual_tracking.file_schema import load_trajectory, ScenarioError
+from visual_tracking.nodes.clock_probe import ClockProbe
 from visual_tracking.nodes.health import HealthyNode
 from visual_tracking.nodes.messages import (path_message, quaternion_yaw,
                                             reference_from_message, reference_message,
@@ -235,6 +236,7 @@ class TrajectoryNode(HealthyNode):
         self.goal_status_publisher = self.create_publisher(GoalStatus, 'goal_status', LATCHED)
         self.create_service(Trigger, '~/start', self._on_start)
         self.create_service(Trigger, '~/stop', self._on_stop)
+        self._clock_probe = ClockProbe(self)
         self.create_subscription(PoseStamped, 'goal_pose', self._on_goal_pose, 10)
         self.create_subscription(PathMessage, 'waypoints', self._on_waypoints, 10)
         self.create_subscription(Odometry, 'odometry', self._on_odometry, 10)
@@ -415,12 +417,14 @@ class TrajectoryNode(HealthyNode):
         The plan replaces the goal being driven (CANCELED). ``held``: the goal was accepted
         before (a :class:`HeldGoal`), and is not announced again.
         """
-        now = self._now()
+        # Under simulated time the node's clock stands still while it plans: the probe's
+        # does not (a goal planned on a stale clock took over 0.35 s in the past).
+        now = self._clock_probe.now()
         try:
             lead = self.parameters['replan_lead']
             reference, start, switch, duration = self._plan_from(max(requested, now + lead),
                                                                  targets)
-            finished = self._now()
+            finished = self._clock_probe.now()
             if finished > switch:
                 # Planning (keeping clear, on a loaded machine) outlasted replan_lead: the
                 # plan would take over in the past, from a state the robot has left. Plan
