@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 from visual_tracking.core.camera import GroundPlaneCamera
-from visual_tracking.core.goal_planner import FloorState, GoalPlanner, GoalRefused, PoseTarget
-from visual_tracking.core.keep_clear import plan_clear_of, Track
+from visual_tracking.core.goal_planner import (FloorState, GoalPlanner, GoalRefused,
+                                               PlannerConfig, PoseTarget)
+from visual_tracking.core.keep_clear import _with_detour, plan_clear_of, Track
 from visual_tracking.core.limits import CommandLimits
 
 HOMOGRAPHY = np.array([[249.5670992, 94.11764706, 320.0], [0.0, -105.8823529, 416.4705882],
@@ -136,3 +137,20 @@ def test_a_detour_round_a_resting_robot_keeps_clear_of_where_a_third_stops(plann
     until = max(11.733 + driving.reference.duration, cleared.switch + cleared.plan.duration)
     for track in (resting, driving):
         assert separation(camera, cleared.plan, cleared.switch, track, until) >= MIN_SEPARATION
+
+
+def test_a_detour_is_planned_afresh_round_a_loop_the_planner_added(camera):
+    # vt-demo --goals seed 0: r2, moving away from its goal at 0.2 m/s, is planned a forward
+    # loop (the planner adds its waypoint) and must give way on the loop's second leg.
+    # With the detour put after the loop's waypoint, the plan crawled for 56 s; planned
+    # afresh round the detour it takes as long as the plan without one.
+    planner = GoalPlanner(camera, (640, 480), CommandLimits(0.5, 4.0, 3.0, 40.0),
+                          PlannerConfig(limit_fraction=0.5))
+    start = FloorState((0.3649, 1.1945), (-0.1572, -0.1214), (-0.0070, -0.0011), -2.484)
+    goal = PoseTarget((0.4772, 1.3067), 2.3149)
+    plan = planner.plan(start, [goal])
+    assert len(plan.targets) == 2  # the loop's waypoint, then the goal
+    detour = np.array([0.194, 1.021])
+    waypoints = _with_detour(plan, [goal], plan.leg_times[1] + 1.0, detour)
+    assert waypoints == [PoseTarget((0.194, 1.021)), goal]
+    assert planner.plan(start, waypoints).duration <= 1.1 * plan.duration

@@ -157,7 +157,7 @@ def plan_clear_of(planner: GoalPlanner, start: FloorState, targets: Sequence[Pos
                              found)
     detours = _detours(first, min_separation)
     for detour in detours if can_wait else detours[:MOVING_DETOURS]:
-        waypoints = _with_detour(plan, first.time - switch, detour)
+        waypoints = _with_detour(plan, targets, first.time - switch, detour)
         try:
             candidate = planner.plan(start, waypoints)
         except GoalRefused:
@@ -192,10 +192,23 @@ def _detours(approach: Approach, min_separation: float) -> list[np.ndarray]:
             for factor in DETOUR_FACTORS for direction in directions]
 
 
-def _with_detour(plan: GoalPlan, time: float, detour: np.ndarray) -> list[PoseTarget]:
-    """Return the plan's targets with ``detour`` inserted in the leg driven at ``time``."""
+def _with_detour(plan: GoalPlan, targets: Sequence[PoseTarget], time: float,
+                 detour: np.ndarray) -> list[PoseTarget]:
+    """
+    Return ``targets`` with ``detour`` inserted before the first the plan reaches after ``time``.
+
+    Into the targets as requested, not the plan's: a loop or approach waypoint the planner
+    added is planned afresh round the detour. Inserted after a loop's waypoint, a moving
+    start's detour crawled for 56 s where the detour alone takes 5.1 s (``vt-demo --goals``,
+    seed 0).
+    """
     leg = int(np.clip(np.searchsorted(plan.leg_times, time, side='right') - 1,
                       0, len(plan.targets) - 1))
-    targets = list(plan.targets)
-    targets.insert(leg, PoseTarget((float(detour[0]), float(detour[1]))))
-    return targets
+    # plan.targets holds the requested ones in order, with the planner's among them.
+    passed = 0
+    for target in plan.targets[:leg]:
+        if passed < len(targets) and target == targets[passed]:
+            passed += 1
+    waypoints = list(targets)
+    waypoints.insert(passed, PoseTarget((float(detour[0]), float(detour[1]))))
+    return waypoints
