@@ -124,8 +124,13 @@ from visual_tracking.core.settings import setting
 
 #: Rest-end shapes searched: |p_2 - p_0| as a fraction of the leg's chord.
 _REST_FRACTIONS = (0.08, 0.16, 0.26, 0.4, 0.6)
+#: From rest the goal end also this long: arriving straight along the goal heading for longer,
+#: the plan has turned before it slows to the goal (without it, setting aside the plans that
+#: swing round at a crawl raised the test's median time over the bound from 1.45 to 1.50).
+_LONG_ARRIVAL = 0.9
 #: From rest, each pair of them for the start and the goal end (a closed form each).
-_REST_SHAPES = tuple((first, last) for first in _REST_FRACTIONS for last in _REST_FRACTIONS)
+_REST_SHAPES = tuple((first, last) for first in _REST_FRACTIONS
+                     for last in (*_REST_FRACTIONS, _LONG_ARRIVAL))
 #: From a moving start, geometries of durations this ratio apart, this many at a time.
 _COARSE_RATIO = 1.25
 _COARSE_CHUNK = 4
@@ -378,22 +383,21 @@ class GoalPlanner:
             if best is not None and bound >= best[0]:
                 break
             if start.at_rest:
-                found = self._stretched(start, *variant)
+                found, swinging = self._stretched(start, *variant)
             else:
                 found, swinging = self._paced(start, *variant,
                                               math.inf if best is None else best[0])
-                if swinging is not None and (swing is None or swinging[0] < swing[0][0]):
-                    swing = (swinging, variant)
+            if swinging is not None and (swing is None or swinging[0] < swing[0][0]):
+                swing = (swinging, variant)
             if found is None or (best is not None and found[0] >= best[0]):
                 continue
             checked = self._verified(start, *variant, *found[1:],
-                                     math.inf if best is None else best[0],
-                                     math.inf if start.at_rest else _CRAWL_TURN)
+                                     math.inf if best is None else best[0], _CRAWL_TURN)
             if checked is not None and (best is None or checked[0] < best[0]):
                 best = (*checked, variant[0])
-        # A moving start's plan that swings round while crawling is taken only if it is
-        # more than _SWING_COST times faster than the fastest that does not (a goal facing
-        # back with no room for an approach may have none, or only a long loop).
+        # A plan that swings round while crawling is taken only if it is more than
+        # _SWING_COST times faster than the fastest that does not (a goal facing back with
+        # no room for an approach may have none, or only a long loop).
         within = math.inf if best is None else best[0] / _SWING_COST
         if swing is not None and swing[0][0] < within:
             (_, *found), variant = swing
@@ -494,11 +498,13 @@ class GoalPlanner:
         """
         Return ``(time to drive, G, shape, None)`` of the fastest shape from rest, or None.
 
-        Each shape's plan is stretched so that it just keeps the limits. From rest every
-        end velocity of the geometry scales as ``1 / T`` and its time law's pieces as
-        ``T``, so the plan in ``t / T`` does not depend on ``T``: stretching it by ``s``
-        divides speed and turn rates by ``s`` and accelerations by ``s^2``. One evaluation
-        (at any ``T``) gives the shortest feasible ``T`` in closed form.
+        And the same of the fastest that swings round while crawling, or None (as
+        :meth:`_paced`). Each shape's plan is stretched so that it just keeps the limits.
+        From rest every end velocity of the geometry scales as ``1 / T`` and its time
+        law's pieces as ``T``, so the plan in ``t / T`` does not depend on ``T``:
+        stretching it by ``s`` divides speed and turn rates by ``s`` and accelerations by
+        ``s^2``. One evaluation (at any ``T``) gives the shortest feasible ``T`` in closed
+        form, and where the plan so stretched crawls.
         """
         fraction = self.config.limit_fraction
         shapes = self._shapes(start)
@@ -506,17 +512,20 @@ class GoalPlanner:
         totals = np.full(len(shapes), straight_line_time(
             float(chords.sum()), fraction * self.limits.max_linear_velocity,
             fraction * self.limits.max_linear_acceleration))
-        stretch, law, _ = self._stretch(start, targets, positions, chords,
-                                        totals[:, None] * shares, shapes)
+        stretch, law, crawled = self._stretch(start, targets, positions, chords,
+                                              totals[:, None] * shares, shapes)
         # Time driven per second of geometry, fixed per shape; a hair longer than the
         # limit, so that the fraction holds after rounding (the dense check confirms it).
         pace = law.driven() / totals
         feasible = np.where(np.isfinite(stretch), totals * stretch * (1.0 + 1e-9), np.inf)
-        best = int(np.argmin(feasible * pace))
-        if not feasible[best] * pace[best] <= self.config.longest_plan:
-            return None
-        return (float(feasible[best] * pace[best]), float(feasible[best]),
-                shapes[best:best + 1], None)
+        gentle = crawled <= _CRAWL_TURN
+        plans = []
+        for taken in (gentle, ~gentle):
+            driven = np.where(taken, feasible * pace, np.inf)
+            best = int(np.argmin(driven))
+            plans.append((float(driven[best]), float(feasible[best]), shapes[best:best + 1], None)
+                         if driven[best] <= self.config.longest_plan else None)
+        return tuple(plans)
 
     def _paced(self, start: FloorState, targets: tuple[PoseTarget, ...],
                positions: np.ndarray, chords: np.ndarray, within: float):
@@ -632,16 +641,19 @@ class GoalPlanner:
         samples = _VERIFY * self.config.check_samples
         before = previous = np.full(1, np.nan)
         for _ in range(_STRETCHES):
-            rates, accelerations, points, durations, law, crawled = self._demands(
+            rates, accelerations, points, durations, law, motion = self._demands(
                 start, targets, positions, chords, total * shares[None, :], shape, samples,
                 level)
-            if not (law.driven()[0] <= longest and crawled[0] <= crawl_turn):
-                return None
             used = float(max(rates[0], accelerations[0]))
-            if used <= fraction:
-                return float(law.driven()[0]), used, points[0], durations[0], law
             stretch = max(rates[0] / fraction, math.sqrt(accelerations[0] / fraction)) * (
                 1.0 + 1e-9)
+            # From rest a plan over the limits is taken stretched (below), that much slower.
+            slowing = stretch if start.at_rest and used > fraction else 1.0
+            if not (law.driven()[0] <= longest
+                    and _crawl_turn(*motion, np.full(1, slowing))[0] <= crawl_turn):
+                return None
+            if used <= fraction:
+                return float(law.driven()[0]), used, points[0], durations[0], law
             if not math.isfinite(stretch):  # out of view on the dense grid
                 return None
             if not start.at_rest:
@@ -667,13 +679,16 @@ class GoalPlanner:
         """
         By how much each candidate must be stretched to keep the limits, its time law.
 
-        And how far it turns while crawling (:meth:`_demands`).
+        And how far it turns while crawling (:func:`_crawl_turn`): from rest once stretched
+        (:meth:`_stretched`), from a moving start as it is (its level changes instead).
         """
         fraction = self.config.limit_fraction
-        rates, accelerations, _, _, law, crawled = self._demands(
+        rates, accelerations, _, _, law, motion = self._demands(
             start, targets, positions, chords, durations, shapes, samples, level, geometry)
         with np.errstate(invalid='ignore'):
-            return np.maximum(rates / fraction, np.sqrt(accelerations / fraction)), law, crawled
+            stretch = np.maximum(rates / fraction, np.sqrt(accelerations / fraction))
+        return stretch, law, _crawl_turn(
+            *motion, stretch if start.at_rest else np.ones(len(stretch)))
 
     def _demands(self, start: FloorState, targets: tuple[PoseTarget, ...],
                  positions: np.ndarray, chords: np.ndarray, durations: np.ndarray,
@@ -691,8 +706,9 @@ class GoalPlanner:
         candidate out of view or with a non-finite figure. Returns them with the control
         points ``(n, legs, b + 1, 2)``, leg durations ``(n, legs)`` and the time laws
         (from a moving start at each candidate's ``level``, :meth:`_TimeLaw.design`).
-        ``geometry`` is :meth:`_geometry`'s, if already made. Last, how far each turns
-        (rad) between instants slower than :data:`_CRAWL`.
+        ``geometry`` is :meth:`_geometry`'s, if already made. Last, the speed (m/s) at the
+        instants of each leg, ``(n, legs, instants)``, and the turn (rad) between them, for
+        :func:`_crawl_turn`.
         """
         limits = self.limits
         durations = np.asarray(durations, dtype=float)
@@ -709,7 +725,7 @@ class GoalPlanner:
         if start.at_rest:
             rows, inverse = _distinct(np.column_stack([
                 flat_points, flat_durations, unscaled.pace.reshape(candidates * legs, -1)]))
-        leg_rates, leg_accelerations, visible, ends, crawled = (
+        leg_rates, leg_accelerations, visible, ends, leg_speed, leg_turn = (
             value[inverse].reshape((candidates, legs) + value.shape[1:])
             for value in self._leg_demands(flat_points[rows].reshape(
                 (len(rows), 1) + points.shape[2:]), flat_durations[rows][:, None],
@@ -748,7 +764,7 @@ class GoalPlanner:
                                    / limits.max_linear_acceleration)
         valid = visible.all(axis=1) & np.isfinite(rates) & np.isfinite(accelerations)
         return (np.where(valid, rates, np.inf), np.where(valid, accelerations, np.inf),
-                points, durations, law, crawled.sum(axis=1))
+                points, durations, law, (scale[:, None, None] * leg_speed, leg_turn))
 
     def _designed(self, start: FloorState, targets: tuple[PoseTarget, ...],
                   positions: np.ndarray, chords: np.ndarray, durations: np.ndarray,
@@ -809,8 +825,9 @@ class GoalPlanner:
         Return what :meth:`_demands` finds along each of ``n`` legs alone.
 
         ``points`` is ``(n, 1, b + 1, 2)``, ``durations`` ``(n, 1)``: the largest fraction of
-        the rate limits and of the acceleration limits, whether the leg is in view, and its
-        direction and time at its first and last instant, ``(n, 2, 3)``.
+        the rate limits and of the acceleration limits, whether the leg is in view, its
+        direction and time at its first and last instant, ``(n, 2, 3)``, its speed at its
+        instants and the turn between them.
         """
         order = self.config.leg_order
         limits = self.limits
@@ -848,8 +865,6 @@ class GoalPlanner:
         turn = np.abs(np.arctan2(earlier[..., 0] * later[..., 1] - earlier[..., 1] * later[..., 0],
                                  np.sum(earlier * later, axis=-1)))
         turned = turn / np.diff(times, axis=1)
-        crawling = speed[:, 0] < _CRAWL
-        crawled = np.sum(np.where(crawling[:, 1:] | crawling[:, :-1], turn, 0.0), axis=1)
         rates = np.maximum(np.maximum(
             speed / limits.max_linear_velocity,
             np.abs(turn_rate) / limits.max_angular_velocity).max(axis=(1, 2)),
@@ -859,7 +874,7 @@ class GoalPlanner:
             np.abs(turn_acceleration) / limits.max_angular_acceleration).max(axis=(1, 2))
         ends = np.concatenate([direction[:, [0, -1]], times[:, [0, -1], None]], axis=-1)
         return (rates, accelerations, self.in_view(position).all(axis=(1, 2)), ends,
-                crawled)
+                speed[:, 0], turn)
 
     def _allowed_pace(self, points: np.ndarray,
                       durations: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -1123,6 +1138,19 @@ def _pinned(pace: np.ndarray, budget: np.ndarray, gentle: float) -> np.ndarray:
         np.minimum.accumulate(squared, axis=1)))
     indices = np.arange(legs)[:, None] * (count - 1) + np.arange(count)
     return np.sqrt(squared)[:, indices]
+
+
+def _crawl_turn(speed: np.ndarray, turn: np.ndarray, slowing: np.ndarray) -> np.ndarray:
+    """
+    Return how far (rad) each candidate turns between instants slower than :data:`_CRAWL`.
+
+    ``speed`` (m/s) at the instants of each leg ``(n, legs, instants)`` and ``turn``
+    between them as :meth:`GoalPlanner._demands` gives them, of a drive ``slowing``
+    (``(n,)``) times slower.
+    """
+    with np.errstate(invalid='ignore'):
+        crawling = speed / slowing[:, None, None] < _CRAWL
+    return np.sum(np.where(crawling[..., 1:] | crawling[..., :-1], turn, 0.0), axis=(1, 2))
 
 
 def _distinct(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
