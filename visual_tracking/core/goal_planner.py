@@ -58,7 +58,10 @@ in a hook or nearly stop inside a leg and swing round there, at the turn-rate li
 where the compensator is near its singularity (``zeta = 0``) and the robot cannot follow.
 Its candidates that turn by more than :data:`_CRAWL_TURN` between instants slower than
 :data:`_CRAWL` are searched on (the level changes where they crawl) but not taken, unless
-every plan that does not is more than :data:`_SWING_COST` times slower.
+every plan that does not is more than :data:`_SWING_COST` times slower. Plans from rest swing
+like that too (a goal end along a heading far from the way to it, or a start turning at
+once): the rest shapes' candidates that do, measured on each stretched to the limits, are
+set aside the same way.
 
 The total ``G`` is the shortest for which every point keeps within ``limit_fraction`` of
 the command limits (0.5 by default: on a camera 0.2 s late the feedback needs the rest):
@@ -163,7 +166,7 @@ _PACE_CHANGE = 0.5
 #: Below this floor speed (m/s, the controller's ``heading_speed``) the robot crawls: the
 #: compensator is near its singularity at ``zeta = 0`` and cannot follow a turn.
 _CRAWL = 0.03
-#: A moving start's plan turns by at most this much (rad) while it crawls. Its geometry, of
+#: A plan turns by at most this much (rad) while it crawls. A moving start's geometry, of
 #: a ``G`` up to 4.8 times the bound with its start velocity fixed, can end in a hook or
 #: nearly stop inside a leg and swing round there at the turn-rate limit at 1 cm/s (vt-demo
 #: --goals seed 1: r1's replan turned 1.66 rad over its last 0.95 s, and ended 1.7 rad
@@ -650,7 +653,7 @@ class GoalPlanner:
             # From rest a plan over the limits is taken stretched (below), that much slower.
             slowing = stretch if start.at_rest and used > fraction else 1.0
             if not (law.driven()[0] <= longest
-                    and _crawl_turn(*motion, np.full(1, slowing))[0] <= crawl_turn):
+                    and _turned_crawling(*motion, np.full(1, slowing))[0] <= crawl_turn):
                 return None
             if used <= fraction:
                 return float(law.driven()[0]), used, points[0], durations[0], law
@@ -679,15 +682,15 @@ class GoalPlanner:
         """
         By how much each candidate must be stretched to keep the limits, its time law.
 
-        And how far it turns while crawling (:func:`_crawl_turn`): from rest once stretched
-        (:meth:`_stretched`), from a moving start as it is (its level changes instead).
+        And how far it turns while crawling (:func:`_turned_crawling`): from rest once
+        stretched (:meth:`_stretched`), from a moving start as it is (its level changes).
         """
         fraction = self.config.limit_fraction
         rates, accelerations, _, _, law, motion = self._demands(
             start, targets, positions, chords, durations, shapes, samples, level, geometry)
         with np.errstate(invalid='ignore'):
             stretch = np.maximum(rates / fraction, np.sqrt(accelerations / fraction))
-        return stretch, law, _crawl_turn(
+        return stretch, law, _turned_crawling(
             *motion, stretch if start.at_rest else np.ones(len(stretch)))
 
     def _demands(self, start: FloorState, targets: tuple[PoseTarget, ...],
@@ -708,7 +711,7 @@ class GoalPlanner:
         (from a moving start at each candidate's ``level``, :meth:`_TimeLaw.design`).
         ``geometry`` is :meth:`_geometry`'s, if already made. Last, the speed (m/s) at the
         instants of each leg, ``(n, legs, instants)``, and the turn (rad) between them, for
-        :func:`_crawl_turn`.
+        :func:`_turned_crawling`.
         """
         limits = self.limits
         durations = np.asarray(durations, dtype=float)
@@ -1140,7 +1143,7 @@ def _pinned(pace: np.ndarray, budget: np.ndarray, gentle: float) -> np.ndarray:
     return np.sqrt(squared)[:, indices]
 
 
-def _crawl_turn(speed: np.ndarray, turn: np.ndarray, slowing: np.ndarray) -> np.ndarray:
+def _turned_crawling(speed: np.ndarray, turn: np.ndarray, slowing: np.ndarray) -> np.ndarray:
     """
     Return how far (rad) each candidate turns between instants slower than :data:`_CRAWL`.
 
