@@ -6,7 +6,8 @@ receives it (sampled at knots, rebuilt as a quintic Hermite reference), tracked 
 supervisor on :class:`~visual_tracking.sim.simulated_rig.SimulatedRig` (the soccer rig's
 camera, 20 fps, 0.2 s latency, the marker noise of sim_robot_node) on simulated time. The
 judge is the rig's true pose: when the robot first stands still with its estimate within
-trajectory_node's default goal tolerances (the instant a goal is reached), and at the end.
+trajectory_node's default goal tolerances and the final approach is over (the instant
+trajectory_node says a goal is reached), and at the end.
 """
 
 import math
@@ -81,8 +82,10 @@ def drive(start, goal, start_time, heading_variance=HEADING_VARIANCE, seed=0,
         if states is not None:
             states.append((tick, supervisor.state))
         estimate = supervisor.estimate(tick)
+        # As trajectory_node judges: not while the final approach pauses between its moves.
         if reached is None and tick >= end and command == (0.0, 0.0) and (
-                estimate is not None and estimate.floor.heading is not None
+                supervisor.state is not State.FINAL_APPROACH and estimate is not None
+                and estimate.floor.heading is not None
                 and math.dist(estimate.floor.position, goal[:2]) <= XY_TOLERANCE
                 and abs(math.remainder(estimate.floor.heading - goal[2], 2.0 * math.pi))
                 <= YAW_TOLERANCE):
