@@ -282,6 +282,23 @@ def test_a_moving_start_slows_through_its_turn_instead_of_stretching_the_whole_p
     assert speed.max() > 0.9
 
 
+def test_a_replan_from_a_slow_start_speeds_up_gently(camera):
+    # vt-demo --goals seed 6, r1's replan 1.3 s into a plan from rest, at 6 cm/s: the robot,
+    # still turning, was 0.65 rad off its reference's direction. The replan sped up at
+    # 0.87 m/s^2 (the pace's whole budget for its change) and the true tracking error rose
+    # from 2.6 px to 10.5 px in the second after; leaving its start at the gentle fraction
+    # of that budget, as a slowing start does, 0.44 m/s^2 and 0.1 s longer: 7.9 px.
+    fraction = 0.5
+    planner = GoalPlanner(camera, IMAGE_SIZE, LIMITS, PlannerConfig(limit_fraction=fraction))
+    start = FloorState((-0.6467, 0.6546), (-0.0116, 0.062), (0.0575, 0.0983))
+    plan = planner.plan(start, [PoseTarget((-0.5285, 0.7045), -3.0542)])
+    motion = assert_within_limits(plan.floor_spline, camera, fraction)
+    first = FINE * 1.0 / plan.duration
+    assert motion['tangential'][:int(first)].max() <= 0.5
+    print(f'planned {plan.duration:.2f} s; first second: up to '
+          f'{motion["tangential"][:int(first)].max():.2f} m/s^2')
+
+
 #: The controller's heading_speed (m/s): below it the robot crawls and cannot follow a turn.
 CRAWL = 0.03
 

@@ -50,7 +50,8 @@ to a lower one adds ``p' tau''``, a deceleration (the checks sample the composed
 they see it); ``tau'^2`` changes across a piece by at most what keeps that within half the
 acceleration limit's fraction (:data:`_PACE_CHANGE`), and leaving the start by 0.4 of that
 (:data:`_HAND_OVER`: a hard brake into a tight turn just after a switch raised the
-tracking error): knots before a slower one are slowed (backwards), those after the start
+tracking error, and so did a hard speed-up from a slow start, the robot still turning
+behind its reference): knots before a slower one are slowed (backwards), those after the start
 kept faster where it cannot slow down so soon (forwards).
 
 A moving start's geometry can crawl while it turns: with its start velocity fixed it may end
@@ -154,11 +155,13 @@ _STRETCHES = 6
 #: The least power of the level the demands are taken to scale with (the pinned start's
 #: demands do not scale at all).
 _LEAST_POWER = 0.25
-#: Leaving the pinned start, the pace slows at most at this fraction of what the budget
-#: of the acceleration for its change allows: a running reference handed over gently
-#: keeps the transient after a replan small (test_goals' replan, 2.16 px of true tracking
-#: error before the switch: after it 1.73 px, 1.84 px at the uniform pace, 2.88 px with
-#: the whole budget, braking hard into a tight turn at 5 cm/s).
+#: Leaving the pinned start, the pace slows or speeds up at most at this fraction of what
+#: the budget of the acceleration for its change allows: a running reference handed over
+#: gently keeps the transient after a replan small (test_goals' replan, 2.16 px of true
+#: tracking error before the switch: after it 1.73 px, 1.84 px at the uniform pace, 2.88 px
+#: with the whole budget, braking hard into a tight turn at 5 cm/s; vt-demo --goals seed 6,
+#: a replan from 6 cm/s sped up at 0.87 m/s^2 with the whole budget, 0.44 m/s^2 with this:
+#: the true error in the second after 10.5 px, 7.9 px).
 _HAND_OVER = 0.4
 #: The budget of the acceleration for the pace's change: this fraction of the plan's
 #: (the rest is left to the geometry's own ``p'' tau'^2``).
@@ -1132,10 +1135,10 @@ def _pinned(pace: np.ndarray, budget: np.ndarray, gentle: float) -> np.ndarray:
         (squared + reach)[:, ::-1], axis=1)[:, ::-1] - reach,
         np.minimum.accumulate(squared[:, ::-1], axis=1)[:, ::-1]))
     squared[:, 0] = 1.0
-    # Forwards: the pinned start slows down no faster than ``gentle`` times that allows,
-    # and nothing speeds up faster than allowed (nor, as above, slows below the slowest
-    # before it).
-    squared = np.maximum(squared, 1.0 - gentle * reach)
+    # Forwards: the pinned start slows down or speeds up no faster than ``gentle`` times
+    # that allows, and nothing speeds up faster than allowed (nor, as above, slows below
+    # the slowest before it).
+    squared = np.clip(squared, 1.0 - gentle * reach, 1.0 + gentle * reach)
     squared = np.minimum(squared, np.maximum(
         reach + np.minimum.accumulate(squared - reach, axis=1),
         np.minimum.accumulate(squared, axis=1)))
