@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from visual_tracking.core.camera import GroundPlaneCamera
-from visual_tracking.core.goal_planner import (FloorState, GoalPlanner, GoalRefused,
-                                               PlannerConfig, PoseTarget)
+from visual_tracking.core.goal_planner import (floor_state, FloorState, GoalPlanner,
+                                               GoalRefused, PlannerConfig, PoseTarget)
 from visual_tracking.core.keep_clear import _with_detour, plan_clear_of, Track
 from visual_tracking.core.limits import CommandLimits
 
@@ -154,3 +154,48 @@ def test_a_detour_is_planned_afresh_round_a_loop_the_planner_added(camera):
     waypoints = _with_detour(plan, [goal], plan.leg_times[1] + 1.0, detour)
     assert waypoints == [PoseTarget((0.194, 1.021)), goal]
     assert planner.plan(start, waypoints).duration <= 1.1 * plan.duration
+
+
+def test_a_moving_robot_with_no_way_round_stops_ahead_and_gives_way(planner, camera):
+    # r1 crosses along y = 0.8 from 10 s on; r2 drives north towards its path at 0.25 m/s
+    # (its running reference, t = 0 at 8.75 s). Neither slowed nor round the detours a
+    # moving start tries does it keep clear (vt-demo --goals: such goals sent while moving
+    # were refused): it brakes to rest straight ahead, and waits there, as a robot at rest
+    # would, for r1 to pass.
+    first = planner.plan(FloorState(A, heading=0.0), [PoseTarget(B, 0.0)])
+    track = Track(first.reference, 10.0)
+    running = planner.plan(FloorState((0.0, 0.25), heading=np.pi / 2),
+                           [PoseTarget((0.0, 1.0), np.pi / 2)])
+    start = floor_state(camera, running.reference, 1.25, np.pi / 2)
+    cleared = plan_clear_of(planner, start, [PoseTarget((0.0, 1.2), np.pi / 2)], 10.0,
+                            [track], MIN_SEPARATION, max_wait=3.0, can_wait=False)
+    print(f'{cleared.how}; the stop {cleared.brake.duration:.2f} s, the plan from '
+          f'{cleared.switch:.2f} s')
+    assert cleared.how.startswith('stopped ahead, then delayed')
+    brake, plan = cleared.brake, cleared.plan
+    stop = brake.floor_spline.derivative(np.array([brake.duration]))[0]
+    np.testing.assert_allclose(stop[0], 0.0, atol=1e-6)  # straight ahead
+    assert stop[1] > start.position[1]
+    assert cleared.switch > 10.0 + brake.duration  # it waits at the stop
+    # The robot: braking from 10 s, at rest at the stop, then the plan from rest there.
+    times = np.arange(10.0, cleared.switch + plan.duration + first.duration, 0.01)
+    own = np.where((times < cleared.switch)[:, None],
+                   brake.floor_spline.derivative(np.clip(times - 10.0, 0.0, brake.duration)),
+                   plan.floor_spline.derivative(np.clip(times - cleared.switch, 0.0,
+                                                        plan.duration)))
+    other = camera.back_project(track.reference.evaluate(
+        np.clip(times - 10.0, 0.0, track.reference.duration))[0])
+    assert np.hypot(*(own - other).T).min() >= MIN_SEPARATION
+    # As trajectory_node publishes it: the running reference handed over at 10 s (C2
+    # there), at rest at the stop, and from rest into the plan.
+    spliced = cleared.spliced(running.reference, 8.75, 10.0)
+    np.testing.assert_allclose(plan.floor_spline.derivative(np.array([0.0]))[0], stop,
+                               atol=1e-9)
+    # (A plan from rest starts with its acceleration, as every plan from rest does: C1 there.)
+    for joint, orders in ((1.25, 3), (cleared.switch - 8.75, 2)):
+        for value in spliced.evaluate(np.array([joint - 1e-7, joint]))[:orders]:
+            np.testing.assert_allclose(value[0], value[1], atol=1e-4)
+    resting = spliced.evaluate(np.linspace(1.25 + brake.duration, cleared.switch - 8.75, 5))
+    np.testing.assert_allclose(resting[1], 0.0, atol=1e-9)
+    np.testing.assert_allclose(camera.back_project(resting[0]), np.tile(stop, (5, 1)),
+                               atol=1e-9)

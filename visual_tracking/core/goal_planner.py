@@ -299,6 +299,24 @@ def straight_line_time(distance: float, speed: float, acceleration: float) -> fl
     return 2.0 * math.sqrt(distance / acceleration)
 
 
+#: A stop ahead of a moving start is at least this far (m): the planner needs a leg.
+SHORTEST_BRAKE = 0.02
+
+
+def braking_target(start: FloorState, limits: CommandLimits, limit_fraction: float) -> PoseTarget:
+    """
+    Return where a moving ``start`` is planned to stop, straight ahead (m).
+
+    ``v^2 / (f a)`` ahead, ``f a`` the plan's acceleration limit: twice a constant
+    deceleration's way, since the plan's pace is not constant; at least ``SHORTEST_BRAKE``.
+    """
+    speed = math.hypot(*start.velocity)
+    distance = max(SHORTEST_BRAKE, speed ** 2 / (limit_fraction
+                                                 * limits.max_linear_acceleration))
+    return PoseTarget((start.position[0] + distance * start.velocity[0] / speed,
+                       start.position[1] + distance * start.velocity[1] / speed))
+
+
 def floor_state(camera: GroundPlaneCamera, reference: Reference, time: float,
                 heading: float) -> FloorState:
     """

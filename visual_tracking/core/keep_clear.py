@@ -17,7 +17,11 @@ plan gives way, in this order:
 3. **one detour waypoint** -- round the other robot at the closest approach, at
    ``DETOUR_FACTORS`` times ``min_separation`` from it, in ``DETOUR_ANGLES`` from straight
    away from it (the first that keeps clear; a moving robot only the first
-   :data:`MOVING_DETOURS`).
+   :data:`MOVING_DETOURS`);
+4. **stopped** -- a moving robot brakes to rest straight ahead
+   (:func:`~visual_tracking.core.goal_planner.braking_target`) and gives way from there as
+   a robot at rest does: delayed, slowed, or round any of the detours (without it, a goal
+   sent while moving was refused in five of eight seeds of ``vt-demo --goals``).
 
 If none keeps clear, the goal is refused with the reason.
 """
@@ -32,8 +36,9 @@ import numpy as np
 
 from visual_tracking.core.bezier import Reference
 from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
-from visual_tracking.core.goal_planner import (FloorState, GoalPlan, GoalPlanner, GoalRefused,
-                                               PoseTarget)
+from visual_tracking.core.goal_planner import (braking_target, FloorState, GoalPlan,
+                                               GoalPlanner, GoalRefused, PoseTarget,
+                                               SplicedReference)
 
 #: Fractions of the planner's limit_fraction tried when slowing down.
 SLOWER = (0.7, 0.5, 0.35)
@@ -84,24 +89,39 @@ class ClearPlan:
     switch: float
     how: str
     approach: Optional[Approach]
+    brake: Optional[GoalPlan] = None
+    """A moving start's stop, driven from the requested switch; ``plan`` follows from rest."""
+
+    def spliced(self, running: Reference, start: float, switch: float) -> SplicedReference:
+        """
+        Return ``running`` (image, ``t = 0`` at clock ``start``) handed over at clock ``switch``.
+
+        To the plan; or to the stop and, from its end, at rest there until the plan starts
+        (the plans' images stand still after their ends).
+        """
+        if self.brake is None:
+            return SplicedReference(running, self.plan.reference, switch - start)
+        return SplicedReference(SplicedReference(running, self.brake.reference, switch - start),
+                                self.plan.reference, self.switch - start)
 
 
 def closest_approach(camera: GroundPlaneCamera, plan: GoalPlan, switch: float,
                      tracks: Sequence[Track], since: Optional[float] = None,
-                     step: float = 0.05) -> Optional[Approach]:
+                     step: float = 0.05, rests: bool = True) -> Optional[Approach]:
     """
     Return the closest the plan, started at clock ``switch``, comes to any track (or None).
 
     From clock ``since`` (default ``switch``): a robot waiting for a delayed start rests at
     its start meanwhile, and must be clear there too. Until the last track ends: the robot
     rests at the goal after its plan, where another robot may still pass (in ``vt-demo
-    --goals`` a 2.3 s plan ended 0.08 m from where another drove 3 s later).
+    --goals`` a 2.3 s plan ended 0.08 m from where another drove 3 s later); not ``rests``
+    (a stop that another plan leaves from): until the plan's end.
     """
     if not tracks:
         return None
     begin = 0.0 if since is None else min(since - switch, 0.0)
     until = max([plan.duration] + [track.start + float(track.reference.duration) - switch
-                                   for track in tracks if track.start is not None])
+                                   for track in tracks if track.start is not None and rests])
     local = np.append(np.arange(begin, until, step), until)
     own = plan.floor_spline.derivative(np.clip(local, 0.0, plan.duration))
     best: Optional[Approach] = None
@@ -166,11 +186,44 @@ def plan_clear_of(planner: GoalPlanner, start: FloorState, targets: Sequence[Pos
         if ok:
             return ClearPlan(candidate, switch,
                              f'detour via ({detour[0]:.3f}, {detour[1]:.3f}) m', found)
+    if not can_wait:
+        stopped = _stopped(planner, start, targets, switch, tracks, min_separation,
+                           max_wait, step_wait)
+        if stopped is not None:
+            return stopped
     raise GoalRefused(
         f'cannot keep min_separation {min_separation:.2f} m from the other robots: '
         f'{first.distance:.3f} m at t = {first.time:.2f} s near ({first.own[0]:.2f}, '
         f'{first.own[1]:.2f}) m, neither delayed up to {max_wait:.1f} s, nor slowed, nor '
-        'with a detour waypoint')
+        'with a detour waypoint' + ('' if can_wait else ', nor stopped ahead to give way'))
+
+
+def _stopped(planner: GoalPlanner, start: FloorState, targets: Sequence[PoseTarget],
+             switch: float, tracks: Sequence[Track], min_separation: float, max_wait: float,
+             step_wait: float) -> Optional[ClearPlan]:
+    """
+    Brake a moving ``start`` to rest ahead, then plan from there as from rest (delayed, ...).
+
+    The stop must keep clear while it is driven; the plan from rest, and the robot waiting
+    at its start, as any plan from rest. None if neither does.
+    """
+    try:
+        brake = planner.plan(start, [braking_target(start, planner.limits,
+                                                    planner.config.limit_fraction)])
+    except GoalRefused:
+        return None
+    approach = closest_approach(planner.camera, brake, switch, tracks, rests=False)
+    if approach is not None and approach.distance < min_separation:
+        return None
+    end = brake.floor_spline.derivative(np.array([brake.duration]))[0]
+    rest = FloorState((float(end[0]), float(end[1])),
+                      heading=math.atan2(start.velocity[1], start.velocity[0]))
+    try:
+        cleared = plan_clear_of(planner, rest, targets, switch + brake.duration, tracks,
+                                min_separation, max_wait, True, step_wait)
+    except GoalRefused:
+        return None
+    return replace(cleared, how=f'stopped ahead, then {cleared.how}', brake=brake)
 
 
 def _detours(approach: Approach, min_separation: float) -> list[np.ndarray]:

@@ -58,9 +58,9 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from visual_tracking.core.bezier import Reference
 from visual_tracking.core.camera import GroundPlaneCamera, HomographyError
-from visual_tracking.core.goal_planner import (floor_state, FloorState, GoalPlanner,
-                                               GoalRefused, PlannerConfig, PoseTarget,
-                                               SplicedReference)
+from visual_tracking.core.goal_planner import (braking_target, floor_state, FloorState,
+                                               GoalPlanner, GoalRefused, PlannerConfig,
+                                               PoseTarget, SplicedReference)
 from visual_tracking.core.hermite import knot_times
 from visual_tracking.core.keep_clear import plan_clear_of, Track
 from visual_tracking.core.limits import CommandLimits
@@ -152,8 +152,6 @@ IMAGE_FRAME = 'image'
 KEPT_PAST = 1.0
 #: How often (s) a goal's progress is checked.
 GOAL_CHECK_PERIOD = 0.05
-#: A stop during a goal brakes to rest at least this far ahead (m): the planner needs a leg.
-SHORTEST_BRAKE = 0.02
 
 
 @dataclass
@@ -509,7 +507,8 @@ class TrajectoryNode(HealthyNode):
 
         With a reference running then, the plan starts from its state there and takes over
         on the same ``t = 0`` (a C2 hand-over); otherwise from the estimate at rest. The plan
-        keeps clear of the references of ``keep_clear_of`` (delayed, slowed or detoured).
+        keeps clear of the references of ``keep_clear_of`` (delayed, slowed, detoured, or
+        stopped ahead and delayed).
         """
         camera = self._camera()
         moving = None
@@ -536,8 +535,8 @@ class TrajectoryNode(HealthyNode):
             self.get_logger().info(f'keeping clear of the other robots: {cleared.how}')
         plan = cleared.plan
         if moving is not None:
-            reference = SplicedReference(self.reference, plan.reference, switch - self._start)
-            return reference, self._start, switch, plan.duration
+            return (cleared.spliced(self.reference, self._start, switch), self._start, switch,
+                    cleared.switch + plan.duration - switch)
         return plan.reference, cleared.switch, cleared.switch, plan.duration
 
     def _on_other_reference(self, topic: str, message: MultiDOFJointTrajectory) -> None:
@@ -559,13 +558,10 @@ class TrajectoryNode(HealthyNode):
         state = floor_state(self._camera(), self.reference, switch - self._start, 0.0)
         if state.at_rest:
             return False
-        speed = math.hypot(*state.velocity)
-        fraction = self.parameters['limit_fraction']
-        distance = max(SHORTEST_BRAKE, speed ** 2 / (
-            fraction * self.parameters['max_linear_acceleration']))
-        ahead = np.asarray(state.position) + distance * np.asarray(state.velocity) / speed
+        planner = self._planner()
         try:
-            plan = self._planner().plan(state, [PoseTarget((float(ahead[0]), float(ahead[1])))])
+            plan = planner.plan(state, [braking_target(state, planner.limits,
+                                                       planner.config.limit_fraction)])
         except GoalRefused as error:
             self.get_logger().warning(f'no feasible braking curve ({error}): stopping')
             return False
