@@ -40,3 +40,14 @@ def test_without_a_knot_at_a_break_it_is_only_an_approximation():
     rebuilt = HermiteReference(times, position, velocity, acceleration)
     probe = np.linspace(2.0, 8.0, 601)
     assert np.max(np.abs(rebuilt.evaluate(probe)[0] - reference.evaluate(probe)[0])) > 1e-3
+
+
+def test_knots_on_one_nanosecond_stamp_are_one_knot():
+    # A stop ahead and the plan from rest after it, spliced at 2.0 s each (1e-15 s apart):
+    # the controller refused the reference ("knot times must increase strictly").
+    knots = knot_times(4.0, 0.5, [1.3, 2.0, 2.0 + 1e-15, 3.0 - 1e-12, 4.0 - 1e-10])
+    np.testing.assert_allclose(knots, [0.0, 0.5, 1.0, 1.3, 1.5, 2.0, 2.5, 3.0 - 1e-12, 3.5,
+                                       4.0], rtol=0, atol=1e-15)
+    assert knots[-1] == 4.0
+    stamps = np.round(knots * 1e9).astype(np.int64)
+    assert np.all(np.diff(stamps) > 0)

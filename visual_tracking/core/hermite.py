@@ -75,9 +75,24 @@ class HermiteReference:
         return position, np.where(outside, 0.0, velocity), np.where(outside, 0.0, acceleration)
 
 
+#: Knots closer than this (s) are one: a message stamps them to the nanosecond.
+JOINED_KNOTS = 1e-6
+
+
 def knot_times(duration: float, spacing: float, breaks: np.ndarray = ()) -> np.ndarray:
-    """Knots every ``spacing`` s over ``[0, duration]``, plus the given segment ``breaks``."""
+    """
+    Knots every ``spacing`` s over ``[0, duration]``, plus the given segment ``breaks``.
+
+    Of knots within ``JOINED_KNOTS`` of each other the first is kept (the end stays the
+    end): two on one stamp are refused by the controller (a stop's end and the plan from
+    rest after it, spliced 1e-15 s apart, were).
+    """
     if not spacing > 0.0:
         raise ValueError(f'knot spacing must be > 0 s, got {spacing}')
     regular = np.linspace(0.0, duration, int(np.ceil(duration / spacing)) + 1)
-    return np.unique(np.concatenate([regular, np.asarray(breaks, dtype=float)]))
+    knots = np.unique(np.concatenate([regular, np.asarray(breaks, dtype=float)]))
+    kept = [knots[0]]
+    for knot in knots[1:-1]:
+        if knot - kept[-1] > JOINED_KNOTS and knots[-1] - knot > JOINED_KNOTS:
+            kept.append(knot)
+    return np.array([*kept, knots[-1]])
