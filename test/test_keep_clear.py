@@ -171,7 +171,7 @@ def test_a_moving_robot_with_no_way_round_stops_ahead_and_gives_way(planner, cam
                             [track], MIN_SEPARATION, max_wait=3.0, can_wait=False)
     print(f'{cleared.how}; the stop {cleared.brake.duration:.2f} s, the plan from '
           f'{cleared.switch:.2f} s')
-    assert cleared.how.startswith('stopped ahead, then delayed')
+    assert cleared.how.startswith('stopped ahead to keep clear, then delayed')
     brake, plan = cleared.brake, cleared.plan
     stop = brake.floor_spline.derivative(np.array([brake.duration]))[0]
     np.testing.assert_allclose(stop[0], 0.0, atol=1e-6)  # straight ahead
@@ -199,3 +199,20 @@ def test_a_moving_robot_with_no_way_round_stops_ahead_and_gives_way(planner, cam
     np.testing.assert_allclose(resting[1], 0.0, atol=1e-9)
     np.testing.assert_allclose(camera.back_project(resting[0]), np.tile(stop, (5, 1)),
                                atol=1e-9)
+
+
+def test_a_goal_just_ahead_of_a_moving_robot_is_reached_by_stopping_first(planner, camera):
+    # vt-demo --goals seed 3: r1, driving east at 0.18 m/s, sent to 1 cm ahead of where it
+    # was, facing south-east: no plan from the moving start keeps the limits (refused).
+    start = FloorState((-0.3878, 0.8517), (0.1823, -0.0465), (0.1053, 0.0215))
+    goal = PoseTarget((-0.3783, 0.8519), -0.7278)
+    with pytest.raises(GoalRefused, match='no plan keeps within the limits'):
+        planner.plan(start, [goal])
+    cleared = plan_clear_of(planner, start, [goal], 10.0, [], MIN_SEPARATION, max_wait=3.0,
+                            can_wait=False)
+    assert cleared.how == 'stopped ahead (no plan from the moving start), then clear'
+    stop = cleared.brake.floor_spline.derivative(np.array([cleared.brake.duration]))[0]
+    np.testing.assert_allclose(cleared.plan.floor_spline.derivative(np.array([0.0]))[0],
+                               stop, atol=1e-9)
+    end = cleared.plan.floor_spline.derivative(np.array([cleared.plan.duration]))[0]
+    np.testing.assert_allclose(end, goal.position, atol=1e-9)

@@ -125,6 +125,9 @@ def test_the_demo_strategy_crosses_paths_twice_towards_free_places(seed):
     for goals in rounds:
         points = [goal.position for goal in goals]
         assert min(math.dist(a, b) for i, a in enumerate(points) for b in points[i + 1:]) > 0.5
+    # The last round's goals are apart from where the third's drive to, too.
+    assert min(math.dist(last.position, third.position)
+               for last in rounds[3] for third in rounds[2]) > 0.5
     # The way there and back of any two robots cross: segments through the centre.
     for goal, place in zip(rounds[1], places):
         middle = 0.5 * (np.array(goal.position) + place)

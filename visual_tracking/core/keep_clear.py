@@ -23,6 +23,9 @@ plan gives way, in this order:
    a robot at rest does: delayed, slowed, or round any of the detours (without it, a goal
    sent while moving was refused in five of eight seeds of ``vt-demo --goals``).
 
+A moving robot stops so too where no plan from its moving start keeps the limits and the
+view (a goal a centimetre ahead of it, in ``vt-demo --goals`` seed 3).
+
 If none keeps clear, the goal is refused with the reason.
 """
 
@@ -147,7 +150,16 @@ def plan_clear_of(planner: GoalPlanner, start: FloorState, targets: Sequence[Pos
     Raises :class:`GoalRefused` (the planner's reasons, or that nothing keeps clear).
     """
     camera = planner.camera
-    plan = planner.plan(start, targets)
+    try:
+        plan = planner.plan(start, targets)
+    except GoalRefused:
+        # A goal too near ahead of a moving robot, or behind it with no room to loop.
+        stopped = None if can_wait else _stopped(
+            planner, start, targets, switch, tracks, min_separation, max_wait, step_wait,
+            ' (no plan from the moving start)')
+        if stopped is None:
+            raise
+        return stopped
 
     def clear(candidate: GoalPlan, at: float) -> tuple[bool, Optional[Approach]]:
         approach = closest_approach(camera, candidate, at, tracks, since=switch)
@@ -188,7 +200,7 @@ def plan_clear_of(planner: GoalPlanner, start: FloorState, targets: Sequence[Pos
                              f'detour via ({detour[0]:.3f}, {detour[1]:.3f}) m', found)
     if not can_wait:
         stopped = _stopped(planner, start, targets, switch, tracks, min_separation,
-                           max_wait, step_wait)
+                           max_wait, step_wait, ' to keep clear')
         if stopped is not None:
             return stopped
     raise GoalRefused(
@@ -200,12 +212,12 @@ def plan_clear_of(planner: GoalPlanner, start: FloorState, targets: Sequence[Pos
 
 def _stopped(planner: GoalPlanner, start: FloorState, targets: Sequence[PoseTarget],
              switch: float, tracks: Sequence[Track], min_separation: float, max_wait: float,
-             step_wait: float) -> Optional[ClearPlan]:
+             step_wait: float, why: str) -> Optional[ClearPlan]:
     """
     Brake a moving ``start`` to rest ahead, then plan from there as from rest (delayed, ...).
 
     The stop must keep clear while it is driven; the plan from rest, and the robot waiting
-    at its start, as any plan from rest. None if neither does.
+    at its start, as any plan from rest. None if neither does. ``why`` is said in ``how``.
     """
     try:
         brake = planner.plan(start, [braking_target(start, planner.limits,
@@ -223,7 +235,7 @@ def _stopped(planner: GoalPlanner, start: FloorState, targets: Sequence[PoseTarg
                                 min_separation, max_wait, True, step_wait)
     except GoalRefused:
         return None
-    return replace(cleared, how=f'stopped ahead, then {cleared.how}', brake=brake)
+    return replace(cleared, how=f'stopped ahead{why}, then {cleared.how}', brake=brake)
 
 
 def _detours(approach: Approach, min_separation: float) -> list[np.ndarray]:

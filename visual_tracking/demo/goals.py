@@ -354,12 +354,15 @@ def scripted_goals(rng: np.random.Generator, robots: list[str]) -> list[list[Goa
     Four rounds of goals: random places, their mirror images, the places again, random.
 
     Mirrored through the field's centre, every robot's way there and back passes the centre
-    with the others': their paths cross twice, while every destination is free.
+    with the others': their paths cross twice, while every destination is free. The last
+    round's places are also apart from the third's, where the others are still driving to
+    or stand (a goal beside one was refused, rightly: the plan that came first has right
+    of way, and a robot parks at its goal).
     """
     low, high = np.array(FIELD[0]), np.array(FIELD[1])
     centre = 0.5 * (low + high)
 
-    def apart(count: int) -> list[np.ndarray]:
+    def apart(count: int, taken: tuple[np.ndarray, ...] = ()) -> list[np.ndarray]:
         points: list[np.ndarray] = []
         misses = 0
         while len(points) < count:
@@ -371,7 +374,8 @@ def scripted_goals(rng: np.random.Generator, robots: list[str]) -> list[list[Goa
             mirrored = 2.0 * centre - point
             if all(min(math.dist(point, other), math.dist(mirrored, other),
                        math.dist(point, 2.0 * centre - other)) > 0.5 for other in points) and (
-                    math.dist(point, mirrored) > 0.5):
+                    math.dist(point, mirrored) > 0.5) and all(
+                    math.dist(point, other) > 0.5 for other in taken):
                 points.append(point)
                 misses = 0
             else:
@@ -379,7 +383,8 @@ def scripted_goals(rng: np.random.Generator, robots: list[str]) -> list[list[Goa
         return points
 
     places = apart(len(robots))
-    rounds = [places, [2.0 * centre - point for point in places], places, apart(len(robots))]
+    rounds = [places, [2.0 * centre - point for point in places], places,
+              apart(len(robots), tuple(places))]
     return [[Goal(robot, index, (float(point[0]), float(point[1])),
                   float(rng.uniform(-math.pi, math.pi)))
              for robot, point in zip(robots, points)] for index, points in enumerate(rounds)]

@@ -532,7 +532,7 @@ class TrajectoryNode(HealthyNode):
                                 list(self._tracks.values()), self.parameters['min_separation'],
                                 self.parameters['max_wait'], can_wait=moving is None)
         if cleared.how != 'clear':
-            self.get_logger().info(f'keeping clear of the other robots: {cleared.how}')
+            self.get_logger().info(f'goal planned: {cleared.how}')
         plan = cleared.plan
         if moving is not None:
             return (cleared.spliced(self.reference, self._start, switch), self._start, switch,
