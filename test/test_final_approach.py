@@ -187,6 +187,33 @@ def test_a_correction_ends_the_approach_and_forgets_the_means_measured_before_it
     assert tick - settled <= 0.5, 'a settle after the correction'
 
 
+def test_out_of_time_the_approach_still_turns_to_the_end_heading():
+    # vt-demo --goals seed 7: a sideways correction (face the end point, creep, turn back)
+    # ran out the timeout in its creep, and the robot was left 1.27 rad off its goal.
+    # Noise-free frames of a robot 20 mm beside the end point; the time runs out in the creep.
+    config = FinalApproachConfig(timeout=1.2)
+    approach = FinalApproach(ReferenceEnd((0.0, 0.0), 0.0, 0.0, 0.0), config, CommandLimits(),
+                             ControllerConfig().heading_speed, 0.0)
+    x, y, heading, command = 0.0, 0.02, 0.0, (0.0, 0.0)
+    approach.begin((0.0, 0.0), 0.0, TS)  # the estimate has it there: nothing to move
+    crept = False
+    for tick in np.arange(0.0, 4.0, TS):
+        for stamp in tick + np.arange(2) * 0.05:
+            approach.observe(stamp, (x, y), heading)
+        command = approach.decide(tick, (x, y), heading, command, TS)
+        approach.sent(tick, command)
+        crept |= approach.phase is Phase.CREEP
+        x += command[0] * TS * math.cos(heading)
+        y += command[0] * TS * math.sin(heading)
+        heading += command[1] * TS
+        if approach.done:
+            break
+    assert approach.done and crept
+    assert tick > config.timeout
+    assert abs(heading) <= config.heading_tolerance
+    assert math.hypot(x, y) < 0.02  # the creep's way so far is kept
+
+
 def _settle_then_creep(noise, seed=0):
     """
     Settle a robot 10 mm short of the end point, seen at 20 fps with ``noise`` m a frame.

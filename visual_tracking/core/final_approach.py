@@ -35,7 +35,10 @@ old, and feeding it back would overshoot. A creep goes no faster than ``heading_
 the compensator keeps carrying the heading rather than reading it from a noisy image
 velocity. The end heading is the reference's: the direction of its end deceleration (a goal's
 heading is its direction of approach, by construction), so no separate goal message is
-needed. After ``timeout`` s the approach is done whatever is left.
+needed. After ``timeout`` s the approach only turns to the end heading, if it is off, and is
+done: a heading off by a sideways correction's turn, cut short before the turn back, was
+left 1.27 rad off (``vt-demo --goals`` seed 7), where a position error is left within
+millimetres.
 """
 
 from __future__ import annotations
@@ -80,8 +83,8 @@ class FinalApproachConfig:
     entry_distance: float = setting(0.02, 'while the reference brakes to its end, the '
                                     'approach begins once the robot is this close to the end '
                                     'point and slower than heading_speed', 'm', 0.0, 1.0)
-    timeout: float = setting(4.0, 'the approach ends this long after it began, whatever is '
-                             'left', 's', 0.0, 600.0)
+    timeout: float = setting(4.0, 'this long after it began, the approach only turns to the '
+                             'end heading (if it is off) and ends', 's', 0.0, 600.0)
 
 
 @dataclass(frozen=True)
@@ -269,6 +272,7 @@ class FinalApproach:
         self._positions: list[tuple[float, float]] = []
         self._sent: Optional[tuple[float, float, float]] = None
         self._turn_to: deque[float] = deque()
+        self._overtime = False
         self.corrections = 0
         self.turns = 0
         self.creeps = 0
@@ -352,10 +356,8 @@ class FinalApproach:
             if self._move.finished:
                 self._next_planned(sample_time)
         self._sent = None
-        if now - self.began > self.config.timeout:
-            if self._move is not None:
-                self._settle()  # cut short: the settle's means are of the robot before
-            self.phase = Phase.DONE
+        if now - self.began > self.config.timeout and not self._overtime:
+            self._last_turn(sample_time)
         if self.phase is Phase.DONE:
             return 0.0, 0.0
         if self.phase is Phase.SETTLE:
@@ -406,8 +408,19 @@ class FinalApproach:
                 return
         # The frames of the settle before were of the robot before these moves: forgotten.
         self._settle()
-        if self.corrections >= MAX_CORRECTIONS:
+        if self.corrections >= MAX_CORRECTIONS or self._overtime:
             self.phase = Phase.DONE
+
+    def _last_turn(self, sample_time: float) -> None:
+        """Out of time: drop what is planned, turn to the end heading from where it is, end."""
+        self._overtime = True
+        position, heading = self._pose
+        if self._move is not None and self.phase is Phase.TURN:
+            heading -= self._move.remaining  # the turn under way was sized to end at _pose
+        self._pose = (position, heading)
+        self._turn_to = deque([self.end.heading])
+        self._planned = deque([Phase.TURN])
+        self._next_planned(sample_time)
 
     def _settle(self) -> None:
         self.phase = Phase.SETTLE
