@@ -187,15 +187,39 @@ def connected(probe) -> bool:
             and probe.count_publishers('reference') >= 1)
 
 
+#: Fast DDS's profile for the controller, which the test kills: UDP only. A participant
+#: killed while it shares memory with the others can leave that memory broken (Fast DDS
+#: issues 1144 and 5737); once the restarted controller logged "Failed init_port ...:
+#: open_and_lock_file failed", never heard the latched reference, and did not rejoin.
+UDP_ONLY = """<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <transport_descriptors>
+    <transport_descriptor><transport_id>udp_only</transport_id><type>UDPv4</type>
+    </transport_descriptor>
+  </transport_descriptors>
+  <participant profile_name="udp_only" is_default_profile="true">
+    <rtps>
+      <userTransports><transport_id>udp_only</transport_id></userTransports>
+      <useBuiltinTransports>false</useBuiltinTransports>
+    </rtps>
+  </participant>
+</profiles>
+"""
+
+
 @pytest.mark.ros(domain_id=65, discovery='LOCALHOST')
 def test_restarted_controller_process_rejoins(tmp_path, ros_session):
     session = ros_session
     environment = dict(os.environ, FASTRTPS_DEFAULT_PROFILES_FILE=str(
         config_file('fastdds_large_data.xml')))
+    (tmp_path / 'udp_only.xml').write_text(UDP_ONLY)
+    killed_environment = dict(environment,
+                              FASTRTPS_DEFAULT_PROFILES_FILE=str(tmp_path / 'udp_only.xml'))
     began = time.monotonic()
     processes = []
     try:
-        nodes = {name: start_node(name, environment, tmp_path) for name in NODES}
+        nodes = {name: start_node(name, killed_environment if name == 'controller_node'
+                                  else environment, tmp_path) for name in NODES}
         processes += nodes.values()
         probe = session.add(make_probe(session.context))
         begin = probe.create_client(Trigger, '/trajectory_node/start')
@@ -224,7 +248,7 @@ def test_restarted_controller_process_rejoins(tmp_path, ros_session):
                                   processes[:-1]), 'the simulation stopped after the kill'
         restarted = time.monotonic()
         restarted_at = reference_time()
-        second = start_node('controller_node', environment, tmp_path, '_restarted')
+        second = start_node('controller_node', killed_environment, tmp_path, '_restarted')
         processes.append(second)
         reference, start = probe.reference
         assert session.spin_until(lambda: reference_time() >= reference.duration + 1.0,

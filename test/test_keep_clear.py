@@ -70,12 +70,14 @@ def test_a_moving_robot_cannot_wait_so_it_slows_or_detours(planner, camera):
     assert separation(camera, cleared.plan, cleared.switch, track, end) >= MIN_SEPARATION
 
 
-def test_a_goal_taken_by_a_resting_robot_is_refused_with_the_reason(planner, camera):
-    # The other's reference has ended at B: its robot rests there.
+@pytest.mark.parametrize('can_wait', [True, False])
+def test_a_goal_taken_by_a_resting_robot_is_refused_with_the_reason(planner, camera, can_wait):
+    # The other's reference has ended at B: its robot rests there. (A start at rest that
+    # may not wait has no stop ahead to give way from either: refused, not a crash.)
     resting = planner.plan(FloorState(A, heading=0.0), [PoseTarget(B, 0.0)])
     with pytest.raises(GoalRefused, match='cannot keep min_separation 0.20 m'):
         plan_clear_of(planner, FloorState((0.0, 0.4), heading=0.0), [PoseTarget(B)], 100.0,
-                      [Track(resting.reference, None)], MIN_SEPARATION, 3.0, True)
+                      [Track(resting.reference, None)], MIN_SEPARATION, 3.0, can_wait)
 
 
 def test_far_apart_plans_are_left_as_they_are(planner):

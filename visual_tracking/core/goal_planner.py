@@ -309,7 +309,10 @@ def braking_target(start: FloorState, limits: CommandLimits, limit_fraction: flo
 
     ``v^2 / (f a)`` ahead, ``f a`` the plan's acceleration limit: twice a constant
     deceleration's way, since the plan's pace is not constant; at least ``SHORTEST_BRAKE``.
+    Raises ``ValueError`` for a start at rest (no way ahead).
     """
+    if start.at_rest:
+        raise ValueError('a start at rest has no way ahead to stop on')
     speed = math.hypot(*start.velocity)
     distance = max(SHORTEST_BRAKE, speed ** 2 / (limit_fraction
                                                  * limits.max_linear_acceleration))

@@ -217,8 +217,11 @@ def _stopped(planner: GoalPlanner, start: FloorState, targets: Sequence[PoseTarg
     Brake a moving ``start`` to rest ahead, then plan from there as from rest (delayed, ...).
 
     The stop must keep clear while it is driven; the plan from rest, and the robot waiting
-    at its start, as any plan from rest. None if neither does. ``why`` is said in ``how``.
+    at its start, as any plan from rest. None if neither does (or ``start`` is at rest).
+    ``why`` is said in ``how``.
     """
+    if start.at_rest:
+        return None
     try:
         brake = planner.plan(start, [braking_target(start, planner.limits,
                                                     planner.config.limit_fraction)])
