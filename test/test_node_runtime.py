@@ -313,6 +313,28 @@ runner.spin_nodes('stuck_in_c', create, ['stuck_in_c'])
 """
 
 
+def stopped_by_sigint(script, ready, timeout):
+    """
+    Run ``script`` until it prints ``ready``, SIGINT it; its exit code, seconds to exit, stderr.
+
+    Killed if it has not exited ``timeout`` s after the signal (the wait then fails the test).
+    """
+    process = subprocess.Popen([sys.executable, '-c', script], text=True,
+                               env=dict(os.environ, **discovery_variables(DOMAIN_ID)),
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        assert process.stdout.readline() == ready + '\n'
+        process.send_signal(signal.SIGINT)
+        stopping = time.monotonic()
+        process.wait(timeout=timeout)
+        exit_seconds = time.monotonic() - stopping
+    finally:
+        if process.poll() is None:
+            process.kill()
+        _, errors = process.communicate()
+    return process.returncode, exit_seconds, errors
+
+
 def test_a_callback_stuck_outside_python_is_ended_within_two_seconds_of_sigint():
     """
     A process whose main thread never comes back from a call ends TEARDOWN_GRACE s after SIGINT.
@@ -320,20 +342,8 @@ def test_a_callback_stuck_outside_python_is_ended_within_two_seconds_of_sigint()
     The stop request is watched off the main thread, so it counts from the signal, and the
     phase and every thread's stack are printed.
     """
-    process = subprocess.Popen([sys.executable, '-c', _STUCK_IN_C], text=True,
-                               env=dict(os.environ, **discovery_variables(DOMAIN_ID)),
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    try:
-        assert process.stdout.readline() == 'stuck\n'
-        process.send_signal(signal.SIGINT)
-        stopping = time.monotonic()
-        process.wait(timeout=EXIT_SECONDS)
-        exit_seconds = time.monotonic() - stopping
-    finally:
-        if process.poll() is None:
-            process.kill()
-        _, errors = process.communicate()
-    assert process.returncode == 0, errors
+    returncode, exit_seconds, errors = stopped_by_sigint(_STUCK_IN_C, 'stuck', EXIT_SECONDS)
+    assert returncode == 0, errors
     assert runner.TEARDOWN_GRACE <= exit_seconds, errors
     assert 'still spinning the nodes 1.5 s after the stop request' in errors
     assert 'in stuck' in errors  # the main thread's stack names where it was stuck
@@ -361,19 +371,8 @@ runner.spin_nodes('holding', create, ['holding'])
 
 def test_a_teardown_that_holds_the_interpreter_is_ended_at_the_last_resort():
     """Neither the deadline nor any Python thread can run: the C library's timer ends it, 0."""
-    process = subprocess.Popen([sys.executable, '-c', _HOLDING_THE_INTERPRETER], text=True,
-                               env=dict(os.environ, **discovery_variables(DOMAIN_ID)),
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    try:
-        assert process.stdout.readline() == 'up\n'
-        process.send_signal(signal.SIGINT)
-        stopping = time.monotonic()
-        process.wait(timeout=runner.LAST_RESORT + 5.0)
-        exit_seconds = time.monotonic() - stopping
-    finally:
-        if process.poll() is None:
-            process.kill()
-        _, errors = process.communicate()
-    assert process.returncode == 0, errors
+    returncode, exit_seconds, errors = stopped_by_sigint(_HOLDING_THE_INTERPRETER, 'up',
+                                                         runner.LAST_RESORT + 5.0)
+    assert returncode == 0, errors
     assert runner.LAST_RESORT <= exit_seconds, errors
     assert 'in on_shutdown' in errors  # the stacks, printed just before
