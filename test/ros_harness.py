@@ -20,6 +20,27 @@ import yaml
 SIM_RIG = str(config_file('sim_rig.yaml'))
 
 
+#: How far (ns) a node's clock may read below a step's time: the stamp's rounding.
+CLOCK_SLACK = 1000
+
+
+def await_clock(executor, nodes, now: float, timeout: float = 1.0) -> None:
+    """
+    Spin ``executor`` until every node of ``nodes`` on simulated time reads ``now`` (s).
+
+    ``/clock`` goes through DDS, which hands it over a moment after it is published: a fixed
+    number of spins after a step could run out before it came, and the step's callbacks saw
+    the step before (in CI a timer-triggered controller's command came 1/60 s late,
+    test_control_trigger). At most ``timeout`` s of wall time.
+    """
+    target = round(now * 1e9) - CLOCK_SLACK
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and any(
+            node.get_clock().ros_time_is_active and node.get_clock().now().nanoseconds < target
+            for node in nodes):
+        executor.spin_once(timeout_sec=0.001)
+
+
 def discovery_variables(domain_id: int, discovery: str = 'OFF') -> dict:
     """
     Return the environment that confines DDS discovery (read by rclpy.init).
@@ -116,6 +137,8 @@ class RosSession:
         """Advance the simulated robot's clock to ``until`` s, letting every node react."""
         while simulator.sim_time < until:
             simulator.advance(step)
+            if simulator.owns_clock:
+                await_clock(self.executor, self.nodes, simulator.sim_time)
             for _ in range(4):
                 self.executor.spin_once(timeout_sec=0.002)
 
