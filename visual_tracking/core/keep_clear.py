@@ -20,8 +20,8 @@ plan gives way, in this order:
    :data:`MOVING_DETOURS`);
 4. **stopped** -- a moving robot brakes to rest straight ahead
    (:func:`~visual_tracking.core.goal_planner.braking_target`) and gives way from there as
-   a robot at rest does: delayed, slowed, or round any of the detours (without it, a goal
-   sent while moving was refused in five of eight seeds of ``vt-demo --goals``).
+   a robot at rest does: delayed, slowed, or round any of the detours (3 of the 5 goals
+   sent while moving that ``vt-demo --goals`` seeds 0, 6 and 7 refused without it).
 
 A moving robot stops so too where no plan from its moving start keeps the limits and the
 view (a goal a centimetre ahead of it, in ``vt-demo --goals`` seed 3).

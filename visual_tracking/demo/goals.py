@@ -5,16 +5,16 @@ The soccer rig (config/soccer_rig_3.yaml) in one process on simulated time, step
 as it computes: sim_robot_node publishes each robot's marker directly (its true image point
 with noise, and a two-colour marker's heading), and per robot a trajectory_node, idle (no
 file), keeping clear of the others' references, and a controller_node. A seeded strategy
-sends each robot four goals: a random place, its mirror image through the field's centre
-and the place again (so the paths cross twice, and a later plan gives way to an earlier
-one), and a last one that arrives 1 s into the third (the robot is moving: it replaces the third,
-which ends CANCELED). Printed per goal: the time until it was answered, its outcome, the
-time from its acceptance to its end and its ratio to the straight-line time-optimal bound
-(:func:`~visual_tracking.core.goal_planner.straight_line_time` from where the true robot was
-at the acceptance, at the trajectory_node's ``limit_fraction``), the true robot's final
-position and heading error; then the closest approach of any two robots, the true tracking
-error around each replan while moving, and the issue's targets beside the figures. One
-figure shows every path.
+sends each robot four goals: a random place, its mirror image through the field's centre and
+the place again (so the paths cross twice, and a later plan gives way to an earlier one),
+and a last one sent 1 s after the robot's third began EXECUTING (it is moving: the last
+replaces the third, which ends CANCELED). Printed per goal: the time until it was answered,
+its outcome, the time from its acceptance to its end and its ratio to the straight-line
+time-optimal bound (:func:`~visual_tracking.core.goal_planner.straight_line_time` from where
+the true robot was at the acceptance, at the trajectory_node's ``limit_fraction``), the true
+robot's final position and heading error; then the closest approach of any two robots, the
+true tracking error around each replan while moving, and the issue's targets beside the
+figures. One figure shows every path.
 
 ``vt-demo --robots 3 --goals --processes`` runs the same strategy as an outsider would on the
 rig: every node a process of its own (:mod:`visual_tracking.demo.processes`), the markers
